@@ -1,0 +1,262 @@
+"""Typed, frozen vehicle parameters and their loader.
+
+A vehicle is described by one TOML file with the sections ``[body]``,
+``[added_mass]``, ``[damping]``, ``[lift]`` and ``[limits]`` (see the shipped
+``remus100.toml``, where every value carries its source). The loader rejects
+a malformed file, a missing or unknown field and a non-finite or physically
+impossible value with a :class:`VehicleParamsError` that names the file, the
+field and the value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = ["VehicleParams", "VehicleParamsError", "available_vehicles", "load_vehicle"]
+
+
+class VehicleParamsError(ValueError):
+    """A vehicle parameter file or value is invalid."""
+
+
+#: section name -> field names (the file layout); the order is the dataclass order
+SECTIONS: dict[str, tuple[str, ...]] = {
+    "body": ("weight", "buoyancy", "gravity", "z_g", "I_y", "I_z"),
+    "added_mass": (
+        "X_udot", "Y_vdot", "Z_wdot", "M_qdot", "N_rdot", "Y_rdot", "Z_qdot", "M_wdot", "N_vdot",
+    ),
+    "damping": ("X_uu", "Y_vv", "Z_ww", "Y_rr", "Z_qq", "M_ww", "N_vv", "M_qq", "N_rr"),
+    "lift": (
+        "Y_uv", "Z_uw", "M_uw", "N_uv", "Y_ur", "Z_uq", "M_uq", "N_ur",
+        "X_wq", "X_vr", "X_qq", "X_rr",
+    ),
+    "limits": ("tau_u_min", "tau_u_max", "tau_q_min", "tau_q_max", "tau_r_min", "tau_r_max"),
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Coefficients of the 5-DOF model M nu' + C(nu) nu + D(nu) nu + g(eta) = tau.
+
+    Symbols follow Prestero (2001) and Fossen (2021); units are SI, with the
+    origin at the centre of buoyancy. ``X_uu`` stands for X_{u|u|} and so on.
+    The object is frozen and hashable, so it can be a static argument of
+    ``jax.jit``.
+    """
+
+    name: str
+    # body
+    weight: float  # W [N]
+    buoyancy: float  # B [N]
+    gravity: float  # g [m/s^2]
+    z_g: float  # CG below CB [m]
+    I_y: float  # [kg m^2]
+    I_z: float  # [kg m^2]
+    # added mass
+    X_udot: float
+    Y_vdot: float
+    Z_wdot: float
+    M_qdot: float
+    N_rdot: float
+    Y_rdot: float
+    Z_qdot: float
+    M_wdot: float
+    N_vdot: float
+    # quadratic damping
+    X_uu: float
+    Y_vv: float
+    Z_ww: float
+    Y_rr: float
+    Z_qq: float
+    M_ww: float
+    N_vv: float
+    M_qq: float
+    N_rr: float
+    # lift and added-mass cross terms
+    Y_uv: float
+    Z_uw: float
+    M_uw: float
+    N_uv: float
+    Y_ur: float
+    Z_uq: float
+    M_uq: float
+    N_ur: float
+    X_wq: float
+    X_vr: float
+    X_qq: float
+    X_rr: float
+    # actuator limits
+    tau_u_min: float  # [N]
+    tau_u_max: float  # [N]
+    tau_q_min: float  # [N m]
+    tau_q_max: float  # [N m]
+    tau_r_min: float  # [N m]
+    tau_r_max: float  # [N m]
+
+    def __post_init__(self) -> None:
+        _validate(self, source="<VehicleParams>")
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def mass(self) -> float:
+        """m = W / g [kg]."""
+        return self.weight / self.gravity
+
+    @property
+    def tau_min(self) -> tuple[float, float, float]:
+        """Lower limits of [tau_u, tau_q, tau_r] [N, N m, N m]."""
+        return (self.tau_u_min, self.tau_q_min, self.tau_r_min)
+
+    @property
+    def tau_max(self) -> tuple[float, float, float]:
+        """Upper limits of [tau_u, tau_q, tau_r] [N, N m, N m]."""
+        return (self.tau_u_max, self.tau_q_max, self.tau_r_max)
+
+    @property
+    def tau_scale(self) -> tuple[float, float, float]:
+        """Largest magnitude of each control channel, used to normalise tau."""
+        return tuple(max(abs(lo), abs(hi)) for lo, hi in zip(self.tau_min, self.tau_max))  # type: ignore[return-value]
+
+    def replace(self, **changes: Any) -> VehicleParams:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file layout: ``{"name": ..., section: {field: value}}``."""
+        out: dict[str, Any] = {"name": self.name}
+        for section, names in SECTIONS.items():
+            out[section] = {n: getattr(self, n) for n in names}
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> VehicleParams:
+        """Build from the file layout, rejecting missing and unknown fields."""
+        if not isinstance(data, dict):
+            raise VehicleParamsError(f"{source}: expected a table of sections, got {type(data).__name__}")
+        known = set(SECTIONS) | {"name"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise VehicleParamsError(
+                f"{source}: unknown section or field {unknown[0]!r} (known: {sorted(known)})"
+            )
+        values: dict[str, Any] = {"name": str(data.get("name", Path(source).stem))}
+        for section, names in SECTIONS.items():
+            table = data.get(section)
+            if table is None:
+                raise VehicleParamsError(f"{source}: missing section [{section}]")
+            if not isinstance(table, dict):
+                raise VehicleParamsError(f"{source}: [{section}] must be a table")
+            extra = sorted(set(table) - set(names))
+            if extra:
+                raise VehicleParamsError(
+                    f"{source}: unknown field {section}.{extra[0]} (known: {', '.join(names)})"
+                )
+            for n in names:
+                if n not in table:
+                    raise VehicleParamsError(f"{source}: missing field {section}.{n}")
+                v = table[n]
+                if isinstance(v, bool) or not isinstance(v, int | float):
+                    raise VehicleParamsError(
+                        f"{source}: field {section}.{n} must be a number, got {v!r}"
+                    )
+                values[n] = float(v)
+        try:
+            return cls(**values)
+        except VehicleParamsError as exc:
+            raise VehicleParamsError(str(exc).replace("<VehicleParams>", source)) from None
+
+
+def _section_of(name: str) -> str:
+    for section, names in SECTIONS.items():
+        if name in names:
+            return section
+    return "?"
+
+
+def _validate(p: VehicleParams, source: str) -> None:
+    def bad(name: str, why: str) -> VehicleParamsError:
+        return VehicleParamsError(
+            f"{source}: field {_section_of(name)}.{name} = {getattr(p, name)!r} {why}"
+        )
+
+    for f in fields(p):
+        if f.name == "name":
+            continue
+        v = getattr(p, f.name)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise bad(f.name, "is not a number")
+        if not math.isfinite(v):
+            raise bad(f.name, "is not finite")
+    for n in ("weight", "buoyancy", "gravity", "I_y", "I_z"):
+        if getattr(p, n) <= 0:
+            raise bad(n, "must be positive")
+    for lo, hi in (("tau_u_min", "tau_u_max"), ("tau_q_min", "tau_q_max"), ("tau_r_min", "tau_r_max")):
+        if not getattr(p, lo) < getattr(p, hi):
+            raise VehicleParamsError(
+                f"{source}: limits.{lo} = {getattr(p, lo)!r} must be below "
+                f"limits.{hi} = {getattr(p, hi)!r}"
+            )
+    m = p.weight / p.gravity
+    # the mass matrix M = M_RB + M_A must be positive definite (block by block)
+    if m - p.X_udot <= 0:
+        raise bad("X_udot", f"makes the surge mass m - X_udot = {m - p.X_udot:.4g} non-positive")
+    blocks = (
+        ("Y_vdot", m - p.Y_vdot, p.I_z - p.N_rdot, -p.Y_rdot, -p.N_vdot),
+        ("Z_wdot", m - p.Z_wdot, p.I_y - p.M_qdot, -p.Z_qdot, -p.M_wdot),
+    )
+    for name, a, d, b, c in blocks:
+        sym = 0.5 * (b + c)
+        if a <= 0 or d <= 0 or a * d - sym * sym <= 0:
+            raise bad(name, "makes the mass matrix M = M_RB + M_A not positive definite")
+
+
+def available_vehicles() -> list[str]:
+    """Names of the parameter files shipped with auvpf."""
+    root = resources.files("auvpf.vehicle").joinpath("data")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_vehicle(spec: str | Path | VehicleParams = "remus100") -> VehicleParams:
+    """Load vehicle parameters.
+
+    Parameters
+    ----------
+    spec
+        A shipped vehicle's name (``"remus100"``), the path of a TOML file in
+        the same layout, or a :class:`VehicleParams` (returned as is).
+
+    Raises
+    ------
+    VehicleParamsError
+        The file is malformed, or a field is missing, unknown, non-finite or
+        impossible; the message names the file, the field and the value.
+    FileNotFoundError
+        ``spec`` is neither a shipped name nor an existing file.
+    """
+    if isinstance(spec, VehicleParams):
+        return spec
+    text_spec = str(spec)
+    if text_spec in available_vehicles():
+        res = resources.files("auvpf.vehicle").joinpath("data", f"{text_spec}.toml")
+        return _parse_toml(res.read_text(encoding="utf-8"), source=f"{text_spec}.toml")
+    path = Path(text_spec)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"vehicle {text_spec!r}: no such file, and not a shipped vehicle "
+            f"(shipped: {', '.join(available_vehicles())})"
+        )
+    return _parse_toml(path.read_text(encoding="utf-8"), source=str(path))
+
+
+def _parse_toml(text: str, source: str) -> VehicleParams:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise VehicleParamsError(f"{source}: not valid TOML: {exc}") from None
+    return VehicleParams.from_dict(data, source=source)
