@@ -1,0 +1,199 @@
+"""Shared pieces of the Gymnasium wrappers: building a core from keyword options,
+compiled-function caching and action validation."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from auvpf.guidance.path import load_waypoints, validate_waypoints
+from auvpf.tasks.config import ConfigError, ObservationScale, RewardWeights, TaskConfig
+from auvpf.tasks.core import OVERRIDE_FIELDS, TaskCore, make_core
+from auvpf.vehicle.params import VehicleParams
+
+#: the core never truncates behind a Gymnasium wrapper: the registered TimeLimit does
+NO_LIMIT = 2**31 - 1
+
+
+def build_core(
+    kind: str,
+    *,
+    waypoints: Any = None,
+    vehicle: str | Path | VehicleParams = "remus100",
+    config: TaskConfig | None = None,
+    current: Any = None,
+    lookahead: float | None = None,
+    switch_radius: float | None = None,
+    filter_time_constant: float | None = None,
+    reward_weights: RewardWeights | dict[str, float] | None = None,
+    obs_max: ObservationScale | dict[str, float] | None = None,
+    max_steps: int = NO_LIMIT,
+) -> TaskCore:
+    """A :class:`TaskCore` from the keyword options that every env accepts."""
+    cfg = config if config is not None else TaskConfig()
+    changes: dict[str, Any] = {"max_steps": max_steps}
+    if current is not None:
+        cur = tuple(float(c) for c in np.asarray(current, dtype=float).reshape(-1))
+        if len(cur) != 3:
+            raise ConfigError(f"current must be 3 numbers [V_x, V_y, V_z], got {current!r}")
+        changes["current"] = cur
+    for name, value in (
+        ("lookahead", lookahead),
+        ("switch_radius", switch_radius),
+        ("filter_time_constant", filter_time_constant),
+    ):
+        if value is not None:
+            changes[name] = float(value)
+    if reward_weights is not None:
+        changes["reward"] = _sub(RewardWeights, reward_weights, "reward_weights")
+    if obs_max is not None:
+        changes["obs_max"] = _sub(ObservationScale, obs_max, "obs_max")
+    cfg = cfg.replace(**changes)
+    if waypoints is not None:
+        if kind not in ("path", "fixed"):
+            raise ConfigError(f"waypoints= is only for auvpf/PathFollowing-v0, not {kind!r}")
+        if isinstance(waypoints, str | Path):
+            wp = load_waypoints(waypoints)
+        else:
+            wp = validate_waypoints(waypoints)
+        return make_core("fixed", cfg, vehicle, wp)
+    return make_core(kind, cfg, vehicle)
+
+
+def _sub(cls: type, value: Any, name: str) -> Any:
+    if isinstance(value, cls):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(f"{name} must be a {cls.__name__} or a dict, got {value!r}")
+    known = {f.name for f in dataclasses.fields(cls)}
+    for k in value:
+        if k not in known:
+            raise ConfigError(f"{name}: unknown key {k!r} (known: {', '.join(sorted(known))})")
+    return cls(**{k: float(v) for k, v in value.items()})
+
+
+@functools.lru_cache(maxsize=64)
+def compiled(core: TaskCore) -> dict[str, Any]:
+    """Jitted functions of a core, shared by every env instance with the same core."""
+    import jax
+    import jax.numpy as jnp
+    from jax.flatten_util import ravel_pytree
+
+    proto, _ = core.reset(jax.random.key(0))
+    _, unravel = ravel_pytree(proto)
+
+    def reset_flat(key: Any, overrides: Any) -> tuple[Any, Any]:
+        s, obs = core.reset(key, overrides)
+        return ravel_pytree(s)[0], pack_reset(core, s, obs)
+
+    def step_flat(flat: Any, action: Any) -> tuple[Any, Any]:
+        s = unravel(flat)
+        ns, obs, reward, term, trunc, info = core.step(s, action)
+        return ravel_pytree(ns)[0], pack_step(obs, reward, term, info)
+
+    return {
+        "reset": jax.jit(reset_flat),
+        "step": jax.jit(step_flat, donate_argnums=0),
+        "unravel": unravel,
+        "jnp": jnp,
+    }
+
+
+#: layout of the packed step output (name, width)
+STEP_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("obs", 10), ("reward", 1), ("terminated", 1), ("time", 1), ("eta", 5), ("nu", 5),
+    ("tau", 3), ("action", 3), ("waypoint_index", 1), ("theta_d", 1), ("psi_d", 1),
+    ("u_d", 1), ("theta_e", 1), ("psi_e", 1), ("u_e", 1), ("along_track_error", 1),
+    ("horizontal_cross_track_error", 1), ("vertical_track_error", 1),
+    ("cross_track_error", 1),
+)  # fmt: skip
+TERM_NAMES = ("path_following", "smoothing", "linear", "theta_atan", "psi_atan", "u_atan",
+              "tau_q", "tau_r")  # fmt: skip
+
+
+def _slices() -> dict[str, slice]:
+    out, i = {}, 0
+    for name, width in STEP_LAYOUT:
+        out[name] = slice(i, i + width)
+        i += width
+    out["reward_terms"] = slice(i, i + len(TERM_NAMES))
+    return out
+
+
+SLICES = _slices()
+SCALAR = {name for name, width in STEP_LAYOUT if width == 1}
+
+
+def pack_step(obs: Any, reward: Any, term: Any, info: dict[str, Any]) -> Any:
+    import jax.numpy as jnp
+
+    parts = []
+    for name, _ in STEP_LAYOUT:
+        if name == "obs":
+            v = obs
+        elif name == "reward":
+            v = reward
+        elif name == "terminated":
+            v = term
+        else:
+            v = info[name]
+        parts.append(jnp.atleast_1d(jnp.asarray(v, jnp.float32)))
+    parts.append(jnp.stack([info["reward_terms"][k] for k in TERM_NAMES]).astype(jnp.float32))
+    return jnp.concatenate(parts)
+
+
+def pack_reset(core: TaskCore, s: Any, obs: Any) -> Any:
+    import jax.numpy as jnp
+
+    return jnp.concatenate([obs, s.eta, s.nu, s.u_d[None]]).astype(jnp.float32)
+
+
+def unpack_info(out: np.ndarray) -> dict[str, Any]:
+    """The Gymnasium ``info`` dict from a packed step output (NumPy)."""
+    info: dict[str, Any] = {}
+    for name, sl in SLICES.items():
+        if name in ("obs", "reward", "terminated"):
+            continue
+        if name == "reward_terms":
+            info[name] = dict(zip(TERM_NAMES, out[sl].tolist()))
+        elif name in SCALAR:
+            info[name] = float(out[sl.start])
+        else:
+            info[name] = out[sl].astype(np.float64)
+    info["waypoint_index"] = int(round(info["waypoint_index"]))
+    info["is_success"] = bool(out[SLICES["terminated"].start] > 0.5)
+    return info
+
+
+def check_action(action: Any) -> np.ndarray:
+    """Validate an action: shape (3,), finite, inside [-1, 1]. Raises ValueError."""
+    a = np.asarray(action, dtype=np.float32)
+    if a.shape != (3,):
+        raise ValueError(f"action must have shape (3,) [tau_u, tau_q, tau_r], got {a.shape}")
+    a0, a1, a2 = a.tolist()
+    if -1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0:
+        return a
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action contains NaN or inf: {a.tolist()}; refusing to step")
+    raise ValueError(f"action {a.tolist()} lies outside [-1, 1]; refusing to step")
+
+
+def overrides_from_options(options: dict[str, Any] | None) -> np.ndarray:
+    """Reset options {psi, theta, u, u_d} as the core's overrides array (NaN = draw)."""
+    ov = np.full(len(OVERRIDE_FIELDS), np.nan, dtype=np.float32)
+    if not options:
+        return ov
+    for k, v in options.items():
+        if k not in OVERRIDE_FIELDS:
+            raise ValueError(
+                f"unknown reset option {k!r} (known: {', '.join(OVERRIDE_FIELDS)})"
+            )
+        fv = float(v)
+        if not np.isfinite(fv):
+            raise ValueError(f"reset option {k} = {v!r} must be finite")
+        ov[OVERRIDE_FIELDS.index(k)] = fv
+    return ov

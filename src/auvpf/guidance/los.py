@@ -1,0 +1,134 @@
+"""3D line-of-sight guidance with waypoint switching (paper eqs. 4-7; SPEC 3).
+
+The path is a padded array of waypoints ``wp`` of shape (W, 3) with ``n``
+valid rows; segment i runs from wp[i] to wp[i+1] (0 <= i <= n - 2). All
+functions are pure :mod:`jax.numpy` with no branching on array values, so
+they run under ``jit`` and ``vmap``.
+
+Track errors are those of Breivik & Fossen (2005): the position relative to
+P_i expressed in the path-tangential frame R = Rz(chi_p) Ry(upsilon_p), with
+chi_p = atan2(dy, dx) and upsilon_p = atan2(-dz, sqrt(dx^2 + dy^2)):
+
+* along-track s: distance along the segment from P_i;
+* horizontal cross-track e: positive to the right (starboard) of the segment;
+* vertical-track h: positive below (deeper than) the segment.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from auvpf.vehicle.dynamics import wrap_angle
+
+__all__ = [
+    "Guidance",
+    "distance_to_path",
+    "heading_error",
+    "los_guidance",
+    "switch_waypoint",
+    "track_errors",
+]
+
+
+class Guidance(NamedTuple):
+    """Output of :func:`los_guidance`."""
+
+    psi_d: Array  # desired heading, eq. (4) [rad]
+    theta_d: Array  # desired pitch, eq. (5) in NED [rad]
+    los_point: Array  # (3,) the LOS point [m]
+    along_track: Array  # s [m]
+    cross_track: Array  # e, horizontal, positive to starboard [m]
+    vertical_track: Array  # h, positive below the path [m]
+    segment_length: Array  # |P_{i+1} - P_i| [m]
+
+
+def _segment(wp: Array, i: Array) -> tuple[Array, Array]:
+    p0 = jnp.take(wp, i, axis=-2)
+    p1 = jnp.take(wp, i + 1, axis=-2)
+    return p0, p1
+
+
+def track_errors(pos: Array, p0: Array, p1: Array) -> tuple[Array, Array, Array, Array]:
+    """Along-track s, cross-track e, vertical-track h of ``pos`` for segment p0 -> p1.
+
+    Returns (s, e, h, segment_length); see the module docstring for the signs.
+    """
+    d = p1 - p0
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    horiz = jnp.sqrt(dx * dx + dy * dy)
+    length = jnp.sqrt(horiz * horiz + dz * dz)
+    chi = jnp.arctan2(dy, dx)
+    ups = jnp.arctan2(-dz, horiz)
+    cc, sc, cu, su = jnp.cos(chi), jnp.sin(chi), jnp.cos(ups), jnp.sin(ups)
+    r = pos - p0
+    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+    s = cc * cu * rx + sc * cu * ry - su * rz  # R e_x = [cχ cυ, sχ cυ, −sυ]
+    e = -sc * rx + cc * ry  # R e_y = [−sχ, cχ, 0]
+    h = cc * su * rx + sc * su * ry + cu * rz  # R e_z = [cχ sυ, sχ sυ, cυ]
+    return s, e, h, length
+
+
+def los_guidance(pos: Array, wp: Array, i: Array, lookahead: float) -> Guidance:
+    """Desired heading and pitch toward the LOS point on segment i (eqs. 4-5).
+
+    The LOS point is the projection of ``pos`` onto the segment's line moved
+    ``lookahead`` metres further along it. In NED (z down) eq. (5) becomes
+    theta_d = atan2(-(z_LOS - z), horizontal distance): a deeper LOS point
+    commands nose-down (SPEC 1).
+    """
+    p0, p1 = _segment(wp, i)
+    s, e, h, length = track_errors(pos, p0, p1)
+    t_hat = (p1 - p0) / length[..., None]
+    los = p0 + (s + lookahead)[..., None] * t_hat
+    d = los - pos
+    psi_d = jnp.arctan2(d[..., 1], d[..., 0])
+    theta_d = jnp.arctan2(-d[..., 2], jnp.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2))
+    return Guidance(psi_d, theta_d, los, s, e, h, length)
+
+
+def switch_waypoint(
+    pos: Array,
+    wp: Array,
+    i: Array,
+    n: Array,
+    radius: float,
+    along_track_switching: bool = False,
+) -> tuple[Array, Array]:
+    """Waypoint switching (eqs. 6-7).
+
+    Returns ``(i_new, reached_last)``. Segment i advances to i + 1 when the
+    distance to P_{i+1} is below ``radius`` (and, with
+    ``along_track_switching``, also when the along-track position passes the
+    segment's end). On the last segment, the same condition means the last
+    waypoint is reached (eq. 17) and i stays.
+    """
+    p0, p1 = _segment(wp, i)
+    dist = jnp.linalg.norm(p1 - pos, axis=-1)
+    hit = dist < radius
+    if along_track_switching:
+        s, _, _, length = track_errors(pos, p0, p1)
+        hit = hit | (s >= length)
+    last = i >= n - 2
+    i_new = jnp.where(hit & ~last, i + 1, i)
+    return i_new, hit & last
+
+
+def distance_to_path(pos: Array, wp: Array, n: Array) -> Array:
+    """Shortest 3D distance from ``pos`` to the polyline's valid segments [m]."""
+    p0, p1 = wp[..., :-1, :], wp[..., 1:, :]
+    d = p1 - p0
+    r = pos[..., None, :] - p0
+    dd = jnp.sum(d * d, axis=-1)
+    t = jnp.clip(jnp.sum(r * d, axis=-1) / jnp.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    closest = p0 + t[..., None] * d
+    dist = jnp.linalg.norm(pos[..., None, :] - closest, axis=-1)
+    valid = jnp.arange(wp.shape[-2] - 1) < (n[..., None] - 1)
+    return jnp.min(jnp.where(valid, dist, jnp.inf), axis=-1)
+
+
+def heading_error(psi_d: Array, psi: Array) -> Array:
+    """psi_e = psi_d - psi wrapped to (-pi, pi] (eq. 10)."""
+    return wrap_angle(psi_d - psi)

@@ -1,0 +1,178 @@
+"""Waypoint paths: the paper's test path and loading user paths from files.
+
+A path is a polyline P0 -> P1 -> ... -> Pn of NED points [x, y, z] in metres
+(z down, depth positive). Files may be CSV (a header row ``x,y,z``), YAML or
+JSON (a list of ``[x, y, z]`` rows, or a mapping with a ``waypoints`` key
+holding that list). Every problem is reported with the file and the row.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "PAPER_INITIAL_STATE",
+    "PAPER_START",
+    "PAPER_WAYPOINTS",
+    "PathFileError",
+    "load_waypoints",
+    "path_length",
+    "validate_waypoints",
+]
+
+
+class PathFileError(ValueError):
+    """A waypoint file or array is invalid."""
+
+
+#: Table 3: initial position [x, y, z] [m]
+PAPER_START: tuple[float, float, float] = (200.0, 0.0, 80.0)
+
+#: Table 3: initial state of the test (heading, pitch [rad], surge [m/s], desired surge [m/s])
+PAPER_INITIAL_STATE: dict[str, float] = {"psi": 0.0, "theta": 0.0, "u": 0.2, "u_d": 1.0}
+
+#: Table 4: the ten waypoints [x, y, z] [m] (NED, z is depth)
+PAPER_WAYPOINTS: tuple[tuple[float, float, float], ...] = (
+    (100.0, 70.0, 45.0),
+    (135.0, 210.0, 70.0),
+    (205.0, 200.0, 85.0),
+    (240.0, 120.0, 90.0),
+    (160.0, 80.0, 100.0),
+    (60.0, 160.0, 120.0),
+    (60.0, 300.0, 120.0),
+    (180.0, 320.0, 120.0),
+    (320.0, 240.0, 70.0),
+    (320.0, 40.0, 40.0),
+)
+
+MIN_SEGMENT_LENGTH = 1e-6  # [m] shorter consecutive segments count as repeated points
+
+
+def path_length(waypoints: Any) -> float:
+    """Total length of the polyline [m]."""
+    wp = np.asarray(waypoints, dtype=float)
+    return float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
+
+
+def validate_waypoints(waypoints: Any, source: str = "waypoints") -> np.ndarray:
+    """Check a path and return it as a float64 array of shape (N, 3).
+
+    Raises :class:`PathFileError` (naming ``source`` and the row) for fewer than
+    two points, a wrong number of columns, a non-finite value or two equal
+    consecutive points.
+    """
+    try:
+        wp = np.asarray(waypoints, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PathFileError(f"{source}: waypoints are not a numeric table ({exc})") from None
+    if wp.ndim != 2 or wp.shape[1] != 3:
+        raise PathFileError(
+            f"{source}: waypoints must have shape (N, 3) with columns x, y, z; got {wp.shape}"
+        )
+    if wp.shape[0] < 2:
+        raise PathFileError(f"{source}: a path needs at least two points, got {wp.shape[0]}")
+    for i, row in enumerate(wp):
+        if not np.all(np.isfinite(row)):
+            raise PathFileError(f"{source}: row {i + 1} has a non-finite value: {row.tolist()}")
+    seg = np.linalg.norm(np.diff(wp, axis=0), axis=1)
+    for i, length in enumerate(seg):
+        if length < MIN_SEGMENT_LENGTH:
+            raise PathFileError(
+                f"{source}: row {i + 2} repeats row {i + 1} ({wp[i + 1].tolist()}); "
+                "consecutive waypoints must differ"
+            )
+    return wp
+
+
+def _rows_from_csv(path: Path) -> list[list[float]]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        rows = [r for r in reader if r and any(c.strip() for c in r)]
+    if not rows:
+        raise PathFileError(f"{path}: empty file")
+    header = [c.strip().lower() for c in rows[0]]
+    if header != ["x", "y", "z"]:
+        raise PathFileError(
+            f"{path}: row 1 must be the header 'x,y,z', got {','.join(rows[0])!r}"
+        )
+    out: list[list[float]] = []
+    for i, row in enumerate(rows[1:], start=1):
+        if len(row) != 3:
+            raise PathFileError(f"{path}: row {i} has {len(row)} columns, expected 3 (x, y, z)")
+        try:
+            out.append([float(c) for c in row])
+        except ValueError:
+            raise PathFileError(f"{path}: row {i} is not numeric: {','.join(row)!r}") from None
+    return out
+
+
+def _rows_from_data(data: Any, path: Path) -> list[list[float]]:
+    if isinstance(data, dict):
+        unknown = sorted(set(data) - {"waypoints", "name", "description"})
+        if unknown:
+            raise PathFileError(f"{path}: unknown key {unknown[0]!r} (expected 'waypoints')")
+        if "waypoints" not in data:
+            raise PathFileError(f"{path}: missing key 'waypoints'")
+        data = data["waypoints"]
+    if not isinstance(data, list):
+        raise PathFileError(f"{path}: expected a list of [x, y, z] rows")
+    out: list[list[float]] = []
+    for i, row in enumerate(data, start=1):
+        if isinstance(row, dict):
+            keys = sorted(row)
+            if keys != ["x", "y", "z"]:
+                raise PathFileError(f"{path}: row {i} must have keys x, y, z; got {keys}")
+            row = [row["x"], row["y"], row["z"]]
+        if not isinstance(row, list | tuple) or len(row) != 3:
+            raise PathFileError(f"{path}: row {i} must be [x, y, z], got {row!r}")
+        vals = []
+        for v in row:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise PathFileError(f"{path}: row {i} is not numeric: {row!r}")
+            vals.append(float(v))
+        out.append(vals)
+    return out
+
+
+def load_waypoints(path: str | Path) -> np.ndarray:
+    """Load a path file (``.csv``, ``.yaml``/``.yml`` or ``.json``) as an (N, 3) array.
+
+    The first row is P0, where the vehicle starts.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"path file {p}: no such file")
+    suffix = p.suffix.lower()
+    if suffix == ".csv":
+        rows = _rows_from_csv(p)
+    elif suffix in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            data = yaml.safe_load(p.read_text(encoding="utf-8"))
+        except yaml.YAMLError as exc:
+            raise PathFileError(f"{p}: not valid YAML: {exc}") from None
+        rows = _rows_from_data(data, p)
+    elif suffix == ".json":
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise PathFileError(f"{p}: not valid JSON: {exc}") from None
+        rows = _rows_from_data(data, p)
+    else:
+        raise PathFileError(f"{p}: unknown path file type {suffix!r} (use .csv, .yaml or .json)")
+    for i, row in enumerate(rows, start=1):
+        if not all(math.isfinite(v) for v in row):
+            raise PathFileError(f"{p}: row {i} has a non-finite value: {row}")
+    return validate_waypoints(rows, source=str(p))
+
+
+def paper_path() -> np.ndarray:
+    """The paper's test path: Table 3's start (P0) followed by Table 4's waypoints."""
+    return np.array((PAPER_START, *PAPER_WAYPOINTS), dtype=float)

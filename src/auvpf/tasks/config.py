@@ -1,0 +1,157 @@
+"""Typed configuration of the learning tasks (paper Tables 1-2, SPEC 4).
+
+Every value is a frozen dataclass field with its default from the paper or
+SPEC; a configuration file or keyword only overrides. The objects are
+hashable, so they can be static arguments of ``jax.jit``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+__all__ = ["ConfigError", "ObservationScale", "RewardWeights", "TaskConfig", "from_mapping"]
+
+
+class ConfigError(ValueError):
+    """An unknown key or an invalid value in a task configuration."""
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward terms, eqs. (14)-(15), Table 1."""
+
+    k_pf: float = 3.0
+    """Linear path-following weight on |θ_e| + |ψ_e| + |u_e|."""
+    k1: float = 10.0
+    """Weight of atan(θ_e²)."""
+    k2: float = 10.0
+    """Weight of atan(ψ_e²)."""
+    k3: float = 30.0
+    """Weight of atan(u_e²)."""
+    c1: float = 0.1
+    """Smoothing weight on |τ_q| + |τ_q'| (τ normalised by its limit, τ' per second)."""
+    c2: float = 0.1
+    """Smoothing weight on |τ_r| + |τ_r'|."""
+
+
+@dataclass(frozen=True)
+class ObservationScale:
+    """Maxima that divide each observation (eq. 11); SPEC 4 defaults."""
+
+    u: float = 2.5  # [m/s]
+    v: float = 0.5  # [m/s]
+    w: float = 0.5  # [m/s]
+    q: float = 0.5  # [rad/s]
+    r: float = 0.5  # [rad/s]
+    theta: float = math.pi / 2  # [rad]
+    psi: float = math.pi  # [rad]
+    theta_e: float = math.pi  # [rad]
+    psi_e: float = math.pi  # [rad]
+    u_e: float = 2.5  # [m/s]
+
+    def as_tuple(self) -> tuple[float, ...]:
+        """The ten maxima in observation order."""
+        return tuple(getattr(self, f.name) for f in fields(self))
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines an episode apart from the vehicle."""
+
+    dt: float = 0.1
+    """Control and integration step Δt [s] (Table 1)."""
+    substeps: int = 1
+    """RK4 sub-steps per control step."""
+    max_steps: int = 3500
+    """Step limit of an episode, T_end / Δt (truncation, eq. 17); 3,500 = 350 s."""
+    lookahead: float = 4.0
+    """LOS lookahead distance Δ [m] (Table 1)."""
+    switch_radius: float = 5.0
+    """Waypoint switching radius R_T [m] (Table 1)."""
+    along_track_switching: bool = False
+    """Also switch when the along-track position passes the segment's end (SPEC 3)."""
+    filter_time_constant: float = 0.2
+    """First-order action filter time constant T_f [s] (eq. 13); 0 disables it."""
+    filter_surge: bool = False
+    """Filter τ_u as well as τ_q and τ_r."""
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    """Reward weights (eqs. 14-15)."""
+    obs_max: ObservationScale = field(default_factory=ObservationScale)
+    """Observation maxima (eq. 11)."""
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Constant ocean current in the earth frame [V_x, V_y, V_z] [m/s]."""
+    pitch_range: float = math.pi / 12
+    """Half-width of the random initial and target pitch, Table 2 [rad] (15°)."""
+    speed_range: tuple[float, float] = (0.0, 1.0)
+    """Range of the random initial surge speed, Table 2 [m/s]."""
+    desired_speed_range: tuple[float, float] = (1.0, 1.5)
+    """Range of the random desired surge speed, Table 2 [m/s]."""
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "lookahead", "switch_radius"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"task config: {name} = {v!r} must be a positive number")
+        if not (math.isfinite(self.filter_time_constant) and self.filter_time_constant >= 0):
+            raise ConfigError(
+                f"task config: filter_time_constant = {self.filter_time_constant!r} must be >= 0"
+            )
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ConfigError(f"task config: substeps = {self.substeps!r} must be an integer >= 1")
+        if int(self.max_steps) != self.max_steps or self.max_steps < 1:
+            raise ConfigError(f"task config: max_steps = {self.max_steps!r} must be an integer >= 1")
+        if len(self.current) != 3 or not all(math.isfinite(c) for c in self.current):
+            raise ConfigError(f"task config: current = {self.current!r} must be 3 finite numbers")
+        for name in ("speed_range", "desired_speed_range"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ConfigError(f"task config: {name} = {(lo, hi)!r} must have min <= max")
+        for sub in (self.reward, self.obs_max):
+            for f in fields(sub):
+                v = getattr(sub, f.name)
+                if not (math.isfinite(v) and v >= 0):
+                    raise ConfigError(f"task config: {f.name} = {v!r} must be finite and >= 0")
+        for f in fields(self.obs_max):
+            if getattr(self.obs_max, f.name) <= 0:
+                raise ConfigError(f"task config: obs_max.{f.name} must be positive")
+
+    @property
+    def filter_alpha(self) -> float:
+        """α = Δt / (T_f + Δt) of eq. (13)."""
+        return self.dt / (self.filter_time_constant + self.dt)
+
+    def replace(self, **changes: Any) -> TaskConfig:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (JSON-ready)."""
+        return dataclasses.asdict(self)
+
+
+def _build(cls: type, data: dict[str, Any], where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
+    known = {f.name: f for f in fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
+        if key == "reward":
+            value = value if isinstance(value, RewardWeights) else _build(
+                RewardWeights, value, f"{where}.reward")
+        elif key == "obs_max":
+            value = value if isinstance(value, ObservationScale) else _build(
+                ObservationScale, value, f"{where}.obs_max")
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def from_mapping(data: dict[str, Any], where: str = "task config") -> TaskConfig:
+    """Build a :class:`TaskConfig` from a (possibly nested) mapping, refusing unknown keys."""
+    return _build(TaskConfig, data, where)

@@ -1,0 +1,299 @@
+"""The pure env core: explicit state, reset and step for every task (SPEC 4).
+
+A :class:`TaskCore` is a frozen, hashable description of a task (vehicle,
+configuration, kind of reset, fixed path). Its methods are pure functions of
+an explicit :class:`EnvState` pytree and a PRNG key, with no hidden state and
+no Python branching on array values, so they run under ``jax.jit`` and
+``jax.vmap`` (the trainer steps a batch of vehicles this way) and behind the
+Gymnasium wrappers in :mod:`auvpf.envs`.
+
+Kinds of task:
+
+``attitude``  Part I: random initial and target heading / pitch / speed (Table 2).
+``path``      Part II: start [0, U(0,250), U(0,50)], WP1 [250, ...], WP2 [500, ...].
+``fixed``     a given path; the vehicle starts at its first row (P0), with
+              attitude and speeds drawn as in Part II.
+``paper``     the test scenario: Table 3's start and Table 4's waypoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from auvpf.guidance.los import distance_to_path, los_guidance, switch_waypoint, wrap_angle
+from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
+from auvpf.tasks.config import TaskConfig
+from auvpf.vehicle.dynamics import rk4_step
+from auvpf.vehicle.params import VehicleParams, load_vehicle
+
+__all__ = ["KINDS", "OVERRIDE_FIELDS", "EnvState", "TaskCore", "make_core"]
+
+KINDS = ("attitude", "path", "fixed", "paper")
+
+#: order of the entries of the ``overrides`` array of :meth:`TaskCore.reset`
+OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
+
+PART2_X = (0.0, 250.0, 500.0)  # [m] x of the start, WP1 and WP2 (Table 2)
+PART2_Y_MAX = 250.0  # [m]
+PART2_Z_MAX = 50.0  # [m]
+ATTITUDE_START = (0.0, 0.0, 50.0)  # [m] Part I has no path; the position only moves
+
+
+class EnvState(NamedTuple):
+    """The whole state of one episode (a pytree of arrays)."""
+
+    eta: Array  # (5,) [x, y, z, theta, psi] [m, m, m, rad, rad]
+    nu: Array  # (5,) [u, v, w, q, r] [m/s, m/s, m/s, rad/s, rad/s]
+    tau: Array  # (3,) applied [tau_u, tau_q, tau_r] after the filter [N, N m, N m]
+    time: Array  # () [s]
+    steps: Array  # () int32, steps taken in this episode
+    waypoints: Array  # (W, 3) the path, P0 first [m]
+    n_waypoints: Array  # () int32, valid rows of ``waypoints``
+    segment: Array  # () int32, active segment i (P_i -> P_{i+1})
+    u_d: Array  # () desired surge speed [m/s]
+    theta_target: Array  # () attitude task: desired pitch [rad]
+    psi_target: Array  # () attitude task: desired heading [rad]
+    current: Array  # (3,) earth-frame current [m/s]
+
+
+@dataclass(frozen=True)
+class TaskCore:
+    """A task: vehicle + configuration + kind (+ a fixed path). Build with :func:`make_core`."""
+
+    kind: str
+    vehicle: VehicleParams
+    config: TaskConfig
+    fixed_waypoints: tuple[tuple[float, float, float], ...] | None = None
+
+    obs_size = 10
+    action_size = 3
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dt(self) -> float:
+        """Control step Δt [s]."""
+        return self.config.dt
+
+    @property
+    def max_steps(self) -> int:
+        """Episode step limit (truncation)."""
+        return int(self.config.max_steps)
+
+    @property
+    def n_waypoints(self) -> int:
+        """Rows of the waypoint array (including P0)."""
+        if self.kind == "attitude":
+            return 2
+        if self.kind == "path":
+            return 3
+        assert self.fixed_waypoints is not None
+        return len(self.fixed_waypoints)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, key: Array, overrides: Array | None = None) -> tuple[EnvState, Array]:
+        """Start an episode; returns ``(state, obs)``.
+
+        ``overrides`` is an optional (4,) array of [psi, theta, u, u_d]; a NaN
+        entry is drawn as the task says, a finite one is used as given.
+        """
+        c = self.config
+        k = jax.random.split(key, 8)
+        pr = c.pitch_range
+        psi0 = jax.random.uniform(k[0], minval=-jnp.pi, maxval=jnp.pi)
+        theta0 = jax.random.uniform(k[1], minval=-pr, maxval=pr)
+        u0 = jax.random.uniform(k[2], minval=c.speed_range[0], maxval=c.speed_range[1])
+        u_d = jax.random.uniform(
+            k[3], minval=c.desired_speed_range[0], maxval=c.desired_speed_range[1]
+        )
+        psi_t = jax.random.uniform(k[4], minval=-jnp.pi, maxval=jnp.pi)
+        theta_t = jax.random.uniform(k[5], minval=-pr, maxval=pr)
+        if self.kind == "attitude":
+            wp = jnp.array([ATTITUDE_START, ATTITUDE_START], dtype=jnp.float32)
+        elif self.kind == "path":
+            yz = jax.random.uniform(k[6], (3, 2)) * jnp.array([PART2_Y_MAX, PART2_Z_MAX])
+            wp = jnp.concatenate([jnp.array(PART2_X)[:, None], yz], axis=1)
+        else:
+            wp = jnp.asarray(self.fixed_waypoints, dtype=jnp.float32)
+        if self.kind == "paper":
+            psi0 = jnp.asarray(PAPER_INITIAL_STATE["psi"])
+            theta0 = jnp.asarray(PAPER_INITIAL_STATE["theta"])
+            u0 = jnp.asarray(PAPER_INITIAL_STATE["u"])
+            u_d = jnp.asarray(PAPER_INITIAL_STATE["u_d"])
+        if overrides is not None:
+            ov = jnp.asarray(overrides, dtype=jnp.float32)
+            pick = lambda j, drawn: jnp.where(jnp.isnan(ov[j]), drawn, ov[j])  # noqa: E731
+            psi0, theta0, u0, u_d = (pick(j, v) for j, v in enumerate((psi0, theta0, u0, u_d)))
+        f32 = jnp.float32
+        state = EnvState(
+            eta=jnp.stack([wp[0, 0], wp[0, 1], wp[0, 2], theta0, wrap_angle(psi0)]).astype(f32),
+            nu=jnp.stack([u0, 0.0 * u0, 0.0 * u0, 0.0 * u0, 0.0 * u0]).astype(f32),
+            tau=jnp.zeros(3, f32),
+            time=jnp.zeros((), f32),
+            steps=jnp.zeros((), jnp.int32),
+            waypoints=wp.astype(f32),
+            n_waypoints=jnp.asarray(wp.shape[0], jnp.int32),
+            segment=jnp.zeros((), jnp.int32),
+            u_d=jnp.asarray(u_d, f32),
+            theta_target=jnp.asarray(theta_t, f32),
+            psi_target=jnp.asarray(psi_t, f32),
+            current=jnp.asarray(c.current, f32),
+        )
+        return state, self.observe(state)
+
+    # ------------------------------------------------------------------ guidance
+    def _desired(self, s: EnvState) -> tuple[Array, Array, Any]:
+        """(theta_d, psi_d, guidance or None) for the state's active segment."""
+        if self.kind == "attitude":
+            return s.theta_target, s.psi_target, None
+        g = los_guidance(s.eta[:3], s.waypoints, s.segment, self.config.lookahead)
+        return g.theta_d, g.psi_d, g
+
+    def _errors(self, s: EnvState) -> tuple[Array, Array, Array, Array, Array, Any]:
+        theta_d, psi_d, g = self._desired(s)
+        theta_e = theta_d - s.eta[3]
+        psi_e = wrap_angle(psi_d - s.eta[4])  # eq. (10)
+        u_e = s.u_d - s.nu[0]
+        return theta_e, psi_e, u_e, theta_d, psi_d, g
+
+    def _obs(self, s: EnvState, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
+        raw = jnp.concatenate([s.nu, s.eta[3:5], jnp.stack([theta_e, psi_e, u_e])])
+        return (raw / jnp.asarray(self.config.obs_max.as_tuple())).astype(jnp.float32)
+
+    def observe(self, s: EnvState) -> Array:
+        """Observation of eq. (8), normalised by eq. (11): (10,) float32."""
+        theta_e, psi_e, u_e, *_ = self._errors(s)
+        return self._obs(s, theta_e, psi_e, u_e)
+
+    # ------------------------------------------------------------------ actions
+    def action_to_tau(self, action: Array) -> Array:
+        """Map an action in [-1, 1]^3 affinely onto [tau_min, tau_max] (eq. 12)."""
+        lo = jnp.asarray(self.vehicle.tau_min)
+        hi = jnp.asarray(self.vehicle.tau_max)
+        a = jnp.clip(action, -1.0, 1.0)
+        return lo + 0.5 * (a + 1.0) * (hi - lo)
+
+    def filter_tau(self, tau_prev: Array, tau_cmd: Array) -> Array:
+        """First-order filter of eq. (13) on tau_q and tau_r (and tau_u if configured)."""
+        alpha = self.config.filter_alpha
+        mask = jnp.array([1.0 if self.config.filter_surge else 0.0, 1.0, 1.0])
+        a = mask * alpha + (1.0 - mask)
+        return (1.0 - a) * tau_prev + a * tau_cmd
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, s: EnvState, action: Array
+    ) -> tuple[EnvState, Array, Array, Array, Array, dict[str, Any]]:
+        """One control step: ``(state, obs, reward, terminated, truncated, info)``."""
+        c = self.config
+        action = jnp.asarray(action, jnp.float32)
+        tau_cmd = self.action_to_tau(action)
+        tau = self.filter_tau(s.tau, tau_cmd)
+        eta, nu = rk4_step(s.eta, s.nu, tau, self.vehicle, c.dt, s.current, c.substeps)
+        if self.kind == "attitude":
+            segment, reached = s.segment, jnp.asarray(False)
+        else:
+            segment, reached = switch_waypoint(
+                eta[:3], s.waypoints, s.segment, s.n_waypoints,
+                c.switch_radius, c.along_track_switching,
+            )  # fmt: skip
+        ns = s._replace(
+            eta=eta, nu=nu, tau=tau, time=s.time + c.dt, steps=s.steps + 1, segment=segment
+        )
+        theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)
+        obs = self._obs(ns, theta_e, psi_e, u_e)
+
+        # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
+        w = c.reward
+        scale = jnp.asarray(self.vehicle.tau_scale)
+        tau_n = tau / scale
+        dtau_n = (tau - s.tau) / scale / c.dt
+        terms = {
+            "linear": -w.k_pf * (jnp.abs(theta_e) + jnp.abs(psi_e) + jnp.abs(u_e)),
+            "theta_atan": -w.k1 * jnp.arctan(theta_e**2),
+            "psi_atan": -w.k2 * jnp.arctan(psi_e**2),
+            "u_atan": -w.k3 * jnp.arctan(u_e**2),
+            "tau_q": -w.c1 * (jnp.abs(tau_n[1]) + jnp.abs(dtau_n[1])),
+            "tau_r": -w.c2 * (jnp.abs(tau_n[2]) + jnp.abs(dtau_n[2])),
+        }
+        r_pf = terms["linear"] + terms["theta_atan"] + terms["psi_atan"] + terms["u_atan"]
+        r_s = terms["tau_q"] + terms["tau_r"]
+        terms = {"path_following": r_pf, "smoothing": r_s, **terms}
+        reward = (r_pf + r_s).astype(jnp.float32)
+
+        terminated = reached  # eq. (17): last waypoint within R_T
+        truncated = (ns.steps >= c.max_steps) & ~terminated  # eq. (17): T = T_end
+        if g is None:
+            zero = jnp.zeros((), jnp.float32)
+            along = cross = vert = dist = zero
+        else:
+            along, cross, vert = g.along_track, g.cross_track, g.vertical_track
+            dist = distance_to_path(eta[:3], s.waypoints, s.n_waypoints)
+        info = {
+            "time": ns.time,
+            "eta": eta,
+            "nu": nu,
+            "tau": tau,
+            "action": jnp.clip(action, -1.0, 1.0),
+            "waypoint_index": segment + 1,
+            "theta_d": theta_d,
+            "psi_d": psi_d,
+            "u_d": ns.u_d,
+            "theta_e": theta_e,
+            "psi_e": psi_e,
+            "u_e": u_e,
+            "along_track_error": along,
+            "horizontal_cross_track_error": cross,
+            "vertical_track_error": vert,
+            "cross_track_error": dist,
+            "is_success": terminated,
+            "reward_terms": terms,
+        }
+        return ns, obs, reward, terminated, truncated, info
+
+
+def make_core(
+    kind: str = "path",
+    config: TaskConfig | None = None,
+    vehicle: str | VehicleParams = "remus100",
+    waypoints: Any = None,
+) -> TaskCore:
+    """Build a :class:`TaskCore`.
+
+    Parameters
+    ----------
+    kind
+        ``"attitude"`` (Part I), ``"path"`` (Part II, random two-waypoint
+        paths), ``"fixed"`` (``waypoints`` required) or ``"paper"`` (Tables 3-4).
+    config
+        Task configuration; defaults to :class:`TaskConfig` (``max_steps``
+        3,500). For ``"paper"`` pass e.g. ``TaskConfig(max_steps=30_000)``.
+    vehicle
+        A shipped vehicle name, a parameter file, or :class:`VehicleParams`.
+    waypoints
+        (N, 3) array for ``kind="fixed"``; P0 (the start) first.
+    """
+    if kind not in KINDS:
+        raise ValueError(f"unknown task kind {kind!r} (known: {', '.join(KINDS)})")
+    config = config if config is not None else TaskConfig()
+    params = load_vehicle(vehicle)
+    fixed = None
+    if kind == "fixed":
+        if waypoints is None:
+            raise ValueError("task kind 'fixed' needs waypoints")
+        fixed = tuple(tuple(float(v) for v in row) for row in validate_waypoints(waypoints))
+    elif waypoints is not None:
+        raise ValueError(f"task kind {kind!r} takes no waypoints (use kind='fixed')")
+    if kind == "paper":
+        fixed = tuple(tuple(float(v) for v in row) for row in paper_path())
+    return TaskCore(kind=kind, vehicle=params, config=config, fixed_waypoints=fixed)
+
+
+def waypoints_array(core: TaskCore) -> np.ndarray | None:
+    """The fixed path of a core as a NumPy array (None for random paths)."""
+    return None if core.fixed_waypoints is None else np.asarray(core.fixed_waypoints)
