@@ -1,0 +1,103 @@
+"""Vehicle parameter files: shipped defaults and rejection of bad files."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from auvpf.vehicle import VehicleParams, VehicleParamsError, available_vehicles, load_vehicle
+from auvpf.vehicle.params import SECTIONS
+
+REMUS = load_vehicle("remus100")
+
+
+def write_toml(tmp_path, data, name="v.toml"):
+    lines = [f'name = "{data.get("name", "test")}"']
+    for section, names in SECTIONS.items():
+        if section not in data:
+            continue
+        lines.append(f"[{section}]")
+        for k, v in data[section].items():
+            lines.append(f"{k} = {v}")
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_shipped_remus100_has_spec_values():
+    assert "remus100" in available_vehicles()
+    assert REMUS.mass == pytest.approx(299.0 / 9.81)
+    assert REMUS.Z_ww == -1310.0 and REMUS.Y_vv == -1310.0
+    assert REMUS.buoyancy == REMUS.weight
+    assert REMUS.tau_min == (0.0, -5.0, -5.0) and REMUS.tau_max == (10.0, 5.0, 5.0)
+
+
+def test_round_trip_through_a_user_file(tmp_path):
+    path = write_toml(tmp_path, REMUS.to_dict())
+    assert load_vehicle(path) == REMUS
+
+
+def test_params_are_hashable_and_frozen():
+    assert hash(REMUS) == hash(load_vehicle("remus100"))
+    with pytest.raises(AttributeError):
+        REMUS.weight = 1.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("section", "field", "value", "message"),
+    [
+        ("body", "weight", -1.0, "body.weight = -1.0 must be positive"),
+        ("body", "I_y", 0.0, "body.I_y = 0.0 must be positive"),
+        ("body", "z_g", "nan", "body.z_g = nan is not finite"),
+        ("limits", "tau_q_min", 6.0, "limits.tau_q_min = 6.0 must be below limits.tau_q_max"),
+        ("added_mass", "X_udot", 100.0, "added_mass.X_udot"),
+    ],
+)
+def test_impossible_values_are_rejected_naming_file_field_value(tmp_path, section, field, value,
+                                                                message):  # fmt: skip
+    data = REMUS.to_dict()
+    data[section][field] = value
+    path = write_toml(tmp_path, data)
+    with pytest.raises(VehicleParamsError) as exc:
+        load_vehicle(path)
+    assert str(path) in str(exc.value)
+    assert message in str(exc.value)
+
+
+def test_unknown_and_missing_fields_are_rejected(tmp_path):
+    data = REMUS.to_dict()
+    data["damping"]["X_uuu"] = 1.0
+    with pytest.raises(VehicleParamsError, match=r"unknown field damping\.X_uuu"):
+        load_vehicle(write_toml(tmp_path, data, "a.toml"))
+    data = REMUS.to_dict()
+    del data["lift"]["M_uw"]
+    with pytest.raises(VehicleParamsError, match=r"missing field lift\.M_uw"):
+        load_vehicle(write_toml(tmp_path, data, "b.toml"))
+    data = REMUS.to_dict()
+    del data["limits"]
+    with pytest.raises(VehicleParamsError, match=r"missing section \[limits\]"):
+        load_vehicle(write_toml(tmp_path, data, "c.toml"))
+
+
+def test_malformed_toml_and_non_numbers_are_rejected(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[body\nweight = 1\n")
+    with pytest.raises(VehicleParamsError, match="bad.toml: not valid TOML"):
+        load_vehicle(bad)
+    data = REMUS.to_dict()
+    data["body"]["weight"] = '"heavy"'
+    with pytest.raises(VehicleParamsError, match="body.weight must be a number"):
+        load_vehicle(write_toml(tmp_path, data))
+
+
+def test_missing_file_names_the_shipped_vehicles(tmp_path):
+    with pytest.raises(FileNotFoundError, match="remus100"):
+        load_vehicle(tmp_path / "nope.toml")
+
+
+def test_direct_construction_is_validated():
+    with pytest.raises(VehicleParamsError, match="tau_u_min"):
+        REMUS.replace(tau_u_min=10.0)
+    assert math.isclose(REMUS.replace(buoyancy=306.0).buoyancy, 306.0)
+    assert isinstance(REMUS, VehicleParams)
