@@ -16,6 +16,10 @@ from collections.abc import Sequence
 #: command name -> module that registers it
 COMMANDS: dict[str, str] = {
     "simulate": "auvpf.evaluation.simulate_cli",
+    "evaluate": "auvpf.evaluation.evaluate_cli",
+    "compare": "auvpf.evaluation.compare_cli",
+    "plot-training": "auvpf.evaluation.plot_training_cli",
+    "train": "auvpf.training.cli_train",
 }
 
 

@@ -1,0 +1,306 @@
+"""Typed configuration of the agents, the trainer and the two-part curriculum.
+
+The dataclasses hold the defaults (the paper's Table 1 and SPEC 5); a config
+file only overrides them. Resolution order, each step overriding the one
+before::
+
+    dataclass defaults -> algorithm preset (ALGO_PRESETS) -> config file -> command line
+
+A config file (TOML or YAML) has up to four sections, ``[agent]``, ``[train]``,
+``[part1]`` and ``[part2]``, whose keys are the fields below. An unknown
+section or key is an error that names the key and the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ALGO_PRESETS",
+    "AgentConfig",
+    "ConfigError",
+    "PartConfig",
+    "RunConfig",
+    "TrainConfig",
+    "config_from_dict",
+    "config_to_dict",
+    "load_config",
+    "shipped_config",
+    "task_config",
+]
+
+
+class ConfigError(ValueError):
+    """A config file or override that cannot be applied (unknown key, wrong type)."""
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """TD3 / DDPG hyperparameters (paper Table 1, SPEC 5)."""
+
+    algo: str = "td3"
+    """Algorithm name written into the policy metadata: ``"td3"`` or ``"ddpg"``."""
+    actor_hidden: tuple[int, ...] = (200, 100)
+    """Hidden layer widths of the actor (Fig. 5: FC 200 - ReLU - FC 100 - ReLU - FC 3 - tanh)."""
+    critic_hidden: tuple[int, ...] = (100, 100, 200)
+    """Hidden layer widths of each critic; [obs, action] is concatenated at the input (Fig. 5)."""
+    n_critics: int = 2
+    """Number of critics: 2 for TD3's clipped double-Q (eq. 18), 1 for DDPG."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor (Table 1)."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critics (Table 1)."""
+    gamma: float = 0.99
+    """Discount factor (Table 1)."""
+    tau: float = 0.005
+    """Soft target update rate, target <- tau * online + (1 - tau) * target (not in the paper)."""
+    policy_delay: int = 2
+    """Actor and target networks update once every ``policy_delay`` critic updates (Table 1)."""
+    target_noise: float = 0.2
+    """Std of the Gaussian target policy smoothing noise (eq. 19); 0 disables it."""
+    target_noise_clip: float = 0.5
+    """The smoothing noise is clipped to [-clip, clip] (eq. 19)."""
+    exploration_noise: float = 0.1
+    """Std of the Gaussian noise added to the actor's action while collecting (not in the paper)."""
+    batch_size: int = 128
+    """Minibatch size of every gradient update (Table 1)."""
+    buffer_size: int = 100_000
+    """Replay buffer capacity in transitions (Table 1)."""
+
+
+#: what each algorithm changes in AgentConfig: DDPG is TD3 with one critic, no smoothing, delay 1
+ALGO_PRESETS: dict[str, dict[str, Any]] = {
+    "td3": {"algo": "td3"},
+    "ddpg": {
+        "algo": "ddpg",
+        "n_critics": 1,
+        "policy_delay": 1,
+        "target_noise": 0.0,
+        "target_noise_clip": 0.0,
+    },
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How the trainer collects, updates, logs and checkpoints."""
+
+    learning_starts: int = 10_000
+    """Warm-up: uniformly random actions and no updates while the buffer holds fewer transitions."""
+    train_freq: int = 1
+    """Gradient updates happen every ``train_freq`` environment steps."""
+    gradient_steps: int = 1
+    """Gradient updates each time they happen (1 with train_freq 1 = the paper's one per step)."""
+    chunk_steps: int = 1_000
+    """Environment steps per jitted chunk (``lax.scan``); logging happens between chunks."""
+    checkpoint_every: int = 50_000
+    """A checkpoint is written after the chunk that crosses each multiple of this many steps."""
+    keep_buffer: bool = True
+    """Part II starts with Part I's replay buffer (True) or an empty one that warms up again."""
+    tensorboard: bool = True
+    """Write TensorBoard events when ``tensorboardX`` is installed."""
+    progress: bool = True
+    """Show a tqdm progress bar (steps/s, episode, average reward, time left)."""
+
+
+@dataclass(frozen=True)
+class PartConfig:
+    """One part of the curriculum: which task core and how long."""
+
+    task: str = "attitude"
+    """Task core (:func:`auvpf.tasks.make_core`): ``"attitude"`` (Part I) or ``"path"``."""
+    episodes: int = 300
+    """Episodes in this part (Part I 300, Part II 700)."""
+    total_steps: int = 0
+    """Optional budget of environment steps for this part; 0 = no limit beyond ``episodes``."""
+    max_steps: int = 0
+    """Episode step limit (truncation); 0 = the core's default (3500 = T_end 350 s at 0.1 s)."""
+
+
+def _part2() -> PartConfig:
+    return PartConfig(task="path", episodes=700)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a training run needs, resolved."""
+
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    """Agent hyperparameters."""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """Trainer settings."""
+    part1: PartConfig = field(default_factory=PartConfig)
+    """Part I: attitude and speed tracking."""
+    part2: PartConfig = field(default_factory=_part2)
+    """Part II: path following, starting from Part I's networks."""
+    task: dict[str, Any] = field(default_factory=dict)
+    """Overrides of :class:`auvpf.tasks.TaskConfig` for both parts (e.g. ``reward``, ``dt``)."""
+
+
+_SECTIONS = {"agent": AgentConfig, "train": TrainConfig, "part1": PartConfig, "part2": PartConfig}
+_ALL_SECTIONS = [*_SECTIONS, "task"]
+
+
+def _coerce(cls: type, name: str, value: Any, where: str) -> Any:
+    fld = next(f for f in dataclasses.fields(cls) if f.name == name)
+    default = getattr(cls(), name)
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: '{name}' must be a list, got {value!r}")
+        return tuple(int(v) for v in value)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: '{name}' must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+            raise ConfigError(f"{where}: '{name}' must be an integer, got {value!r}")
+        return int(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: '{name}' must be a number, got {value!r}")
+        return float(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"{where}: '{name}' must be a string, got {value!r} ({fld.type})")
+    return value
+
+
+def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
+    for section, values in overrides.items():
+        if section not in _ALL_SECTIONS:
+            raise ConfigError(
+                f"{where}: unknown section '{section}' (expected one of {sorted(_ALL_SECTIONS)})"
+            )
+        if not isinstance(values, dict):
+            raise ConfigError(f"{where}: section '{section}' must be a table of keys")
+        if section == "task":
+            from auvpf.tasks import from_mapping
+
+            merged = {**cfg.task, **values}
+            try:
+                from_mapping(merged, where=f"{where}: [task]")
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(str(exc)) from exc
+            cfg = dataclasses.replace(cfg, task=json.loads(json.dumps(merged)))
+            continue
+        cls = _SECTIONS[section]
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key in values:
+            if key not in names:
+                raise ConfigError(
+                    f"{where}: unknown key '{section}.{key}' (known keys: {sorted(names)})"
+                )
+        current = getattr(cfg, section)
+        changes = {k: _coerce(cls, k, v, where) for k, v in values.items()}
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(current, **changes)})
+    return cfg
+
+
+def _read_file(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    text = path.read_text()
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            data = yaml.safe_load(text) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    elif path.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ConfigError(f"{path}: not valid JSON: {exc}") from exc
+    else:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections at the top level")
+    return data
+
+
+def shipped_config(name: str = "paper") -> Path:
+    """Path of a config file shipped in ``auvpf/data/configs/`` (``"paper"`` = Table 1)."""
+    path = Path(__file__).resolve().parent.parent / "data" / "configs" / f"{name}.toml"
+    if not path.is_file():
+        names = sorted(p.stem for p in path.parent.glob("*.toml"))
+        raise FileNotFoundError(f"no shipped config '{name}' (available: {names})")
+    return path
+
+
+def load_config(
+    algo: str = "td3",
+    path: str | Path | None = None,
+    overrides: dict[str, dict[str, Any]] | None = None,
+) -> RunConfig:
+    """Resolve a :class:`RunConfig`: defaults, then the algorithm preset, file and overrides.
+
+    Parameters
+    ----------
+    algo : {"td3", "ddpg"}
+        Algorithm preset applied on top of the defaults.
+    path : str or Path, optional
+        TOML (``.toml``) or YAML (``.yaml``/``.yml``) file of overrides.
+    overrides : dict, optional
+        ``{section: {key: value}}`` applied last (the command line).
+
+    Returns
+    -------
+    RunConfig
+
+    Raises
+    ------
+    ConfigError
+        On an unknown algorithm, section or key (naming the key and the file).
+    """
+    if algo not in ALGO_PRESETS:
+        raise ConfigError(f"unknown algorithm '{algo}' (expected one of {sorted(ALGO_PRESETS)})")
+    cfg = _apply(RunConfig(), {"agent": ALGO_PRESETS[algo]}, f"preset '{algo}'")
+    if path is not None:
+        cfg = _apply(cfg, _read_file(Path(path)), str(path))
+    if overrides:
+        cfg = _apply(cfg, overrides, "command line")
+    _validate(cfg)
+    return cfg
+
+
+def _validate(cfg: RunConfig) -> None:
+    a, t = cfg.agent, cfg.train
+    if a.n_critics < 1 or a.policy_delay < 1 or a.batch_size < 1 or a.buffer_size < a.batch_size:
+        raise ConfigError(f"invalid agent config: {a}")
+    if t.chunk_steps < 1 or t.train_freq < 1 or t.gradient_steps < 0 or t.checkpoint_every < 1:
+        raise ConfigError(f"invalid train config: {t}")
+    for name in ("part1", "part2"):
+        p = getattr(cfg, name)
+        if p.episodes < 1 or p.total_steps < 0 or p.max_steps < 0:
+            raise ConfigError(f"invalid {name} config: {p}")
+
+
+def config_to_dict(cfg: RunConfig) -> dict[str, Any]:
+    """Plain-data (JSON-ready) form of a :class:`RunConfig`."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
+    """Inverse of :func:`config_to_dict` (validated like a file)."""
+    cfg = _apply(RunConfig(), data, where)
+    _validate(cfg)
+    return cfg
+
+
+def task_config(cfg: RunConfig, part: PartConfig) -> Any:
+    """The :class:`auvpf.tasks.TaskConfig` of one part: ``cfg.task`` plus the part's max_steps."""
+    from auvpf.tasks import from_mapping
+
+    data = dict(cfg.task)
+    if part.max_steps:
+        data["max_steps"] = part.max_steps
+    return from_mapping(data, where="task config")

@@ -1,0 +1,169 @@
+"""TD3 (Fujimoto et al. 2018; paper eqs. 18-19) with DDPG as a configuration of it.
+
+One update, as in the paper's Fig. 4:
+
+1. critic target ``y = r + gamma (1 - terminated) min_i Q'_i(s', clip(mu'(s') + eps, -1, 1))``,
+   ``eps = clip(N(0, sigma), -c, c)`` (clipped double-Q, eq. 18; smoothing, eq. 19);
+2. critic step on ``sum_i mean((Q_i(s, a) - y)^2)``;
+3. every ``policy_delay`` critic updates: actor step on ``-mean(Q_1(s, mu(s)))`` and soft
+   target updates ``theta' <- tau theta + (1 - tau) theta'`` of the actor and the critics.
+
+DDPG (``ALGO_PRESETS["ddpg"]``) is the same code with one critic, no smoothing noise and
+``policy_delay = 1``. ``terminated`` is 1 only for a true terminal state: a time-limit
+truncation is stored as 0, so the target bootstraps through it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from jax import Array
+
+from auvpf.agents.config import AgentConfig
+from auvpf.agents.networks import Actor, Critic, CriticEnsemble
+from auvpf.agents.replay import Batch
+
+__all__ = ["TD3", "AgentState", "UpdateInfo"]
+
+
+class AgentState(NamedTuple):
+    """Everything an update changes: networks, targets, optimizer states and the counter."""
+
+    actor: Any
+    critic: Any
+    actor_target: Any
+    critic_target: Any
+    actor_opt: Any
+    critic_opt: Any
+    n_updates: Array
+    """Critic updates done so far (int32)."""
+
+
+class UpdateInfo(NamedTuple):
+    """Scalars of one update; ``actor_loss`` is NaN where the actor did not update."""
+
+    critic_loss: Array
+    actor_loss: Array
+    q_mean: Array
+
+
+@dataclass(frozen=True)
+class TD3:
+    """The TD3 / DDPG agent: static networks and optimizers, pure functions of AgentState.
+
+    Parameters
+    ----------
+    config : AgentConfig
+        Hyperparameters (``n_critics``, ``policy_delay``, noise, ...).
+    obs_size, action_size : int
+        Observation (10) and action (3) sizes.
+    """
+
+    config: AgentConfig
+    obs_size: int
+    action_size: int
+
+    @property
+    def actor_net(self) -> Actor:
+        return Actor(hidden=tuple(self.config.actor_hidden), action_size=self.action_size)
+
+    @property
+    def critic_net(self) -> CriticEnsemble:
+        return CriticEnsemble(hidden=tuple(self.config.critic_hidden),
+                              n_critics=self.config.n_critics)
+
+    @property
+    def actor_tx(self) -> optax.GradientTransformation:
+        return optax.adam(self.config.actor_lr)
+
+    @property
+    def critic_tx(self) -> optax.GradientTransformation:
+        return optax.adam(self.config.critic_lr)
+
+    def init(self, key: Array) -> AgentState:
+        """Fresh networks; the targets start as copies of the online networks."""
+        k_a, k_c = jax.random.split(key)
+        obs = jnp.zeros((1, self.obs_size), jnp.float32)
+        act = jnp.zeros((1, self.action_size), jnp.float32)
+        actor = self.actor_net.init(k_a, obs)
+        critic = self.critic_net.init(k_c, obs, act)
+        return AgentState(
+            actor=actor,
+            critic=critic,
+            actor_target=jax.tree.map(jnp.copy, actor),
+            critic_target=jax.tree.map(jnp.copy, critic),
+            actor_opt=self.actor_tx.init(actor),
+            critic_opt=self.critic_tx.init(critic),
+            n_updates=jnp.int32(0),
+        )
+
+    def act(self, actor_params: Any, obs: Array) -> Array:
+        """Deterministic action mu(s) in [-1, 1]."""
+        return self.actor_net.apply(actor_params, obs)
+
+    def q_values(self, critic_params: Any, obs: Array, action: Array) -> Array:
+        """Q_i(s, a) of every critic, shape (n_critics, batch)."""
+        return self.critic_net.apply(critic_params, obs, action)
+
+    def q1_value(self, critic_params: Any, obs: Array, action: Array) -> Array:
+        """Q_1(s, a) of the first critic alone (the actor's objective needs no other)."""
+        q1 = jax.tree.map(lambda p: p[0], critic_params["params"]["critics"])
+        return Critic(hidden=tuple(self.config.critic_hidden)).apply({"params": q1}, obs, action)
+
+    def smoothing_noise(self, key: Array, shape: tuple[int, ...]) -> Array:
+        """Clipped target policy smoothing noise eps (eq. 19)."""
+        c = self.config
+        eps = c.target_noise * jax.random.normal(key, shape, jnp.float32)
+        return jnp.clip(eps, -c.target_noise_clip, c.target_noise_clip)
+
+    def critic_target(self, state: AgentState, batch: Batch, noise: Array) -> Array:
+        """y = r + gamma (1 - terminated) min_i Q'_i(s', clip(mu'(s') + noise, -1, 1)) (eq. 18).
+
+        ``noise`` is the already clipped smoothing noise (zeros for DDPG).
+        """
+        next_action = jnp.clip(self.act(state.actor_target, batch.next_obs) + noise, -1.0, 1.0)
+        q_next = self.q_values(state.critic_target, batch.next_obs, next_action).min(axis=0)
+        return batch.reward + self.config.gamma * (1.0 - batch.terminated) * q_next
+
+    def update(self, state: AgentState, batch: Batch, key: Array) -> tuple[AgentState, UpdateInfo]:
+        """One critic update and, every ``policy_delay`` of them, an actor + target update."""
+        c = self.config
+        noise = self.smoothing_noise(key, batch.action.shape)
+        y = jax.lax.stop_gradient(self.critic_target(state, batch, noise))
+
+        def critic_loss_fn(params: Any) -> tuple[Array, Array]:
+            q = self.q_values(params, batch.obs, batch.action)
+            return jnp.mean((q - y[None, :]) ** 2, axis=-1).sum(), q.mean()
+
+        (critic_loss, q_mean), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
+            state.critic
+        )
+        upd, critic_opt = self.critic_tx.update(grads, state.critic_opt, state.critic)
+        critic = optax.apply_updates(state.critic, upd)
+        n_updates = state.n_updates + 1
+        state = state._replace(critic=critic, critic_opt=critic_opt, n_updates=n_updates)
+
+        def actor_step(s: AgentState) -> tuple[AgentState, Array]:
+            def actor_loss_fn(params: Any) -> Array:
+                return -self.q1_value(s.critic, batch.obs, self.act(params, batch.obs)).mean()
+
+            loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
+            u, actor_opt = self.actor_tx.update(g, s.actor_opt, s.actor)
+            actor = optax.apply_updates(s.actor, u)
+            s = s._replace(
+                actor=actor,
+                actor_opt=actor_opt,
+                actor_target=optax.incremental_update(actor, s.actor_target, c.tau),
+                critic_target=optax.incremental_update(s.critic, s.critic_target, c.tau),
+            )
+            return s, loss
+
+        def skip(s: AgentState) -> tuple[AgentState, Array]:
+            return s, jnp.float32(jnp.nan)
+
+        state, actor_loss = jax.lax.cond(n_updates % c.policy_delay == 0, actor_step, skip, state)
+        return state, UpdateInfo(critic_loss=critic_loss, actor_loss=actor_loss, q_mean=q_mean)

@@ -1,0 +1,218 @@
+"""Trained policies as plain data, and their inference with NumPy alone.
+
+A policy is two files with one stem::
+
+    policy.npz    actor weights: layer{i}/kernel (in, out) and layer{i}/bias (out,), float32
+    policy.json   metadata: format, version, algorithm, backend, network shape and
+                  activations, observation maxima, action limits, task config,
+                  package version and the SHA-256 of the .npz
+
+The actor is ``tanh(W_n relu(... relu(W_1 obs + b_1) ...) + b_n)``; its output in
+[-1, 1]^3 is the env's action (mapped onto [tau_min, tau_max] by the env).
+Nothing here imports JAX or pickle: a controller runs with NumPy only.
+
+:func:`load_policy` takes the ``.npz``, the ``.json``, a run folder (its final
+``policy.json``) or the name of a policy shipped in ``auvpf/data/policies/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "POLICY_FORMAT",
+    "POLICY_VERSION",
+    "Policy",
+    "PolicyError",
+    "available_policies",
+    "load_policy",
+    "save_policy",
+]
+
+POLICY_FORMAT = "auvpf-policy"
+POLICY_VERSION = 1
+_ACTIVATIONS = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh, "identity": lambda x: x}
+_SHIPPED = Path(__file__).resolve().parent.parent / "data" / "policies"
+
+
+class PolicyError(ValueError):
+    """A policy file that is missing, truncated, corrupt, foreign or mismatched."""
+
+
+class Policy:
+    """A deterministic MLP policy with the Stable-Baselines3 ``predict`` interface.
+
+    Parameters
+    ----------
+    layers : sequence of (kernel, bias)
+        Kernels of shape (in, out) and biases (out,), input layer first.
+    meta : dict
+        The policy metadata (see the module docstring).
+    """
+
+    def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], meta: dict[str, Any]):
+        self.layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in layers]
+        self.meta = dict(meta)
+        net = self.meta["network"]
+        self.hidden_activation = _ACTIVATIONS[net.get("activation", "relu")]
+        self.output_activation = _ACTIVATIONS[net.get("output_activation", "tanh")]
+        self.obs_size = int(self.layers[0][0].shape[0])
+        self.action_size = int(self.layers[-1][0].shape[1])
+
+    @property
+    def algorithm(self) -> str:
+        """``"td3"`` or ``"ddpg"`` (or what the metadata says)."""
+        return str(self.meta.get("algorithm", "unknown"))
+
+    @property
+    def obs_max(self) -> dict[str, float]:
+        """The observation maxima (eq. 11) the policy was trained with."""
+        return dict(self.meta.get("obs_max", {}))
+
+    def __repr__(self) -> str:
+        shape = [self.obs_size, *(w.shape[1] for w, _ in self.layers)]
+        return f"Policy(algorithm={self.algorithm!r}, layers={shape})"
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """Action for one observation (obs_size,) or a batch (N, obs_size).
+
+        Returns ``(action, None)`` like Stable-Baselines3; the policy is deterministic,
+        so ``deterministic=False`` gives the same action.
+        """
+        x = np.asarray(obs, dtype=np.float32)
+        if x.ndim not in (1, 2) or x.shape[-1] != self.obs_size:
+            raise ValueError(
+                f"observation has shape {x.shape}; the policy expects ({self.obs_size},) or "
+                f"(N, {self.obs_size})"
+            )
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            last = i == len(self.layers) - 1
+            x = self.output_activation(x) if last else self.hidden_activation(x)
+        return x.astype(np.float32), None
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        return self.predict(obs)[0]
+
+
+def save_policy(path: str | Path, layers: Sequence[tuple[Any, Any]], meta: dict[str, Any]) -> Path:
+    """Write ``<stem>.npz`` and ``<stem>.json`` (atomically); returns the ``.json`` path.
+
+    ``meta`` should hold at least ``algorithm``; ``format``, ``version``, ``network``
+    shape and the checksum are filled in here.
+    """
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix in (".npz", ".json") else path
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray] = {}
+    for i, (w, b) in enumerate(layers):
+        arrays[f"layer{i}/kernel"] = np.asarray(w, np.float32)
+        arrays[f"layer{i}/bias"] = np.asarray(b, np.float32)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    blob = buf.getvalue()
+    sizes = [int(np.shape(layers[0][0])[0]), *(int(np.shape(w)[1]) for w, _ in layers)]
+    network = {"type": "mlp", "layer_sizes": sizes, "hidden": sizes[1:-1],
+               "activation": "relu", "output_activation": "tanh",
+               **meta.get("network", {})}
+    full = {"format": POLICY_FORMAT, "version": POLICY_VERSION, **meta, "network": network,
+            "weights": stem.name + ".npz", "sha256": hashlib.sha256(blob).hexdigest()}
+    for target, data in ((stem.with_suffix(".npz"), blob),
+                         (stem.with_suffix(".json"), (json.dumps(full, indent=1) + "\n").encode())):
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, target)
+    return stem.with_suffix(".json")
+
+
+def available_policies() -> list[str]:
+    """Names of the policies shipped in ``auvpf/data/policies/``."""
+    return sorted(p.stem for p in _SHIPPED.glob("*.npz")) if _SHIPPED.is_dir() else []
+
+
+def _resolve(path: str | Path) -> tuple[Path, Path]:
+    p = Path(path)
+    if p.is_dir():
+        if not (p / "policy.json").is_file():
+            raise PolicyError(f"{p}: no policy.json in this folder (is it a finished run?)")
+        p = p / "policy.json"
+    elif not p.exists():
+        name = str(path)
+        if p.suffix in ("", ".npz") and "/" not in name and os.sep not in name:
+            shipped = _SHIPPED / f"{p.stem}.npz"
+            if shipped.is_file():
+                return shipped, shipped.with_suffix(".json")
+            raise PolicyError(
+                f"no policy file or shipped policy named '{name}' "
+                f"(shipped policies: {available_policies() or 'none'})"
+            )
+        raise PolicyError(f"{p}: no such policy file")
+    if p.suffix not in (".npz", ".json"):
+        raise PolicyError(f"{p}: a policy is a .npz with a .json beside it (got '{p.suffix}')")
+    npz, js = p.with_suffix(".npz"), p.with_suffix(".json")
+    if not js.is_file():
+        raise PolicyError(f"{js}: the policy metadata file is missing")
+    return npz, js
+
+
+def load_policy(path: str | Path) -> Policy:
+    """Load a policy from its ``.npz``/``.json``, a run folder or a shipped name.
+
+    Raises
+    ------
+    PolicyError
+        Naming the problem: missing, truncated or corrupt file, not an auvpf policy
+        (foreign), or weights that do not match the metadata (mismatched).
+    """
+    npz_guess, js = _resolve(path)
+    try:
+        meta = json.loads(js.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise PolicyError(f"{js}: corrupt policy metadata (not valid JSON: {exc})") from exc
+    if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT:
+        raise PolicyError(f"{js}: foreign file, not an auvpf policy (format "
+                          f"{meta.get('format') if isinstance(meta, dict) else None!r})")
+    if meta.get("version") != POLICY_VERSION:
+        raise PolicyError(f"{js}: policy format version {meta.get('version')} is not "
+                          f"supported (expected {POLICY_VERSION})")
+    npz = js.parent / meta.get("weights", npz_guess.name)
+    if not npz.is_file():
+        raise PolicyError(f"{npz}: the policy weights file is missing")
+    blob = npz.read_bytes()
+    if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
+        raise PolicyError(f"{npz}: truncated or corrupt weights (SHA-256 does not match "
+                          f"{js.name}; {len(blob)} bytes)")
+    try:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (ValueError, OSError, EOFError) as exc:
+        raise PolicyError(f"{npz}: corrupt weights file ({exc})") from exc
+    sizes = list(meta.get("network", {}).get("layer_sizes", []))
+    layers = []
+    for i in range(len(sizes) - 1):
+        w, b = arrays.get(f"layer{i}/kernel"), arrays.get(f"layer{i}/bias")
+        if w is None or b is None:
+            raise PolicyError(f"{npz}: mismatched with {js.name}: layer {i} is missing")
+        if w.shape != (sizes[i], sizes[i + 1]) or b.shape != (sizes[i + 1],):
+            raise PolicyError(
+                f"{npz}: mismatched with {js.name}: layer {i} has kernel {w.shape} and bias "
+                f"{b.shape}, the metadata says ({sizes[i]}, {sizes[i + 1]})"
+            )
+        layers.append((w, b))
+    if not layers or len(arrays) != 2 * len(layers):
+        raise PolicyError(f"{npz}: mismatched with {js.name}: {len(arrays)} arrays for "
+                          f"layer sizes {sizes}")
+    for key in ("activation", "output_activation"):
+        act = meta["network"].get(key, "relu")
+        if act not in _ACTIVATIONS:
+            raise PolicyError(f"{js}: unknown {key} '{act}'")
+    return Policy(layers, meta)

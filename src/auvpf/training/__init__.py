@@ -1,0 +1,1 @@
+"""Training: the jitted chunk, the two-part curriculum, checkpoints and run folders."""
