@@ -1,0 +1,266 @@
+"""Classical baseline: LOS guidance + PID control of surge speed, pitch and heading.
+
+The 3D LOS guidance lives in the environment (paper eqs. 4-7); it turns the
+path into the desired pitch θ_d and heading ψ_d that appear in the
+observation as the errors θ_e = θ_d − θ and ψ_e = ψ_d − ψ (eq. 9-10). This
+module closes the loop the way a learned policy does: it reads only the
+normalised observation of eq. (8),
+
+    obs = [u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e] / obs_max,
+
+and returns an action in [−1, 1]^3 through ``predict(obs, deterministic=True)``,
+so the same evaluation code runs it and the TD3/DDPG policies.
+
+Control laws (SI units; the action is the affine map of τ onto [−1, 1])::
+
+    τ_u = k_ff u_d |u_d| + k_p,u u_e + k_i,u ∫u_e dt           (u_d = u + u_e)
+    τ_q = k_p,θ θ_e + k_i,θ ∫θ_e dt − k_d,θ q
+    τ_r = k_p,ψ ψ_e + k_i,ψ ∫ψ_e dt − k_d,ψ r
+
+A positive τ_q pitches the nose up (θ' = q) and θ_e > 0 asks for nose up, so
+all gains are positive. The derivative acts on the measured rate (q, r), not
+on the error, so a waypoint switch (a step in ψ_d, θ_d) gives no derivative
+kick. The feed-forward k_ff u_d |u_d| cancels the quadratic surge drag
+(−X_{u|u|} = 1.62 kg/m for REMUS 100).
+
+Anti-windup is conditional integration (clamping): the integrator does not
+move while the unsaturated output is beyond a limit and the error would push
+it further; the integral term is also bounded by the actuator range's width. Every
+output is clipped to [τ_min, τ_max].
+
+The gains shipped as defaults come from :mod:`auvpf.evaluation.tuning` (a
+seeded random search followed by coordinate refinement on Part II random
+paths, never on the paper's test path); see docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DEFAULT_OBS_MAX", "Pid", "PidGains", "PidPolicy", "load_pid"]
+
+#: eq. (11) maxima in observation order [u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e] (SPEC 4)
+DEFAULT_OBS_MAX: tuple[float, ...] = (
+    2.5, 0.5, 0.5, 0.5, 0.5, math.pi / 2, math.pi, math.pi, math.pi, 2.5,
+)  # fmt: skip
+
+_U, _Q, _R, _THETA_E, _PSI_E, _U_E = 0, 3, 4, 7, 8, 9
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains of the three loops; defaults are the tuned values (docs/evaluation.md)."""
+
+    surge_ff: float = 1.513
+    """Feed-forward k_ff on u_d |u_d| [N s²/m²] (drag compensation)."""
+    surge_kp: float = 32.75
+    """Proportional gain on u_e [N s/m]."""
+    surge_ki: float = 0.09485
+    """Integral gain on u_e [N/m]."""
+    pitch_kp: float = 13.41
+    """Proportional gain on θ_e [N m/rad]."""
+    pitch_ki: float = 2.054
+    """Integral gain on θ_e [N m/(rad s)]."""
+    pitch_kd: float = 26.12
+    """Derivative gain on the measured pitch rate q [N m s/rad]."""
+    heading_kp: float = 44.96
+    """Proportional gain on ψ_e [N m/rad]."""
+    heading_ki: float = 0.01872
+    """Integral gain on ψ_e [N m/(rad s)]."""
+    heading_kd: float = 51.75
+    """Derivative gain on the measured yaw rate r [N m s/rad]."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"PID gain {f.name} = {v!r} must be a finite number")
+            if v < 0:
+                raise ValueError(f"PID gain {f.name} = {v!r} must be >= 0")
+
+    def to_dict(self) -> dict[str, float]:
+        """The gains as a plain mapping."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> PidGains:
+        """Build gains from a mapping, refusing unknown keys."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: PID gains must be a mapping, got {type(data).__name__}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown PID gain {unknown[0]!r} (known: {sorted(known)})")
+        try:
+            return cls(**{k: float(v) for k, v in data.items()})
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+
+class Pid:
+    """One PID loop with conditional-integration anti-windup and output clipping.
+
+    ``u = kp e + ki I − kd y_rate`` (plus an optional feed-forward added by the
+    caller through ``bias``), clipped to ``[lo, hi]``. Works element-wise on
+    arrays, so a batch of loops runs at once.
+
+    Parameters
+    ----------
+    kp, ki, kd : float or ndarray
+        Proportional, integral and derivative gains (arrays broadcast against
+        the error, one loop per element).
+    lo, hi : float
+        Output limits.
+    dt : float
+        Step length [s].
+    """
+
+    def __init__(self, kp: Any, ki: Any, kd: Any, lo: float, hi: float, dt: float) -> None:
+        if not hi > lo:
+            raise ValueError(f"PID output limits must satisfy lo < hi, got [{lo}, {hi}]")
+        if not dt > 0:
+            raise ValueError(f"PID step dt must be positive, got {dt}")
+        self.kp, self.ki, self.kd = (np.asarray(k, dtype=float) for k in (kp, ki, kd))
+        self.lo, self.hi, self.dt = float(lo), float(hi), float(dt)
+        self.integral: np.ndarray = np.zeros(())
+
+    def reset(self) -> None:
+        """Zero the integrator."""
+        self.integral = np.zeros(())
+
+    def __call__(self, error: Any, rate: Any = 0.0, bias: Any = 0.0) -> np.ndarray:
+        """One step: returns the clipped output for ``error`` (and measured ``rate``).
+
+        The integrator advances by ``error * dt`` unless the output is saturated
+        and the error would drive it further into saturation. The integral
+        term alone is kept within ± the width of the output range.
+        """
+        e = np.asarray(error, dtype=float)
+        base = self.kp * e - self.kd * np.asarray(rate, dtype=float) + np.asarray(bias, float)
+        integral = np.broadcast_to(self.integral, base.shape).astype(float)
+        raw = base + self.ki * integral
+        frozen = ((raw >= self.hi) & (e > 0)) | ((raw <= self.lo) & (e < 0))
+        new = np.where(frozen, integral, integral + e * self.dt)
+        span = (self.hi - self.lo) / np.where(self.ki > 0, self.ki, 1.0)
+        self.integral = np.where(self.ki > 0, np.clip(new, -span, span), 0.0)
+        return np.clip(base + self.ki * self.integral, self.lo, self.hi)
+
+
+class PidPolicy:
+    """LOS + PID baseline with the policy interface ``predict(obs, deterministic=True)``.
+
+    Parameters
+    ----------
+    gains : PidGains or sequence of PidGains, optional
+        Loop gains; the tuned defaults when omitted. A sequence of B gain sets
+        runs B controllers at once on a batch of observations of shape (B, 10)
+        (used by the tuning procedure).
+    tau_min, tau_max : sequence of 3 floats
+        Actuator limits of [τ_u, τ_q, τ_r] [N, N m, N m] (SPEC 2 defaults).
+    obs_max : sequence of 10 floats
+        The maxima that divide the observation (eq. 11).
+    dt : float
+        Control step [s].
+
+    Notes
+    -----
+    The controller keeps integrator state. :meth:`reset` clears it; ``predict``
+    also clears it where ``episode_start`` is true (the Stable-Baselines3
+    convention), and the evaluation rollouts call :meth:`reset` after each
+    env reset.
+    """
+
+    name = "pid"
+
+    def __init__(
+        self,
+        gains: PidGains | Sequence[PidGains] | None = None,
+        tau_min: tuple[float, float, float] = (0.0, -5.0, -5.0),
+        tau_max: tuple[float, float, float] = (10.0, 5.0, 5.0),
+        obs_max: tuple[float, ...] = DEFAULT_OBS_MAX,
+        dt: float = 0.1,
+    ) -> None:
+        self.gains = gains if gains is not None else PidGains()
+        self.tau_min = np.asarray(tau_min, dtype=float)
+        self.tau_max = np.asarray(tau_max, dtype=float)
+        self.obs_max = np.asarray(obs_max, dtype=float)
+        if self.tau_min.shape != (3,) or self.tau_max.shape != (3,):
+            raise ValueError("tau_min and tau_max must each hold 3 values (τ_u, τ_q, τ_r)")
+        if self.obs_max.shape != (10,) or np.any(self.obs_max <= 0):
+            raise ValueError("obs_max must hold 10 positive values (eq. 11)")
+        lo, hi = self.tau_min, self.tau_max
+        if isinstance(self.gains, PidGains):
+            g = {k: np.asarray(v) for k, v in self.gains.to_dict().items()}
+        else:
+            if len(self.gains) == 0:
+                raise ValueError("a batch of PID gains must not be empty")
+            g = {k: np.array([getattr(x, k) for x in self.gains]) for k in PidGains().to_dict()}
+        self._surge_ff = g["surge_ff"]
+        self.surge = Pid(g["surge_kp"], g["surge_ki"], 0.0, lo[0], hi[0], dt)
+        self.pitch = Pid(g["pitch_kp"], g["pitch_ki"], g["pitch_kd"], lo[1], hi[1], dt)
+        self.heading = Pid(g["heading_kp"], g["heading_ki"], g["heading_kd"], lo[2], hi[2], dt)
+
+    def reset(self) -> None:
+        """Clear the integrators (call at the start of an episode)."""
+        for loop in (self.surge, self.pitch, self.heading):
+            loop.reset()
+
+    def torques(self, obs: Any) -> np.ndarray:
+        """Torques [τ_u, τ_q, τ_r] [N, N m, N m] for obs of shape (10,) or (n, 10)."""
+        x = np.asarray(obs, dtype=float) * self.obs_max
+        u, q, r = x[..., _U], x[..., _Q], x[..., _R]
+        theta_e, psi_e, u_e = x[..., _THETA_E], x[..., _PSI_E], x[..., _U_E]
+        u_d = u + u_e
+        tau_u = self.surge(u_e, bias=self._surge_ff * u_d * np.abs(u_d))
+        tau_q = self.pitch(theta_e, rate=q)
+        tau_r = self.heading(psi_e, rate=r)
+        return np.stack([tau_u, tau_q, tau_r], axis=-1)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Action in [−1, 1]^3 for ``observation``; returns ``(action, None)`` like SB3.
+
+        ``deterministic`` is accepted for interface compatibility; the
+        controller has no randomness.
+        """
+        if episode_start is not None and np.any(episode_start):
+            self.reset()
+        obs = np.asarray(observation, dtype=float)
+        if obs.shape[-1:] != (10,):
+            raise ValueError(f"PID policy expects observations of length 10, got shape {obs.shape}")
+        tau = self.torques(obs)
+        action = 2.0 * (tau - self.tau_min) / (self.tau_max - self.tau_min) - 1.0
+        return np.clip(action, -1.0, 1.0).astype(np.float32), None
+
+
+def load_pid(spec: str | Path | None = None, **kwargs: Any) -> PidPolicy:
+    """A :class:`PidPolicy` from ``None``/``"pid"`` (tuned defaults) or a JSON gains file.
+
+    The file holds a mapping of gain names to values (missing names keep their
+    defaults), or ``{"gains": {...}}`` as written by the tuning procedure.
+    """
+    if spec is None or str(spec) == "pid":
+        return PidPolicy(**kwargs)
+    path = Path(spec)
+    if not path.is_file():
+        raise FileNotFoundError(f"PID gains file {path}: no such file")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON: {exc}") from None
+    if isinstance(data, dict) and "gains" in data:
+        data = data["gains"]
+    return PidPolicy(gains=PidGains.from_dict(data, source=str(path)), **kwargs)

@@ -1,0 +1,108 @@
+"""The PID baseline: saturation, anti-windup, the action mapping and the gains file."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from auvpf.control.pid import DEFAULT_OBS_MAX, Pid, PidGains, PidPolicy, load_pid
+
+
+def obs_of(**values: float) -> np.ndarray:
+    """A normalised observation from physical values (u, q, r, theta_e, psi_e, u_e ...)."""
+    names = ("u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e")
+    raw = np.array([values.get(n, 0.0) for n in names])
+    return raw / np.asarray(DEFAULT_OBS_MAX)
+
+
+def test_pid_output_is_clipped_to_its_limits():
+    pid = Pid(kp=2.0, ki=0.5, kd=1.0, lo=-5.0, hi=5.0, dt=0.1)
+    assert pid(100.0) == 5.0
+    assert pid(-100.0) == -5.0
+    pid.reset()
+    assert pid(1.0, rate=0.5) == pytest.approx(2.0 * 1.0 - 1.0 * 0.5 + 0.5 * 0.1)
+
+
+def test_anti_windup_freezes_the_integrator_while_saturated():
+    pid = Pid(kp=1.0, ki=1.0, kd=0.0, lo=-1.0, hi=1.0, dt=0.1)
+    for _ in range(100):  # 10 s of an error that saturates the output
+        assert pid(5.0) == 1.0
+    assert float(pid.integral) == 0.0
+    # when the error reverses the output leaves saturation at once: -0.5 + 1.0 * (-0.05)
+    assert pid(-0.5) == pytest.approx(-0.55)
+    # a plain integrator would have stored 50 and stayed at +1 for ~100 more steps
+
+
+def test_integral_action_removes_a_constant_disturbance():
+    # plant x' = u - 0.4 (a constant disturbance), PI drives x to the reference 1
+    pid = Pid(kp=2.0, ki=1.0, kd=0.0, lo=-5.0, hi=5.0, dt=0.1)
+    x = 0.0
+    for _ in range(600):
+        x += 0.1 * (float(pid(1.0 - x)) - 0.4)
+    assert x == pytest.approx(1.0, abs=1e-4)
+    assert float(pid.integral) * 1.0 == pytest.approx(0.4, abs=1e-3)
+
+
+def test_policy_actions_stay_in_the_box_and_saturate_at_the_limits():
+    pid = PidPolicy()
+    a, state = pid.predict(obs_of(u=0.0, u_e=2.5, theta_e=-1.0, psi_e=2.0))
+    assert state is None
+    assert a.dtype == np.float32 and a.shape == (3,)
+    assert a.tolist() == [1.0, -1.0, 1.0]  # full thrust, full nose-down, full starboard
+    pid.reset()
+    a, _ = pid.predict(obs_of())  # at rest with u_d = 0: no thrust, no torque
+    assert a.tolist() == [-1.0, 0.0, 0.0]
+    rng = np.random.default_rng(0)
+    for o in rng.normal(0.0, 2.0, size=(200, 10)):
+        a, _ = pid.predict(o)
+        assert np.all(np.abs(a) <= 1.0)
+
+
+def test_policy_torques_follow_the_control_laws():
+    g = PidGains(surge_ff=1.5, surge_kp=4.0, surge_ki=0.0, pitch_kp=3.0, pitch_ki=0.0,
+                 pitch_kd=2.0, heading_kp=2.0, heading_ki=0.0, heading_kd=1.0)  # fmt: skip
+    pid = PidPolicy(g)
+    tau = pid.torques(obs_of(u=0.8, u_e=0.2, theta_e=0.1, q=0.05, psi_e=-0.3, r=0.1))
+    assert tau == pytest.approx([1.5 * 1.0 + 4.0 * 0.2, 3.0 * 0.1 - 2.0 * 0.05,
+                                 2.0 * -0.3 - 1.0 * 0.1])  # fmt: skip
+
+
+def test_reset_and_episode_start_clear_the_integrators():
+    pid = PidPolicy(PidGains(pitch_ki=1.0))
+    o = obs_of(theta_e=0.05)
+    first, _ = pid.predict(o)
+    for _ in range(20):
+        later, _ = pid.predict(o)
+    assert later[1] > first[1]
+    again, _ = pid.predict(o, episode_start=np.array([True]))
+    assert again[1] == pytest.approx(first[1])
+
+
+def test_batched_gains_match_separate_controllers():
+    g1, g2 = PidGains(), PidGains(heading_kp=1.0, pitch_ki=0.5, surge_kp=3.0)
+    batch = PidPolicy([g1, g2])
+    single = [PidPolicy(g1), PidPolicy(g2)]
+    rng = np.random.default_rng(1)
+    for o in rng.normal(0.0, 0.3, size=(30, 2, 10)):
+        a_b, _ = batch.predict(o)
+        for j in range(2):
+            assert a_b[j] == pytest.approx(single[j].predict(o[j])[0], abs=1e-6)
+
+
+def test_gains_file_round_trip_and_errors(tmp_path):
+    f = tmp_path / "gains.json"
+    f.write_text(json.dumps({"gains": {"heading_kp": 3.5}, "cost": 1.0}))
+    assert load_pid(f).gains == PidGains(heading_kp=3.5)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"heading_kq": 1.0}))
+    with pytest.raises(ValueError, match="unknown PID gain 'heading_kq'"):
+        load_pid(bad)
+    with pytest.raises(FileNotFoundError):
+        load_pid(tmp_path / "missing.json")
+    with pytest.raises(ValueError, match="finite"):
+        PidGains(pitch_kp=math.nan)
+    with pytest.raises(ValueError, match="length 10"):
+        PidPolicy().predict(np.zeros(9))
