@@ -1,0 +1,208 @@
+"""Path-following metrics of one recorded run (definitions in docs/evaluation.md).
+
+All metrics are functions of the trajectory table (see
+:mod:`auvpf.evaluation.trajectory`) and the waypoints. Path errors and
+completion are recomputed from the positions (:mod:`auvpf.evaluation.geometry`);
+the kinematic errors u_e, ψ_e, θ_e and the applied torques are read from the
+table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from auvpf.evaluation.geometry import distance_to_polyline, replay_switching, segment_track_errors
+
+__all__ = [
+    "METRIC_KEYS",
+    "chattering_index",
+    "compute_metrics",
+    "high_frequency_share",
+    "path_errors",
+    "rms",
+]
+
+#: scalar metrics in the order of the report tables (key, label, format)
+METRIC_KEYS: tuple[tuple[str, str, str], ...] = (
+    ("completed", "completed", "{}"),
+    ("completion_time_s", "completion time [s]", "{:.1f}"),
+    ("path_error_rms_m", "3D path error RMS [m]", "{:.3f}"),
+    ("path_error_max_m", "3D path error max [m]", "{:.2f}"),
+    ("path_error_rms_converged_m", "path error RMS after 2 m [m]", "{:.3f}"),
+    ("path_error_max_converged_m", "path error max after 2 m [m]", "{:.2f}"),
+    ("cross_track_rms_m", "cross-track RMS [m]", "{:.3f}"),
+    ("vertical_track_rms_m", "vertical-track RMS [m]", "{:.3f}"),
+    ("u_e_rms_mps", "u_e RMS [m/s]", "{:.3f}"),
+    ("psi_e_rms_rad", "ψ_e RMS [rad]", "{:.3f}"),
+    ("theta_e_rms_rad", "θ_e RMS [rad]", "{:.3f}"),
+    ("effort_tau_u", "effort τ_u", "{:.3f}"),
+    ("effort_tau_q", "effort τ_q", "{:.3f}"),
+    ("effort_tau_r", "effort τ_r", "{:.3f}"),
+    ("chattering_index", "chattering index [1/s]", "{:.4f}"),
+    ("high_freq_power_share", "power share > 1 Hz", "{:.4f}"),
+)
+
+
+def rms(x: Any) -> float:
+    """Root mean square of ``x`` (NaN for an empty array)."""
+    a = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(a * a))) if a.size else float("nan")
+
+
+def chattering_index(tau_normalised: np.ndarray, dt: float) -> float:
+    """Mean absolute change per second of normalised torques, averaged over channels.
+
+    ``CI = mean_k |τ̄[k] − τ̄[k−1]| / Δt`` per channel, then the mean over the
+    channels (columns). A torque that flips between ±limit every step gives
+    2 / Δt.
+
+    Parameters
+    ----------
+    tau_normalised : ndarray, shape (T,) or (T, C)
+        Torques divided by their limits.
+    dt : float
+        Sample interval [s].
+    """
+    t = np.asarray(tau_normalised, dtype=float)
+    if t.ndim == 1:
+        t = t[:, None]
+    if len(t) < 2:
+        return float("nan")
+    return float(np.mean(np.abs(np.diff(t, axis=0)), axis=0).mean() / dt)
+
+
+def high_frequency_share(tau_normalised: np.ndarray, dt: float, cutoff_hz: float = 1.0) -> float:
+    """Share of the signal's spectral power above ``cutoff_hz`` (0 to 1).
+
+    The periodogram |FFT|² of each mean-removed channel is summed over the
+    channels; the share is the power at frequencies strictly above the cutoff
+    over the power at all non-zero frequencies. A constant signal has no
+    power: the share is then 0.
+    """
+    t = np.asarray(tau_normalised, dtype=float)
+    if t.ndim == 1:
+        t = t[:, None]
+    if len(t) < 2:
+        return float("nan")
+    spec = np.abs(np.fft.rfft(t - t.mean(axis=0), axis=0)) ** 2
+    # one-sided spectrum: interior bins stand for two (±f), DC and Nyquist for one
+    weight = np.full(len(spec), 2.0)
+    weight[0] = 1.0
+    if len(t) % 2 == 0:
+        weight[-1] = 1.0
+    power = (spec * weight[:, None]).sum(axis=1)
+    freq = np.fft.rfftfreq(len(t), d=dt)
+    total = power[freq > 0].sum()
+    if total <= 1e-300:
+        return 0.0
+    return float(power[freq > cutoff_hz].sum() / total)
+
+
+def path_errors(
+    positions: np.ndarray, waypoints: np.ndarray, switch_radius: float
+) -> dict[str, Any]:
+    """3D distance to the path and the track errors of the active segment, per row.
+
+    Returns a mapping with ``distance``, ``along``, ``cross``, ``vertical``
+    (arrays of shape (T,)), ``segment`` (the replayed active segment) and
+    ``reached_step`` (row of completion or None).
+    """
+    wp = np.asarray(waypoints, dtype=float)
+    pos = np.asarray(positions, dtype=float)
+    replay = replay_switching(pos, wp, switch_radius)
+    s, e, h = segment_track_errors(pos, wp[replay.segment], wp[replay.segment + 1])
+    return {
+        "distance": distance_to_polyline(pos, wp),
+        "along": s,
+        "cross": e,
+        "vertical": h,
+        "segment": replay.segment,
+        "reached_step": replay.reached_step,
+    }
+
+
+def compute_metrics(
+    columns: Mapping[str, np.ndarray],
+    waypoints: np.ndarray,
+    *,
+    switch_radius: float = 5.0,
+    tau_scale: tuple[float, float, float] = (10.0, 5.0, 5.0),
+    converge_radius: float = 2.0,
+    cutoff_hz: float = 1.0,
+) -> dict[str, Any]:
+    """All metrics of one run.
+
+    Parameters
+    ----------
+    columns : mapping of str to ndarray
+        The trajectory table; needs ``time``, ``x``, ``y``, ``z``, ``tau_u``,
+        ``tau_q``, ``tau_r``, ``u_e``, ``psi_e``, ``theta_e`` (one row per step,
+        the state after the step).
+    waypoints : ndarray, shape (N, 3)
+        The path, P0 first.
+    switch_radius : float
+        R_T [m], for completion (eq. 17) and the active segment.
+    tau_scale : 3 floats
+        Limits that normalise τ_u, τ_q, τ_r (SPEC 2: 10 N, 5 N m, 5 N m).
+    converge_radius : float
+        The "converged" metrics start at the first row within this distance of the path [m].
+    cutoff_hz : float
+        Frequency above which torque power counts as chattering [Hz].
+
+    Returns
+    -------
+    dict
+        Keys of :data:`METRIC_KEYS` plus ``duration_s``, ``steps``,
+        ``converge_time_s``, ``distance_travelled_m``, ``return`` (sum of
+        ``reward`` when recorded), and the per-channel ``chattering_tau_q``,
+        ``chattering_tau_r``, ``effort`` (a mapping per channel). Undefined
+        values (for example a completion time of an incomplete run) are None.
+    """
+    time = np.asarray(columns["time"], dtype=float)
+    if time.size < 2:
+        raise ValueError("a trajectory needs at least two rows to be evaluated")
+    dt = float(np.median(np.diff(time)))
+    pos = np.stack([np.asarray(columns[k], dtype=float) for k in ("x", "y", "z")], axis=1)
+    err = path_errors(pos, waypoints, switch_radius)
+    dist = err["distance"]
+    reached = err["reached_step"]
+    near = np.flatnonzero(dist <= converge_radius)
+    first = int(near[0]) if near.size else None
+
+    tau = np.stack([np.asarray(columns[k], dtype=float) for k in ("tau_u", "tau_q", "tau_r")], 1)
+    tau_n = tau / np.asarray(tau_scale, dtype=float)
+    names = ("tau_u", "tau_q", "tau_r")
+    effort = {k: float(np.mean(np.abs(tau_n[:, j]))) for j, k in enumerate(names)}
+
+    def opt(x: float | None) -> float | None:
+        return None if x is None or not np.isfinite(x) else float(x)
+
+    out: dict[str, Any] = {
+        "completed": reached is not None,
+        "completion_time_s": float(time[reached]) if reached is not None else None,
+        "duration_s": float(time[-1]),
+        "steps": int(time.size),
+        "path_error_rms_m": rms(dist),
+        "path_error_max_m": float(np.max(dist)),
+        "converge_time_s": float(time[first]) if first is not None else None,
+        "path_error_rms_converged_m": opt(rms(dist[first:])) if first is not None else None,
+        "path_error_max_converged_m": float(np.max(dist[first:])) if first is not None else None,
+        "cross_track_rms_m": rms(err["cross"]),
+        "vertical_track_rms_m": rms(err["vertical"]),
+        "u_e_rms_mps": rms(columns["u_e"]),
+        "psi_e_rms_rad": rms(columns["psi_e"]),
+        "theta_e_rms_rad": rms(columns["theta_e"]),
+        "effort": effort,
+        **{f"effort_{k}": v for k, v in effort.items()},
+        "chattering_index": chattering_index(tau_n[:, 1:], dt),
+        "chattering_tau_q": chattering_index(tau_n[:, 1], dt),
+        "chattering_tau_r": chattering_index(tau_n[:, 2], dt),
+        "high_freq_power_share": high_frequency_share(tau_n[:, 1:], dt, cutoff_hz),
+        "distance_travelled_m": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
+    }
+    if "reward" in columns:
+        out["return"] = float(np.sum(np.asarray(columns["reward"], dtype=float)))
+    return out
