@@ -1,0 +1,224 @@
+"""Evaluate one or more controllers on a scenario and write the results.
+
+:func:`run_comparison` is the one entry point behind ``auvpf evaluate`` and
+``auvpf compare`` (and any later command that compares TD3, DDPG and the
+PID baseline): it runs every controller on every run of the scenario,
+computes the metrics and their aggregate, and writes into ``out``::
+
+    metrics.json                      scenario, per-controller metrics, runs, aggregate
+    report.md                         metrics table and figures
+    figures/fig{7,8,9,10}_*.{png,pdf} Figs. 7-10 of the first run, all controllers
+    runs/<controller>/<run>/trajectory.csv, waypoints.csv
+
+Everything is written into a temporary folder beside ``out`` and moved into
+place at the end, so a failure leaves nothing partial behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from auvpf.evaluation.metrics import compute_metrics
+from auvpf.evaluation.report import render_report
+from auvpf.evaluation.rollout import Policy, rollout
+from auvpf.evaluation.scenarios import Scenario
+from auvpf.evaluation.stats import aggregate_runs
+from auvpf.evaluation.trajectory import Trajectory, save_run
+
+__all__ = ["parse_named_policy", "resolve_policy", "run_comparison", "staged_output"]
+
+
+def resolve_policy(spec: str) -> Policy:
+    """A controller from ``pid``, ``pid:GAINS.json``, a saved policy or a shipped policy name.
+
+    Raises
+    ------
+    FileNotFoundError
+        When the file does not exist.
+    ValueError
+        When it cannot be loaded (the message says why).
+    """
+    from auvpf.control.pid import load_pid
+
+    if spec == "pid":
+        return load_pid()
+    if spec.startswith("pid:"):
+        return load_pid(spec[4:])
+    try:
+        from auvpf.control.policy import load_policy
+    except ImportError as exc:
+        raise ValueError(f"policy {spec}: learned policies cannot be loaded here ({exc})") from None
+    try:
+        policy = load_policy(spec)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"policy {spec!r}: {exc} (or use 'pid')") from None
+    except Exception as exc:  # a corrupt or foreign file can fail in many ways
+        raise ValueError(f"policy {spec}: cannot load ({type(exc).__name__}: {exc})") from None
+    if not callable(getattr(policy, "predict", None)):
+        raise ValueError(f"policy {spec}: the loaded object has no predict(obs, deterministic)")
+    return policy
+
+
+def parse_named_policy(text: str) -> tuple[str, str]:
+    """``NAME=PATH|pid`` → (name, spec); a bare ``pid`` is named ``pid``."""
+    if "=" not in text:
+        if text == "pid" or text.startswith("pid:"):
+            return "pid", text
+        raise ValueError(f"controller {text!r}: expected NAME=PATH or NAME=pid")
+    name, spec = text.split("=", 1)
+    name = name.strip()
+    if not name or not all(c.isalnum() or c in "-_." for c in name):
+        raise ValueError(f"controller name {name!r}: use letters, digits, '-', '_' or '.'")
+    return name, spec.strip()
+
+
+@contextlib.contextmanager
+def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder that replaces ``out`` when the block succeeds.
+
+    ``out`` must not exist, be an empty folder, or ``overwrite`` must be true.
+    On an exception the temporary folder is removed and ``out`` is untouched.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"output {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ValueError(f"output {out}: folder is not empty (pass --overwrite to replace it)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = None
+    if out.exists():
+        old = out.parent / f"{tmp.name}.old"
+        os.replace(out, old)
+    os.replace(tmp, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if hasattr(x, "item") and not isinstance(x, str):
+        return _json_safe(x.item())
+    return x
+
+
+def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    if len(runs) == 1:
+        entry = dict(next(iter(runs.values())))
+        entry["runs"] = runs
+        return entry
+    agg = aggregate_runs(list(runs.values()))
+    entry: dict[str, Any] = {}
+    for key, a in agg.items():
+        if isinstance(a, dict) and a.get("n"):
+            entry[key] = a["mean"]
+    entry["completed"] = all(r["completed"] for r in runs.values())
+    entry["completion_rate"] = agg["completed"]["mean"]
+    entry["effort"] = {k: entry.get(f"effort_{k}") for k in ("tau_u", "tau_q", "tau_r")}
+    entry["runs"] = runs
+    entry["aggregate"] = agg
+    return entry
+
+
+def run_comparison(
+    controllers: Mapping[str, Policy],
+    scenario: Scenario,
+    out: str | Path | None = None,
+    *,
+    overwrite: bool = False,
+    figures: bool = True,
+    command: str | None = None,
+    log: Any = None,
+) -> dict[str, Any]:
+    """Run every controller on every run of ``scenario``; write results into ``out``.
+
+    Parameters
+    ----------
+    controllers : mapping of str to Policy
+        Name -> anything with ``predict(obs, deterministic=True)``.
+    scenario : Scenario
+        From :func:`auvpf.evaluation.scenarios.make_scenario`.
+    out : path, optional
+        Output folder (see the module docstring); nothing is written when None.
+    overwrite : bool
+        Replace a non-empty ``out``.
+    figures : bool
+        Draw Figs. 7-10 (of the scenario's first run).
+    command : str, optional
+        The command line, recorded in metrics.json and the report.
+    log : callable, optional
+        Called with a progress line per run.
+
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``: ``scenario``, ``command`` and
+        ``controllers`` (name -> metrics; with several runs the means, plus
+        ``runs`` and ``aggregate``).
+    """
+    if not controllers:
+        raise ValueError("no controllers to evaluate")
+    say = log or (lambda _msg: None)
+    trajs: dict[str, dict[str, Trajectory]] = {}
+    per_ctrl: dict[str, Any] = {}
+    for name, policy in controllers.items():
+        env = scenario.make_env()
+        trajs[name] = {}
+        runs: dict[str, dict[str, Any]] = {}
+        try:
+            for run_id, seed, options in scenario.runs:
+                meta = {"controller": name, "scenario": scenario.name, "run": run_id}
+                tr = rollout(policy, env, seed=seed, options=options, meta=meta)
+                m = compute_metrics(
+                    tr.columns, tr.waypoints,
+                    switch_radius=tr.meta.get("switch_radius", 5.0),
+                    tau_scale=tuple(tr.meta.get("tau_scale", (10.0, 5.0, 5.0))),
+                )  # fmt: skip
+                trajs[name][run_id] = tr
+                runs[run_id] = m
+                say(f"{name} {run_id}: completed={m['completed']} "
+                    f"RMS={m['path_error_rms_m']:.3f} m, t={m['duration_s']:.0f} s")  # fmt: skip
+        finally:
+            env.close()
+        per_ctrl[name] = _summary(runs)
+    metrics = _json_safe({
+        "scenario": scenario.describe(),
+        "command": command,
+        "definitions": "docs/evaluation.md",
+        "controllers": per_ctrl,
+    })  # fmt: skip
+    if out is None:
+        return metrics
+    first = scenario.runs[0][0]
+    with staged_output(out, overwrite) as tmp:
+        for name, by_run in trajs.items():
+            for run_id, tr in by_run.items():
+                save_run(tr, tmp / "runs" / name / run_id)
+        fig_paths: dict[str, str] = {}
+        if figures:
+            from auvpf.plotting.figures import draw_test_figures
+
+            drawn = draw_test_figures({n: t[first] for n, t in trajs.items()}, tmp / "figures")
+            fig_paths = {stem: f"figures/{p[0].name}" for stem, p in drawn.items()}
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+        (tmp / "report.md").write_text(render_report(metrics, fig_paths, first) + "\n",
+                                       encoding="utf-8")  # fmt: skip
+    return metrics

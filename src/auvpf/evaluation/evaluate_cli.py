@@ -1,0 +1,48 @@
+"""``auvpf evaluate --policy PATH|pid --scenario paper|part2|FILE --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from auvpf.evaluation.compare_cli import (
+    _command,
+    _log,
+    _print_summary,
+    add_scenario_arguments,
+    scenario_from_args,
+)
+from auvpf.evaluation.comparison import resolve_policy, run_comparison
+
+__all__ = ["register", "run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf evaluate``."""
+    scenario = scenario_from_args(args)
+    policy = resolve_policy(args.policy)
+    if args.name:
+        name = args.name
+    elif args.policy == "pid" or args.policy.startswith("pid:"):
+        name = "pid"
+    else:
+        name = Path(args.policy).stem or "policy"
+    metrics = run_comparison({name: policy}, scenario, args.out, overwrite=args.overwrite,
+                             figures=not args.no_figures, command=_command(), log=_log)  # fmt: skip
+    _print_summary(metrics, args.out)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``evaluate`` sub-command."""
+    p = subparsers.add_parser(
+        "evaluate", help="evaluate one controller (trajectories, metrics.json, figures)",
+        description="Run a controller on a scenario and write the trajectories (CSV), "
+                    "metrics.json, Figs. 7-10 and report.md.",
+    )  # fmt: skip
+    p.add_argument("--policy", required=True, metavar="PATH|pid",
+                   help="a saved policy, 'pid' (tuned defaults) or 'pid:GAINS.json'")  # fmt: skip
+    p.add_argument("--name", default=None, help="the controller's name in the outputs")
+    add_scenario_arguments(p)
+    p.set_defaults(func=run)

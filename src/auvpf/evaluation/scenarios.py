@@ -1,0 +1,155 @@
+"""Evaluation scenarios: the paper's test, seeded Part II paths, a user path file.
+
+``paper``
+    ``auvpf/PaperPath-v0``: Table 3's start and Table 4's ten waypoints; one
+    deterministic run.
+``part2``
+    ``auvpf/PathFollowing-v0`` reset with seeds ``seed_start, seed_start + 1,
+    …``: random P0 → WP1 → WP2 paths, initial attitude and desired speed as in
+    Table 2. The default seeds start at 1000; the PID gains were tuned on
+    seeds below 1000 (:mod:`auvpf.evaluation.tuning`).
+``FILE``
+    ``auvpf/PathFollowing-v0`` with ``waypoints=FILE`` (CSV/YAML/JSON, P0
+    first). With one run (the default) the start is set like Table 3: θ = 0,
+    u = 0.2 m/s, u_d = 1 m/s and ψ pointing at P1; with ``seeds > 1`` the
+    start attitude and speeds are drawn per seed as in Part II.
+
+Every scenario runs until the last waypoint is reached (eq. 17) or
+``max_time_s`` (default 3,000 s, the paper's test limit) passes, and may add
+a constant ocean current.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Scenario", "make_scenario", "parse_current"]
+
+PART2_SEED_START = 1000  # evaluation seeds; tuning uses seeds below this
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A reproducible set of evaluation runs in one kind of environment."""
+
+    name: str
+    """``paper``, ``part2`` or the path file's stem."""
+    env_id: str
+    """Registered Gymnasium id."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of ``gymnasium.make`` (``waypoints``, ``current``)."""
+    runs: tuple[tuple[str, int | None, dict[str, float] | None], ...] = ()
+    """(run id, reset seed, reset options) of every run."""
+    max_time_s: float = 3000.0
+    """Time limit of a run [s]."""
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Constant earth-frame current [m/s]."""
+
+    def make_env(self) -> Any:
+        """A fresh environment for this scenario."""
+        import gymnasium as gym
+
+        from auvpf.envs import register_envs
+
+        register_envs()
+        steps = round(self.max_time_s / 0.1)  # Δt = 0.1 s (Table 1)
+        return gym.make(self.env_id, max_episode_steps=steps, **self.env_kwargs)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-ready description (for metrics.json and reports)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "env_id": self.env_id,
+            "runs": [r[0] for r in self.runs],
+            "seeds": [r[1] for r in self.runs],
+            "max_time_s": self.max_time_s,
+            "current": list(self.current),
+        }
+        if "waypoints" in self.env_kwargs:
+            out["path_file"] = str(self.env_kwargs["waypoints"])
+        return out
+
+
+def parse_current(text: str | None) -> tuple[float, float, float]:
+    """``"VX,VY,VZ"`` → three floats [m/s]; None or empty → no current."""
+    if text is None or not str(text).strip():
+        return (0.0, 0.0, 0.0)
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--current {text!r}: expected three numbers VX,VY,VZ in m/s") from None
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise ValueError(f"--current {text!r}: expected three finite numbers VX,VY,VZ in m/s")
+    return vals  # type: ignore[return-value]
+
+
+def make_scenario(
+    spec: str | Path,
+    *,
+    seeds: int | None = None,
+    seed_start: int = PART2_SEED_START,
+    current: tuple[float, float, float] | None = None,
+    max_time_s: float = 3000.0,
+) -> Scenario:
+    """Build a :class:`Scenario` from ``paper``, ``part2`` or a path file.
+
+    Parameters
+    ----------
+    spec : str or Path
+        ``"paper"``, ``"part2"`` or a waypoint file.
+    seeds : int, optional
+        Number of runs: default 1 for ``paper`` (which is deterministic, so
+        more runs are refused) and for a file, 10 for ``part2``.
+    seed_start : int
+        First reset seed of ``part2`` (and of a file with ``seeds > 1``).
+    current : 3 floats, optional
+        Constant current [V_x, V_y, V_z] [m/s].
+    max_time_s : float
+        Time limit of each run [s].
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``spec`` is neither a known name nor an existing file.
+    ValueError
+        When the file is malformed or an argument is invalid.
+    """
+    if seeds is not None and seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, got {seeds}")
+    if not (math.isfinite(max_time_s) and max_time_s > 0):
+        raise ValueError(f"max_time_s must be positive, got {max_time_s}")
+    cur = tuple(float(c) for c in (current or (0.0, 0.0, 0.0)))
+    kwargs: dict[str, Any] = {"current": cur} if any(cur) else {}
+    name = str(spec)
+    if name == "paper":
+        if seeds not in (None, 1):
+            raise ValueError("scenario 'paper' is deterministic: it has one run (drop --seeds)")
+        runs: tuple[Any, ...] = (("paper", 0, None),)
+        return Scenario("paper", "auvpf/PaperPath-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+    if name == "part2":
+        n = 10 if seeds is None else seeds
+        runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
+        return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+    path = Path(name)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"scenario {name!r}: not 'paper' or 'part2' and no such path file"
+        )
+    from auvpf.guidance.path import load_waypoints
+
+    wp = load_waypoints(path)  # validates; raises PathFileError (a ValueError)
+    kwargs["waypoints"] = str(path)
+    n = 1 if seeds is None else seeds
+    if n == 1:
+        d = wp[1] - wp[0]
+        start = {"psi": float(np.arctan2(d[1], d[0])), "theta": 0.0, "u": 0.2, "u_d": 1.0}
+        runs = ((path.stem, 0, start),)
+    else:
+        runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
+    return Scenario(path.stem, "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]

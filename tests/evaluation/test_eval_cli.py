@@ -1,0 +1,136 @@
+"""The evaluate, compare and plot-training commands on real files."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from auvpf.cli import main
+
+KEYS = ("completed", "completion_time_s", "path_error_rms_m", "path_error_max_m",
+        "cross_track_rms_m", "vertical_track_rms_m", "chattering_index", "effort")  # fmt: skip
+
+
+def test_evaluate_pid_on_a_path_file_writes_trajectories_metrics_and_figures(
+    short_path_file, tmp_path
+):
+    out = tmp_path / "eval"
+    rc = main(["evaluate", "--policy", "pid", "--scenario", str(short_path_file),
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    pid = metrics["controllers"]["pid"]
+    for k in KEYS:
+        assert k in pid, k
+    assert pid["completed"] is True
+    assert set(pid["effort"]) == {"tau_u", "tau_q", "tau_r"}
+    assert metrics["scenario"]["path_file"] == str(short_path_file)
+    run = out / "runs" / "pid" / "short"
+    header = (run / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert {"time", "x", "tau_q", "action_r", "psi_d", "u_e", "path_error",
+            "waypoint_index", "reward_smoothing"} <= set(header)  # fmt: skip
+    assert (run / "waypoints.csv").read_text().startswith("x,y,z\n0,0,20")
+    for stem in ("fig7_path_3d", "fig8_path_errors", "fig9_control_inputs",
+                 "fig10_kinematic_errors"):  # fmt: skip
+        for ext in ("png", "pdf"):
+            assert (out / "figures" / f"{stem}.{ext}").stat().st_size > 5000
+    assert "figures/fig7_path_3d.png" in (out / "report.md").read_text()
+
+
+def test_compare_two_controllers_over_seeds_gives_runs_and_aggregate(short_path_file, tmp_path):
+    gains = tmp_path / "soft.json"
+    gains.write_text(json.dumps({"heading_kp": 2.0, "heading_kd": 2.0}))
+    out = tmp_path / "cmp"
+    rc = main(["compare", "tuned=pid", f"soft=pid:{gains}", "--scenario", str(short_path_file),
+               "--seeds", "2", "--no-figures", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics["controllers"]) == ["tuned", "soft"]
+    for entry in metrics["controllers"].values():
+        assert list(entry["runs"]) == ["seed_1000", "seed_1001"]
+        agg = entry["aggregate"]["path_error_rms_m"]
+        values = [r["path_error_rms_m"] for r in entry["runs"].values()]
+        assert agg["mean"] == pytest.approx(sum(values) / 2)
+        assert min(values) <= agg["ci95"][0] <= agg["ci95"][1] <= max(values)
+        assert entry["path_error_rms_m"] == pytest.approx(agg["mean"])
+    report = (out / "report.md").read_text()
+    assert "| metric | tuned | soft |" in report
+    assert not (out / "figures").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--policy", "missing_policy.npz", "--scenario", "paper"], "missing_policy"),
+        (["--policy", "pid", "--scenario", "nowhere.csv"], "no such path file"),
+        (["--policy", "pid", "--scenario", "BAD"], "row 2"),
+        (["--policy", "pid", "--scenario", "paper", "--current", "1,x,0"], "VX,VY,VZ"),
+        (["--policy", "pid", "--scenario", "paper", "--seeds", "2"], "deterministic"),
+    ],
+)
+def test_evaluate_errors_are_clear_and_write_nothing(tmp_path, capsys, args, message):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y,z\n0,0,0\n5,5\n")
+    args = [str(bad) if a == "BAD" else a for a in args]
+    out = tmp_path / "out"
+    assert main(["evaluate", *args, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.csv"]
+
+
+def test_malformed_policy_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "policy.json"
+    f.write_text("{not json")
+    assert main(["compare", f"a={f}", "--scenario", "paper", "--out", str(tmp_path / "o")]) == 2
+    assert "policy" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_non_empty_output_needs_overwrite(short_path_file, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    args = ["evaluate", "--policy", "pid", "--scenario", str(short_path_file), "--no-figures",
+            "--out", str(out)]  # fmt: skip
+    assert main(args) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+    assert main([*args, "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "report.md", "runs"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.csv"]  # no temp left
+
+
+def write_episodes(folder, rewards_by_part):
+    folder.mkdir(parents=True)
+    lines = ["part,episode,global_step,reward,reward_avg,length,success,critic_loss,"
+             "actor_loss,steps_per_s,wall_time_s"]  # fmt: skip
+    for part, rewards in rewards_by_part.items():
+        for i, r in enumerate(rewards):
+            lines.append(f"{part},{i},{i * 100},{r},{r},100,0,0.1,0.2,500,{i}")
+    (folder / "episodes.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_plot_training_draws_fig6_from_seed_folders(tmp_path):
+    run = tmp_path / "td3"
+    for s in (0, 1):
+        write_episodes(run / f"seed_{s}", {1: [-500 + 10 * i + s for i in range(30)],
+                                           2: [-300 + 5 * i for i in range(40)]})  # fmt: skip
+    single = tmp_path / "ddpg"
+    write_episodes(single, {1: list(range(30)), 2: list(range(40))})
+    out = tmp_path / "fig6"
+    assert main(["plot-training", str(run), f"DDPG={single}", "--out", str(out)]) == 0
+    assert (out / "fig6_training_rewards.png").stat().st_size > 5000
+    assert (out / "fig6_training_rewards.pdf").stat().st_size > 5000
+
+
+def test_plot_training_errors(tmp_path, capsys):
+    assert main(["plot-training", str(tmp_path / "none"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "episodes.csv").write_text("part,episode\n1,0\n")
+    assert main(["plot-training", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "missing column(s) reward" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
