@@ -134,3 +134,38 @@ def test_plot_training_errors(tmp_path, capsys):
     assert main(["plot-training", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "missing column(s) reward" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_compare_runs_a_saved_mlp_policy_beside_the_pid(short_path_file, tmp_path):
+    import numpy as np
+
+    from auvpf.control.policy import save_policy
+
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(0, 0.1, (10, 8)), np.zeros(8)), (rng.normal(0, 0.1, (8, 3)), np.zeros(3))]
+    saved = save_policy(tmp_path / "tiny" / "policy", layers, {"algorithm": "td3"})
+    out = tmp_path / "cmp"
+    rc = main(["compare", f"tiny={saved}", "pid=pid", "--scenario", str(short_path_file),
+               "--max-time", "20", "--no-figures", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    tiny = metrics["controllers"]["tiny"]
+    assert tiny["completed"] is False  # the path is ~100 m: nothing finishes it in 20 s
+    assert tiny["duration_s"] == pytest.approx(20.0, abs=0.05)
+    rows = (out / "runs" / "tiny" / "short" / "trajectory.csv").read_text().splitlines()
+    assert len(rows) == 1 + 200
+
+
+def test_policy_trained_with_other_observation_maxima_is_refused(short_path_file, tmp_path, capsys):
+    import numpy as np
+
+    from auvpf.control.policy import save_policy
+
+    layers = [(np.zeros((10, 4)), np.zeros(4)), (np.zeros((4, 3)), np.zeros(3))]
+    saved = save_policy(tmp_path / "p", layers, {"algorithm": "td3", "obs_max": {"u": 3.0}})
+    out = tmp_path / "o"
+    rc = main(["evaluate", "--policy", str(saved), "--scenario", str(short_path_file),
+               "--out", str(out)])  # fmt: skip
+    assert rc == 2
+    assert "obs_max.u = 3.0" in capsys.readouterr().err
+    assert not out.exists()

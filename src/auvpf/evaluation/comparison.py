@@ -33,7 +33,13 @@ from auvpf.evaluation.scenarios import Scenario
 from auvpf.evaluation.stats import aggregate_runs
 from auvpf.evaluation.trajectory import Trajectory, save_run
 
-__all__ = ["parse_named_policy", "resolve_policy", "run_comparison", "staged_output"]
+__all__ = [
+    "check_compatible",
+    "parse_named_policy",
+    "resolve_policy",
+    "run_comparison",
+    "staged_output",
+]
 
 
 def resolve_policy(spec: str) -> Policy:
@@ -108,6 +114,25 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def check_compatible(name: str, policy: Any, env: Any) -> None:
+    """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11).
+
+    A saved policy records the ``obs_max`` it was trained with; fed a
+    differently normalised observation it would act on wrong numbers.
+    """
+    recorded = getattr(policy, "obs_max", None)
+    core = getattr(env.unwrapped, "core", None)
+    if not isinstance(recorded, Mapping) or not recorded or core is None:
+        return
+    used = core.config.obs_max
+    bad = {k: (v, getattr(used, k)) for k, v in recorded.items()
+           if hasattr(used, k) and abs(float(v) - float(getattr(used, k))) > 1e-9}  # fmt: skip
+    if bad:
+        k, (v, u) = next(iter(bad.items()))
+        raise ValueError(f"controller {name}: trained with obs_max.{k} = {v}, "
+                         f"but the scenario's environment uses {u}")  # fmt: skip
+
+
 def _json_safe(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _json_safe(v) for k, v in x.items()}
@@ -177,6 +202,12 @@ def run_comparison(
     if not controllers:
         raise ValueError("no controllers to evaluate")
     say = log or (lambda _msg: None)
+    probe = scenario.make_env()
+    try:
+        for name, policy in controllers.items():
+            check_compatible(name, policy, probe)
+    finally:
+        probe.close()
     trajs: dict[str, dict[str, Trajectory]] = {}
     per_ctrl: dict[str, Any] = {}
     for name, policy in controllers.items():
