@@ -120,6 +120,7 @@ def test_vehicle_descends_toward_a_deeper_waypoint():
             s, obs = c
             s, obs, *_ = core.step(s, _p_controller(obs))
             return (s, obs), s.eta
+
         return jax.lax.scan(body, (s, obs), None, length=1500)[1]
 
     eta = np.asarray(run(s, obs))
@@ -144,7 +145,7 @@ def test_config_rejects_unknown_keys_and_bad_values():
         from_mapping({"lookahed": 4.0})
     with pytest.raises(ConfigError, match=r"reward: unknown key 'k4'"):
         from_mapping({"reward": {"k4": 1.0}})
-    with pytest.raises(ConfigError, match="lookahead = -1.0 must be a positive"):
+    with pytest.raises(ConfigError, match=r"lookahead = -1\.0 must be a positive"):
         TaskConfig(lookahead=-1.0)
     cfg = from_mapping({"lookahead": 6.0, "reward": {"k3": 20.0}, "current": [0.1, 0, 0]})
     assert cfg.lookahead == 6.0 and cfg.reward.k3 == 20.0 and cfg.current == (0.1, 0, 0)

@@ -110,8 +110,8 @@ def test_pitch_under_constant_torque_matches_static_balance_and_spec_peak():
     tr = simulate([2.6, 2.0, 0.0], 600.0)
     theta = tr[-3000:, 3]
     # the time-mean balances tau_q against the restoring moment z_g W sin(theta)
-    assert np.degrees(theta.mean()) == pytest.approx(np.degrees(np.arcsin(2.0 / (P.z_g * P.weight))),
-                                                     rel=0.05)  # fmt: skip
+    balance = np.degrees(np.arcsin(2.0 / (P.z_g * P.weight)))
+    assert np.degrees(theta.mean()) == pytest.approx(balance, rel=0.05)
     # the pitch does not settle: it oscillates; SPEC's "~26 deg" is its peak
     assert np.degrees(theta.max()) == pytest.approx(26.0, rel=0.10)
 

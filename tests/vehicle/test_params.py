@@ -14,7 +14,7 @@ REMUS = load_vehicle("remus100")
 
 def write_toml(tmp_path, data, name="v.toml"):
     lines = [f'name = "{data.get("name", "test")}"']
-    for section, names in SECTIONS.items():
+    for section in SECTIONS:
         if section not in data:
             continue
         lines.append(f"[{section}]")
@@ -83,11 +83,11 @@ def test_unknown_and_missing_fields_are_rejected(tmp_path):
 def test_malformed_toml_and_non_numbers_are_rejected(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[body\nweight = 1\n")
-    with pytest.raises(VehicleParamsError, match="bad.toml: not valid TOML"):
+    with pytest.raises(VehicleParamsError, match=r"bad\.toml: not valid TOML"):
         load_vehicle(bad)
     data = REMUS.to_dict()
     data["body"]["weight"] = '"heavy"'
-    with pytest.raises(VehicleParamsError, match="body.weight must be a number"):
+    with pytest.raises(VehicleParamsError, match=r"body\.weight must be a number"):
         load_vehicle(write_toml(tmp_path, data))
 
 

@@ -161,7 +161,8 @@ class AUVEnv(gym.Env[np.ndarray, np.ndarray]):
 
 
 class AttitudeTrackingEnv(AUVEnv):
-    __doc__ = """Part I of the curriculum: attitude and speed tracking (paper Table 2).
+    __doc__ = (
+        """Part I of the curriculum: attitude and speed tracking (paper Table 2).
 
     ## Description
     The 5-DOF REMUS 100 must reach and hold a random desired heading ψ_d,
@@ -175,12 +176,15 @@ class AttitudeTrackingEnv(AUVEnv):
     ## Episode End
     Truncation only, at T_end = 350 s (``max_episode_steps=3500`` at
     registration; ``gym.make(..., max_episode_steps=N)`` changes it).
-    """ + _SPEC_DOC
+    """
+        + _SPEC_DOC
+    )
     KIND = "attitude"
 
 
 class PathFollowingEnv(AUVEnv):
-    __doc__ = """Part II of the curriculum: random two-waypoint path following (Table 2).
+    __doc__ = (
+        """Part II of the curriculum: random two-waypoint path following (Table 2).
 
     ## Description
     3D LOS guidance (Δ = 4 m) turns the path P0 → WP1 → WP2 into ψ_d and θ_d
@@ -198,12 +202,15 @@ class PathFollowingEnv(AUVEnv):
     Termination when the last waypoint is within R_T (eq. 17,
     ``info["is_success"]``); truncation at T_end = 350 s
     (``max_episode_steps=3500``).
-    """ + _SPEC_DOC
+    """
+        + _SPEC_DOC
+    )
     KIND = "path"
 
 
 class PaperPathEnv(AUVEnv):
-    __doc__ = """The paper's test scenario (Tables 3-4).
+    __doc__ = (
+        """The paper's test scenario (Tables 3-4).
 
     ## Description
     Start at [200, 0, 80] m with ψ = θ = 0 and u = 0.2 m/s, desired surge
@@ -213,5 +220,7 @@ class PaperPathEnv(AUVEnv):
     ## Episode End
     Termination when waypoint 10 is within R_T; truncation after 3,000 s
     (``max_episode_steps=30000``).
-    """ + _SPEC_DOC
+    """
+        + _SPEC_DOC
+    )
     KIND = "paper"

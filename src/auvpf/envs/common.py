@@ -152,20 +152,23 @@ def pack_reset(core: TaskCore, s: Any, obs: Any) -> Any:
     return jnp.concatenate([obs, s.eta, s.nu, s.u_d[None]]).astype(jnp.float32)
 
 
+_VECTOR_SLICES = tuple((n, SLICES[n]) for n, w in STEP_LAYOUT if w > 1 and n != "obs")
+_SCALAR_INDEX = tuple(
+    (n, SLICES[n].start) for n, w in STEP_LAYOUT if w == 1 and n not in ("reward", "terminated")
+)
+_TERMS_START = SLICES["reward_terms"].start
+
+
 def unpack_info(out: np.ndarray) -> dict[str, Any]:
     """The Gymnasium ``info`` dict from a packed step output (NumPy)."""
-    info: dict[str, Any] = {}
-    for name, sl in SLICES.items():
-        if name in ("obs", "reward", "terminated"):
-            continue
-        if name == "reward_terms":
-            info[name] = dict(zip(TERM_NAMES, out[sl].tolist()))
-        elif name in SCALAR:
-            info[name] = float(out[sl.start])
-        else:
-            info[name] = out[sl].astype(np.float64)
-    info["waypoint_index"] = int(round(info["waypoint_index"]))
-    info["is_success"] = bool(out[SLICES["terminated"].start] > 0.5)
+    values = out.tolist()
+    info: dict[str, Any] = {n: values[i] for n, i in _SCALAR_INDEX}
+    wide = out.astype(np.float64)
+    for n, sl in _VECTOR_SLICES:
+        info[n] = wide[sl]
+    info["waypoint_index"] = round(info["waypoint_index"])
+    info["reward_terms"] = dict(zip(TERM_NAMES, values[_TERMS_START:], strict=True))
+    info["is_success"] = values[SLICES["terminated"].start] > 0.5
     return info
 
 
@@ -189,9 +192,7 @@ def overrides_from_options(options: dict[str, Any] | None) -> np.ndarray:
         return ov
     for k, v in options.items():
         if k not in OVERRIDE_FIELDS:
-            raise ValueError(
-                f"unknown reset option {k!r} (known: {', '.join(OVERRIDE_FIELDS)})"
-            )
+            raise ValueError(f"unknown reset option {k!r} (known: {', '.join(OVERRIDE_FIELDS)})")
         fv = float(v)
         if not np.isfinite(fv):
             raise ValueError(f"reset option {k} = {v!r} must be finite")

@@ -55,14 +55,20 @@ def track_errors(pos: Array, p0: Array, p1: Array) -> tuple[Array, Array, Array,
     """Along-track s, cross-track e, vertical-track h of ``pos`` for segment p0 -> p1.
 
     Returns (s, e, h, segment_length); see the module docstring for the signs.
+    The rotation is built from the segment's direction cosines (cos chi_p =
+    dx / horizontal length, ...), which equals Rz(chi_p) Ry(upsilon_p) without
+    evaluating any trigonometric function; a vertical segment takes chi_p = 0.
     """
     d = p1 - p0
     dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
     horiz = jnp.sqrt(dx * dx + dy * dy)
     length = jnp.sqrt(horiz * horiz + dz * dz)
-    chi = jnp.arctan2(dy, dx)
-    ups = jnp.arctan2(-dz, horiz)
-    cc, sc, cu, su = jnp.cos(chi), jnp.sin(chi), jnp.cos(ups), jnp.sin(ups)
+    flat = horiz > 1e-9
+    safe_h = jnp.where(flat, horiz, 1.0)
+    cc = jnp.where(flat, dx / safe_h, 1.0)  # cos chi_p
+    sc = jnp.where(flat, dy / safe_h, 0.0)  # sin chi_p
+    cu = horiz / length  # cos upsilon_p
+    su = -dz / length  # sin upsilon_p (positive when the segment climbs)
     r = pos - p0
     rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
     s = cc * cu * rx + sc * cu * ry - su * rz  # R e_x = [cχ cυ, sχ cυ, −sυ]

@@ -98,9 +98,7 @@ def _rows_from_csv(path: Path) -> list[list[float]]:
         raise PathFileError(f"{path}: empty file")
     header = [c.strip().lower() for c in rows[0]]
     if header != ["x", "y", "z"]:
-        raise PathFileError(
-            f"{path}: row 1 must be the header 'x,y,z', got {','.join(rows[0])!r}"
-        )
+        raise PathFileError(f"{path}: row 1 must be the header 'x,y,z', got {','.join(rows[0])!r}")
     out: list[list[float]] = []
     for i, row in enumerate(rows[1:], start=1):
         if len(row) != 3:

@@ -102,7 +102,9 @@ class TaskConfig:
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ConfigError(f"task config: substeps = {self.substeps!r} must be an integer >= 1")
         if int(self.max_steps) != self.max_steps or self.max_steps < 1:
-            raise ConfigError(f"task config: max_steps = {self.max_steps!r} must be an integer >= 1")
+            raise ConfigError(
+                f"task config: max_steps = {self.max_steps!r} must be an integer >= 1"
+            )
         if len(self.current) != 3 or not all(math.isfinite(c) for c in self.current):
             raise ConfigError(f"task config: current = {self.current!r} must be 3 finite numbers")
         for name in ("speed_range", "desired_speed_range"):
@@ -141,11 +143,17 @@ def _build(cls: type, data: dict[str, Any], where: str) -> Any:
         if key not in known:
             raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
         if key == "reward":
-            value = value if isinstance(value, RewardWeights) else _build(
-                RewardWeights, value, f"{where}.reward")
+            value = (
+                value
+                if isinstance(value, RewardWeights)
+                else _build(RewardWeights, value, f"{where}.reward")
+            )
         elif key == "obs_max":
-            value = value if isinstance(value, ObservationScale) else _build(
-                ObservationScale, value, f"{where}.obs_max")
+            value = (
+                value
+                if isinstance(value, ObservationScale)
+                else _build(ObservationScale, value, f"{where}.obs_max")
+            )
         elif isinstance(value, list):
             value = tuple(value)
         kwargs[key] = value

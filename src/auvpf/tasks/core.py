@@ -59,7 +59,6 @@ class EnvState(NamedTuple):
     u_d: Array  # () desired surge speed [m/s]
     theta_target: Array  # () attitude task: desired pitch [rad]
     psi_target: Array  # () attitude task: desired heading [rad]
-    current: Array  # (3,) earth-frame current [m/s]
 
 
 @dataclass(frozen=True)
@@ -142,7 +141,6 @@ class TaskCore:
             u_d=jnp.asarray(u_d, f32),
             theta_target=jnp.asarray(theta_t, f32),
             psi_target=jnp.asarray(psi_t, f32),
-            current=jnp.asarray(c.current, f32),
         )
         return state, self.observe(state)
 
@@ -194,7 +192,9 @@ class TaskCore:
         action = jnp.asarray(action, jnp.float32)
         tau_cmd = self.action_to_tau(action)
         tau = self.filter_tau(s.tau, tau_cmd)
-        eta, nu = rk4_step(s.eta, s.nu, tau, self.vehicle, c.dt, s.current, c.substeps)
+        # the current is static configuration; a zero current (the default) skips its terms
+        current = jnp.asarray(c.current, jnp.float32) if any(c.current) else None
+        eta, nu = rk4_step(s.eta, s.nu, tau, self.vehicle, c.dt, current, c.substeps)
         if self.kind == "attitude":
             segment, reached = s.segment, jnp.asarray(False)
         else:

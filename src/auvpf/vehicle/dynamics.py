@@ -63,7 +63,9 @@ def eta_dot(eta: Array, nu: Array) -> Array:
     return jnp.stack([x_dot, y_dot, z_dot, q, r / ct], axis=-1)
 
 
-def nu_dot(eta: Array, nu: Array, tau: Array, p: VehicleParams, current: Array | None = None) -> Array:
+def nu_dot(
+    eta: Array, nu: Array, tau: Array, p: VehicleParams, current: Array | None = None
+) -> Array:
     """Body accelerations nu' = M^-1 (tau - C_RB nu - hydrodynamics - g) (paper eq. 1).
 
     Parameters
@@ -95,14 +97,16 @@ def nu_dot(eta: Array, nu: Array, tau: Array, p: VehicleParams, current: Array |
     st, ct = jnp.sin(th), jnp.cos(th)
 
     # hydrodynamic forces and moments of the relative velocity (Prestero's combined terms)
-    X_h = (p.X_uu * ur * jnp.abs(ur) + p.X_wq * wr * q + p.X_qq * q * q
-           + p.X_vr * vr * r + p.X_rr * r * r)
-    Y_h = (p.Y_vv * vr * jnp.abs(vr) + p.Y_rr * r * jnp.abs(r)
-           + p.Y_uv * ur * vr + p.Y_ur * ur * r)
-    Z_h = (p.Z_ww * wr * jnp.abs(wr) + p.Z_qq * q * jnp.abs(q)
-           + p.Z_uw * ur * wr + p.Z_uq * ur * q)
-    M_h = (p.M_ww * wr * jnp.abs(wr) + p.M_qq * q * jnp.abs(q)
-           + p.M_uw * ur * wr + p.M_uq * ur * q)
+    X_h = (
+        p.X_uu * ur * jnp.abs(ur)
+        + p.X_wq * wr * q
+        + p.X_qq * q * q
+        + p.X_vr * vr * r
+        + p.X_rr * r * r
+    )
+    Y_h = p.Y_vv * vr * jnp.abs(vr) + p.Y_rr * r * jnp.abs(r) + p.Y_uv * ur * vr + p.Y_ur * ur * r
+    Z_h = p.Z_ww * wr * jnp.abs(wr) + p.Z_qq * q * jnp.abs(q) + p.Z_uw * ur * wr + p.Z_uq * ur * q
+    M_h = p.M_ww * wr * jnp.abs(wr) + p.M_qq * q * jnp.abs(q) + p.M_uw * ur * wr + p.M_uq * ur * q
     N_h = (p.N_vv * vr * jnp.abs(vr) + p.N_rr * r * jnp.abs(r)
            + p.N_uv * ur * vr + p.N_ur * ur * r)  # fmt: skip
 
@@ -133,9 +137,7 @@ def nu_dot(eta: Array, nu: Array, tau: Array, p: VehicleParams, current: Array |
     return jnp.stack([u_dot, v_dot, w_dot, q_dot, r_dot], axis=-1)
 
 
-def state_derivative(
-    x: Array, tau: Array, p: VehicleParams, current: Array | None = None
-) -> Array:
+def state_derivative(x: Array, tau: Array, p: VehicleParams, current: Array | None = None) -> Array:
     """Derivative of the stacked state x = [eta, nu] (shape (..., 10))."""
     eta, nu = x[..., :5], x[..., 5:]
     return jnp.concatenate([eta_dot(eta, nu), nu_dot(eta, nu, tau, p, current)], axis=-1)

@@ -121,7 +121,9 @@ class VehicleParams:
     @property
     def tau_scale(self) -> tuple[float, float, float]:
         """Largest magnitude of each control channel, used to normalise tau."""
-        return tuple(max(abs(lo), abs(hi)) for lo, hi in zip(self.tau_min, self.tau_max))  # type: ignore[return-value]
+        return tuple(
+            max(abs(lo), abs(hi)) for lo, hi in zip(self.tau_min, self.tau_max, strict=True)
+        )  # type: ignore[return-value]
 
     def replace(self, **changes: Any) -> VehicleParams:
         """A copy with some fields changed (validated again)."""
@@ -138,7 +140,9 @@ class VehicleParams:
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> VehicleParams:
         """Build from the file layout, rejecting missing and unknown fields."""
         if not isinstance(data, dict):
-            raise VehicleParamsError(f"{source}: expected a table of sections, got {type(data).__name__}")
+            raise VehicleParamsError(
+                f"{source}: expected a table of sections, got {type(data).__name__}"
+            )
         known = set(SECTIONS) | {"name"}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -196,7 +200,11 @@ def _validate(p: VehicleParams, source: str) -> None:
     for n in ("weight", "buoyancy", "gravity", "I_y", "I_z"):
         if getattr(p, n) <= 0:
             raise bad(n, "must be positive")
-    for lo, hi in (("tau_u_min", "tau_u_max"), ("tau_q_min", "tau_q_max"), ("tau_r_min", "tau_r_max")):
+    for lo, hi in (
+        ("tau_u_min", "tau_u_max"),
+        ("tau_q_min", "tau_q_max"),
+        ("tau_r_min", "tau_r_max"),
+    ):
         if not getattr(p, lo) < getattr(p, hi):
             raise VehicleParamsError(
                 f"{source}: limits.{lo} = {getattr(p, lo)!r} must be below "

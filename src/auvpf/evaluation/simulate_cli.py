@@ -1,0 +1,132 @@
+"""``auvpf simulate``: run a scenario with a trivial controller and write its trajectory.
+
+Examples
+--------
+``auvpf simulate --scenario paper --controller constant --action 0,0,0 --out runs/sim``
+``auvpf simulate --scenario my_path.csv --controller zero --steps 500``
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ConstantController", "register"]
+
+
+class ConstantController:
+    """Applies one fixed action in [-1, 1]^3 at every step (``predict`` interface)."""
+
+    def __init__(self, action: Any) -> None:
+        a = np.asarray(action, dtype=np.float32).reshape(-1)
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(np.abs(a) > 1):
+            raise ValueError(f"--action must be three numbers in [-1, 1], got {action!r}")
+        self.action = a
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return self.action.copy(), None
+
+
+#: zero thrust and zero torques: tau_u = 0 N is action -1 on [0, 10] N
+ZERO_ACTION = (-1.0, 0.0, 0.0)
+
+
+def _parse_action(text: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not three numbers: {text!r}") from None
+    if len(vals) != 3:
+        raise argparse.ArgumentTypeError(f"expected A_U,A_Q,A_R, got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="run a scenario with a trivial controller and write the trajectory as CSV",
+        description="Run the paper's test path (or a path file) with a zero or constant "
+        "controller and write trajectory.csv (time, eta, nu, tau, errors, waypoint index).",
+    )
+    p.add_argument(
+        "--scenario",
+        default="paper",
+        help="'paper' (Tables 3-4) or a waypoint file (.csv/.yaml/.json)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("zero", "constant"),
+        default="constant",
+        help="zero: tau = 0; constant: the fixed --action",
+    )
+    p.add_argument(
+        "--action",
+        type=_parse_action,
+        default=(0.0, 0.0, 0.0),
+        help="constant action in [-1,1]^3 (default 0,0,0 = tau_u 5 N, no torque)",
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="step limit (default: the scenario's, 30,000 for the paper path)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="reset seed (random initial attitude of a path file's scenario)",
+    )
+    p.add_argument("--current", default=None, help="ocean current VX,VY,VZ [m/s]")
+    p.add_argument("--out", default="runs/simulate", help="output folder")
+    p.set_defaults(func=run)  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import auvpf  # noqa: F401
+    from auvpf.evaluation.rollout import rollout
+    from auvpf.evaluation.trajectory import save_run
+
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    kwargs: dict[str, Any] = {}
+    if args.current is not None:
+        kwargs["current"] = _parse_action(args.current)
+    if args.scenario == "paper":
+        env_id = "auvpf/PaperPath-v0"
+    else:
+        if not Path(args.scenario).is_file():
+            raise FileNotFoundError(f"scenario {args.scenario!r}: no such file (or use 'paper')")
+        env_id = "auvpf/PathFollowing-v0"
+        kwargs["waypoints"] = args.scenario
+    env = gym.make(env_id, max_episode_steps=args.steps, **kwargs)
+    action = ZERO_ACTION if args.controller == "zero" else args.action
+    traj = rollout(ConstantController(action), env, seed=args.seed,
+                   meta={"controller": args.controller, "scenario": args.scenario})  # fmt: skip
+    out = Path(args.out)
+    tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out.parent if out.parent.exists()
+                                else None))  # fmt: skip
+    try:
+        save_run(traj, tmp)
+        if out.exists():
+            shutil.rmtree(out)
+        shutil.move(str(tmp), str(out))
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    last = {k: float(traj[k][-1]) for k in ("time", "x", "y", "z", "path_error")}
+    print(
+        f"{len(traj)} steps, t = {last['time']:.1f} s, final position "
+        f"[{last['x']:.1f}, {last['y']:.1f}, {last['z']:.1f}] m, "
+        f"path error {last['path_error']:.2f} m, "
+        f"{'reached the last waypoint' if traj.meta['terminated'] else 'not complete'}"
+    )
+    print(f"wrote {out / 'trajectory.csv'} and {out / 'waypoints.csv'}")
+    return 0
