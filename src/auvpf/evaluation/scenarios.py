@@ -138,9 +138,7 @@ def make_scenario(
         return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
     path = Path(name)
     if not path.is_file():
-        raise FileNotFoundError(
-            f"scenario {name!r}: not 'paper' or 'part2' and no such path file"
-        )
+        raise FileNotFoundError(f"scenario {name!r}: not 'paper' or 'part2' and no such path file")
     from auvpf.guidance.path import load_waypoints
 
     wp = load_waypoints(path)  # validates; raises PathFileError (a ValueError)

@@ -261,8 +261,11 @@ def tune_pid(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m auvpf.evaluation.tuning [--seed N] [--paths N] [--out FILE]``."""
-    p = argparse.ArgumentParser(prog="python -m auvpf.evaluation.tuning", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m auvpf.evaluation.tuning",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the random search (default 0)")
     p.add_argument("--paths", type=int, default=16, help="Part II paths, seeds 0..N-1 (default 16)")
     p.add_argument("--random", type=int, default=48, help="random candidates (default 48)")
