@@ -30,6 +30,7 @@ runs. Run ``python -m auvpf.evaluation.tuning --seed 0 --out gains.json``.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -106,7 +107,9 @@ def _initial_states(path_seeds: Sequence[int], current: Any = None) -> tuple[Any
     return env.core, states
 
 
+@functools.lru_cache(maxsize=8)
 def _stepper(core: Any) -> Any:
+    """Jitted, vmapped step of a core (cached: the core is frozen and hashable)."""
     import jax
 
     def one(s: Any, a: Any) -> Any:
