@@ -49,6 +49,31 @@ def register(subparsers: Any) -> None:
                    help="override one config value (JSON value), e.g. train.chunk_steps=500")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+    _PARSER[0] = p
+
+
+_PARSER: list[argparse.ArgumentParser] = []  # set by register(), to write command.txt
+_PARSER.append(None)  # type: ignore[arg-type]
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The ``auvpf train`` command line equivalent to ``args`` (non-default options only)."""
+    words = ["auvpf", "train"]
+    for action in _PARSER[0]._actions if _PARSER[0] is not None else []:
+        if not action.option_strings or action.dest in ("help", "func"):
+            continue
+        value = getattr(args, action.dest, None)
+        if value is None or value == action.default or value is False:
+            continue
+        opt = action.option_strings[-1]
+        if value is True:
+            words.append(opt)
+        elif isinstance(value, list):
+            for v in value:
+                words += [opt, str(v)]
+        else:
+            words += [opt, str(value)]
+    return shlex.join(words)
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
@@ -87,9 +112,9 @@ def _write_run(out: Path, cfg: Any, plan: dict[str, Any]) -> None:
     (out / "run.json").write_text(json.dumps(plan, indent=1) + "\n")
 
 
-def _log_command(out: Path) -> None:
+def _log_command(out: Path, args: argparse.Namespace) -> None:
     with open(out / "command.txt", "a") as fh:
-        fh.write(shlex.join(["auvpf", *sys.argv[1:]]) + "\n")
+        fh.write(command_line(args) + "\n")
 
 
 def _cores() -> list[int]:
@@ -130,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{out}: not a run folder (run.json is missing)")
         plan = json.loads((out / "run.json").read_text())
         cfg = config_from_dict(json.loads((out / "config.json").read_text()), str(out))
-        _log_command(out)
+        _log_command(out, args)
         if plan.get("backend", "jax") == "sb3":
             raise ValueError("--resume is supported by the jax backend only")
         seeds = list(plan["seeds"])
@@ -155,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
             "parallel": args.parallel if len(seeds) > 1 else None,
             "init": str(args.init) if args.init else None}
     _write_run(out, cfg, plan)
-    _log_command(out)
+    _log_command(out, args)
     if args.backend == "sb3":
         from auvpf.agents.sb3 import train_sb3
 

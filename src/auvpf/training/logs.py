@@ -26,7 +26,7 @@ class EpisodeLog:
     """
 
     def __init__(self, folder: Path, part: int, resume_step: int | None = None,
-                 tensorboard: bool = True):
+                 tensorboard: bool = True, window: list[float] | None = None):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.path = self.folder / "episodes.csv"
@@ -47,6 +47,8 @@ class EpisodeLog:
             if int(r["part"]) == part:
                 self.window.append(float(r["reward"]))
                 self.episode = int(r["episode"])
+        if window is not None:  # full precision, from the checkpoint
+            self.window = deque(window, maxlen=AVG_WINDOW)
         self._fh = open(self.path, "a", newline="")
         self._csv = csv.writer(self._fh)
         self._tb = None

@@ -17,6 +17,7 @@ their folders are written from slices of the batched state.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -109,6 +110,9 @@ def train_seeds(cfg: RunConfig, seed_dirs: Sequence[Path], seeds: Sequence[int],
         loaded = [_load(d, agent, core) for d in seed_dirs]
         carries = [c for c, _ in loaded]
         wall0 = float(metas[0].get("wall_time_s", 0.0))
+        for d, m in zip(seed_dirs, metas, strict=True):
+            print(f"auvpf train: resuming from global step {m['global_step']} (part "
+                  f"{m['part']}{', done' if m['part_done'] else ''}) in {d}", file=sys.stderr)
     for part in parts:
         if resume and part < start_part:
             continue
@@ -118,7 +122,7 @@ def train_seeds(cfg: RunConfig, seed_dirs: Sequence[Path], seeds: Sequence[int],
         if resume and part == start_part:
             if done_flag:
                 continue
-            resume_step = [int(c.global_step) for c in carries]
+            resume_step = metas
         elif carries is not None:
             carries = [next_part_carry(c, core, cfg.train.keep_buffer) for c in carries]
         elif init:
@@ -134,13 +138,15 @@ def train_seeds(cfg: RunConfig, seed_dirs: Sequence[Path], seeds: Sequence[int],
 
 def _run_part(agent: TD3, core: Any, cfg: RunConfig, part: int, episodes: int,
               total_steps: int, carries: list[Carry], seed_dirs: list[Path], seeds: Sequence[int],
-              resume_step: list[int] | None, wall0: float,
+              resume_step: list[dict[str, Any]] | None, wall0: float,
               quiet: bool) -> tuple[list[Carry], float]:
     from tqdm import tqdm
 
     n = len(carries)
     tcfg = cfg.train
-    logs = [EpisodeLog(d, part, None if resume_step is None else resume_step[i], tcfg.tensorboard)
+    logs = [EpisodeLog(d, part, tensorboard=tcfg.tensorboard) if resume_step is None else
+            EpisodeLog(d, part, int(resume_step[i]["global_step"]), tcfg.tensorboard,
+                       resume_step[i].get("reward_window"))
             for i, d in enumerate(seed_dirs)]
     chunk = make_chunk(agent, core, tcfg, episodes, total_steps, n_seeds=n if n > 1 else 0)
     carry = _stack(carries) if n > 1 else carries[0]
@@ -155,6 +161,7 @@ def _run_part(agent: TD3, core: Any, cfg: RunConfig, part: int, episodes: int,
         return {"part": part, "part_done": done, "seed": int(seeds[i]),
                 "global_step": int(c.global_step), "step": int(c.step),
                 "episode": int(c.episode), "wall_time_s": wall,
+                "reward_window": list(logs[i].window),
                 "config": config_to_dict(cfg)}
 
     def checkpoint(c_all: Carry, done: bool, wall: float, where: str | None = None) -> None:
