@@ -1,23 +1,29 @@
 """Path geometry for evaluation, in NumPy: distances, track errors, switching replay.
 
 These functions recompute, from the recorded positions and the waypoints
-alone, what the environment's guidance computes online (SPEC 3), so that
-the metrics do not depend on any controller's or environment's bookkeeping
-and can be checked on trajectories made by hand. The test suite checks them
-against the environment's own ``info`` values.
+alone, what the environment's guidance computes online (SPEC 3), with the
+guidance's own functions, so that the metrics depend on no controller's or
+environment's bookkeeping and can be checked on trajectories made by hand.
+The test suite checks them against the environment's own ``info`` values.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
+
+from auvpf.guidance.los import distance_to_path, track_errors
 
 __all__ = ["SwitchingReplay", "distance_to_polyline", "replay_switching", "segment_track_errors"]
 
 
 def distance_to_polyline(positions: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
     """Shortest 3D distance from each position to the polyline P0 → … → Pn [m].
+
+    The guidance's own :func:`auvpf.guidance.distance_to_path`, applied to a
+    whole recorded trajectory at once.
 
     Parameters
     ----------
@@ -30,14 +36,9 @@ def distance_to_polyline(positions: np.ndarray, waypoints: np.ndarray) -> np.nda
     -------
     ndarray, shape (T,)
     """
-    p = np.asarray(positions, dtype=float)[:, None, :]
-    wp = np.asarray(waypoints, dtype=float)
-    a, b = wp[:-1][None], wp[1:][None]
-    d = b - a
-    dd = np.sum(d * d, axis=-1)
-    t = np.clip(np.sum((p - a) * d, axis=-1) / dd, 0.0, 1.0)
-    closest = a + t[..., None] * d
-    return np.min(np.linalg.norm(p - closest, axis=-1), axis=-1)
+    wp = jnp.asarray(waypoints, dtype=jnp.float32)
+    d = distance_to_path(jnp.asarray(positions, dtype=jnp.float32), wp, jnp.asarray(len(wp)))
+    return np.asarray(d, dtype=float)
 
 
 def segment_track_errors(
@@ -45,10 +46,10 @@ def segment_track_errors(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Along-track s, horizontal cross-track e and vertical-track h (Breivik & Fossen 2005).
 
-    The position relative to ``p0`` is expressed in the path-tangential frame
-    R = Rz(χ) Ry(υ) of the segment ``p0 → p1`` with χ = atan2(Δy, Δx) and
-    υ = atan2(−Δz, √(Δx² + Δy²)) (NED): s runs along the segment, e is
-    positive to starboard of it, h is positive below it.
+    The guidance's own :func:`auvpf.guidance.track_errors` row by row: the
+    position relative to ``p0`` in the path-tangential frame of ``p0 → p1``;
+    s runs along the segment, e is positive to starboard of it, h is positive
+    below it.
 
     Parameters
     ----------
@@ -59,18 +60,9 @@ def segment_track_errors(
     -------
     s, e, h : ndarray, shape (T,)
     """
-    pos, a, b = (np.asarray(x, dtype=float) for x in (positions, p0, p1))
-    d = b - a
-    horiz = np.hypot(d[..., 0], d[..., 1])
-    chi = np.arctan2(d[..., 1], d[..., 0])
-    ups = np.arctan2(-d[..., 2], horiz)
-    cc, sc, cu, su = np.cos(chi), np.sin(chi), np.cos(ups), np.sin(ups)
-    r = pos - a
-    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
-    s = cc * cu * rx + sc * cu * ry - su * rz
-    e = -sc * rx + cc * ry
-    h = cc * su * rx + sc * su * ry + cu * rz
-    return s, e, h
+    pos, a, b = (jnp.asarray(x, dtype=jnp.float32) for x in (positions, p0, p1))
+    s, e, h, _ = track_errors(pos, a, b)
+    return tuple(np.asarray(v, dtype=float) for v in (s, e, h))  # type: ignore[return-value]
 
 
 class SwitchingReplay(NamedTuple):
