@@ -1,0 +1,126 @@
+"""Training throughput: environment steps per second with one gradient update per step.
+
+Paper networks and hyperparameters (Table 1), Part I task, after the warm-up
+(every timed step does one update). Each measurement runs in its own process
+pinned to one core (``taskset``-style affinity, XLA and torch single-threaded):
+
+- ours TD3, ours DDPG, Stable-Baselines3 TD3 (same envs, networks, hyperparameters);
+- two of our TD3 runs at once on two cores (the aggregate);
+- two seeds vmapped in one process on one core (the alternative for ``--seeds``).
+
+Run by hand (not part of the tests)::
+
+    python benchmarks/train_throughput.py [--steps 10000] [--skip-sb3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+
+def worker(kind: str, steps: int) -> dict:
+    """Measure one configuration in this (already pinned) process."""
+    if kind == "sb3-td3":
+        import torch
+        from stable_baselines3.common.callbacks import BaseCallback  # noqa: F401
+
+        from auvpf.agents.config import load_config
+        from auvpf.agents.sb3 import make_env, make_sb3_model
+
+        torch.set_num_threads(1)
+        cfg = load_config("td3", overrides={"train": {"learning_starts": 1000}})
+        model = make_sb3_model(cfg, make_env(cfg, 1), 0)
+        model.learn(1500)
+        t = time.perf_counter()
+        model.learn(steps, reset_num_timesteps=False)
+        return {"steps_per_s": steps / (time.perf_counter() - t)}
+
+    import jax
+
+    from auvpf.agents.config import load_config
+    from auvpf.agents.td3 import TD3
+    from auvpf.training.loop import init_carry, make_chunk
+    from auvpf.training.run import make_part_core
+
+    algo = kind.split("-")[1]
+    n_seeds = 2 if kind.endswith("vmap2") else 0
+    cfg = load_config(algo, overrides={"train": {"learning_starts": 1000, "chunk_steps": 1000}})
+    core = make_part_core(cfg, 1)
+    agent = TD3(cfg.agent, 10, 3)
+    if n_seeds:
+        keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
+        carry = jax.vmap(lambda k: init_carry(agent, core, k))(keys)
+    else:
+        carry = init_carry(agent, core, jax.random.PRNGKey(0))
+    chunk = make_chunk(agent, core, cfg.train, episodes=10**6, n_seeds=n_seeds)
+    for _ in range(2):  # compile, warm-up (1000 random steps), first updates
+        carry, _ = chunk(carry)
+    jax.block_until_ready(carry)
+    n_chunks = max(1, steps // cfg.train.chunk_steps)
+    t = time.perf_counter()
+    for _ in range(n_chunks):
+        carry, _ = chunk(carry)
+    jax.block_until_ready(carry)
+    dt = time.perf_counter() - t
+    total = n_chunks * cfg.train.chunk_steps * max(n_seeds, 1)
+    return {"steps_per_s": total / dt, "updates": int(jax.device_get(carry.agent.n_updates).max())}
+
+
+def spawn(kind: str, core: int, steps: int) -> subprocess.Popen:
+    env = {**os.environ, "XLA_FLAGS": FLAGS, "OMP_NUM_THREADS": "1"}
+    return subprocess.Popen(
+        [sys.executable, __file__, "--worker", kind, "--steps", str(steps)],
+        env=env, stdout=subprocess.PIPE, text=True,
+        preexec_fn=lambda: os.sched_setaffinity(0, {core}))
+
+
+def result(proc: subprocess.Popen) -> float:
+    out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"worker failed ({proc.returncode})")
+    return json.loads(out.strip().splitlines()[-1])["steps_per_s"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=10_000, help="timed env steps per run")
+    ap.add_argument("--skip-sb3", action="store_true")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        print(json.dumps(worker(args.worker, args.steps)))
+        return
+    cores = sorted(os.sched_getaffinity(0))
+    one = cores[-1]
+    print(f"load average before: {os.getloadavg()}", flush=True)
+    rows = []
+    kinds = ["ours-td3", "ours-ddpg"] + ([] if args.skip_sb3 else ["sb3-td3"])
+    for kind in kinds:
+        rate = result(spawn(kind, one, args.steps if kind != "sb3-td3" else args.steps // 3))
+        rows.append((kind, "1 core", rate))
+        print(f"{kind:12s} 1 core   {rate:8.0f} steps/s", flush=True)
+    if len(cores) >= 2:
+        pair = [spawn("ours-td3", c, args.steps) for c in cores[:2]]
+        rates = [result(p) for p in pair]
+        rows.append(("ours-td3 x2", "2 cores", sum(rates)))
+        print(f"ours-td3 x2  2 cores  {sum(rates):8.0f} steps/s ({rates[0]:.0f} + {rates[1]:.0f})")
+    rate = result(spawn("ours-td3-vmap2", one, args.steps))
+    rows.append(("ours-td3 vmap 2 seeds", "1 core", rate))
+    print(f"ours-td3 vmap2 1 core {rate:8.0f} steps/s (both seeds together)")
+    print(f"load average after: {os.getloadavg()}")
+    sb3 = next((r for k, _, r in rows if k == "sb3-td3"), None)
+    print("\n| trainer | cores | env steps/s (1 update/step) | vs SB3 TD3 |\n|---|---|---|---|")
+    for kind, where, rate in rows:
+        ratio = f"{rate / sb3:.1f}x" if sb3 else "-"
+        print(f"| {kind} | {where} | {rate:.0f} | {ratio} |")
+
+
+if __name__ == "__main__":
+    main()
