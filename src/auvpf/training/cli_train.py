@@ -49,17 +49,18 @@ def register(subparsers: Any) -> None:
                    help="override one config value (JSON value), e.g. train.chunk_steps=500")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
-    _PARSER[0] = p
+    _PARSER["train"] = p
 
 
-_PARSER: list[argparse.ArgumentParser] = []  # set by register(), to write command.txt
-_PARSER.append(None)  # type: ignore[arg-type]
+#: the parser made by register(), used to write command.txt
+_PARSER: dict[str, argparse.ArgumentParser] = {}
 
 
 def command_line(args: argparse.Namespace) -> str:
     """The ``auvpf train`` command line equivalent to ``args`` (non-default options only)."""
     words = ["auvpf", "train"]
-    for action in _PARSER[0]._actions if _PARSER[0] is not None else []:
+    parser = _PARSER.get("train")
+    for action in parser._actions if parser is not None else []:
         if not action.option_strings or action.dest in ("help", "func"):
             continue
         value = getattr(args, action.dest, None)
