@@ -71,6 +71,9 @@ class AgentConfig:
     """Minibatch size of every gradient update (Table 1)."""
     buffer_size: int = 100_000
     """Replay buffer capacity in transitions (Table 1)."""
+    weight_init: str = "pytorch"
+    """``"pytorch"``: U(+-1/sqrt(fan_in)) kernels and biases (torch.nn.Linear, as SB3);
+    ``"flax"``: LeCun-normal kernels, zero biases."""
 
 
 #: what each algorithm changes in AgentConfig: DDPG is TD3 with one critic, no smoothing, delay 1
@@ -274,6 +277,8 @@ def load_config(
 
 def _validate(cfg: RunConfig) -> None:
     a, t = cfg.agent, cfg.train
+    if a.weight_init not in ("pytorch", "flax"):
+        raise ConfigError(f"agent.weight_init = '{a.weight_init}': expected 'pytorch' or 'flax'")
     if a.n_critics < 1 or a.policy_delay < 1 or a.batch_size < 1 or a.buffer_size < a.batch_size:
         raise ConfigError(f"invalid agent config: {a}")
     if t.chunk_steps < 1 or t.train_freq < 1 or t.gradient_steps < 0 or t.checkpoint_every < 1:

@@ -10,7 +10,10 @@ matmul per layer instead of two separate networks, which is both simpler to
 update (one optimizer state) and faster on a CPU core. DDPG uses the same
 module with ``n_critics = 1``.
 
-Weights use flax's defaults (LeCun-normal kernels, zero biases).
+Initialisation (``weight_init``): ``"pytorch"`` (the default) draws kernels and biases
+from U(-1/sqrt(fan_in), 1/sqrt(fan_in)), as ``torch.nn.Linear`` does and so the
+Stable-Baselines3 reference; ``"flax"`` uses flax's LeCun-normal kernels and zero
+biases.
 """
 
 from __future__ import annotations
@@ -18,10 +21,28 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 from jax import Array
 
-__all__ = ["Actor", "Critic", "CriticEnsemble"]
+__all__ = ["INITS", "Actor", "Critic", "CriticEnsemble", "dense"]
+
+INITS = ("pytorch", "flax")
+
+
+def dense(width: int, fan_in: int, init: str) -> nn.Dense:
+    """A Dense layer with the named initialisation (see the module docstring)."""
+    if init == "flax":
+        return nn.Dense(width)
+    if init != "pytorch":
+        raise ValueError(f"unknown weight init '{init}' (expected one of {INITS})")
+    bound = 1.0 / float(fan_in) ** 0.5
+
+    def bias_init(key: Array, shape: tuple[int, ...], dtype: object = jnp.float32) -> Array:
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return nn.Dense(width, kernel_init=nn.initializers.variance_scaling(
+        1.0 / 3.0, "fan_in", "uniform"), bias_init=bias_init)
 
 
 class Actor(nn.Module):
@@ -31,13 +52,15 @@ class Actor(nn.Module):
     """Hidden layer widths."""
     action_size: int
     """Number of actions (3: tau_u, tau_q, tau_r normalised)."""
+    weight_init: str = "pytorch"
+    """Weight initialisation, one of INITS."""
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
         x = obs
         for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
-        return jnp.tanh(nn.Dense(self.action_size)(x))
+            x = nn.relu(dense(width, x.shape[-1], self.weight_init)(x))
+        return jnp.tanh(dense(self.action_size, x.shape[-1], self.weight_init)(x))
 
 
 class Critic(nn.Module):
@@ -45,13 +68,15 @@ class Critic(nn.Module):
 
     hidden: Sequence[int]
     """Hidden layer widths."""
+    weight_init: str = "pytorch"
+    """Weight initialisation, one of INITS."""
 
     @nn.compact
     def __call__(self, obs: Array, action: Array) -> Array:
         x = jnp.concatenate([obs, action], axis=-1)
         for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
-        return nn.Dense(1)(x)[..., 0]
+            x = nn.relu(dense(width, x.shape[-1], self.weight_init)(x))
+        return dense(1, x.shape[-1], self.weight_init)(x)[..., 0]
 
 
 class CriticEnsemble(nn.Module):
@@ -61,6 +86,8 @@ class CriticEnsemble(nn.Module):
     """Hidden layer widths of each critic."""
     n_critics: int = 2
     """Number of critics (2 for TD3, 1 for DDPG)."""
+    weight_init: str = "pytorch"
+    """Weight initialisation, one of INITS."""
 
     @nn.compact
     def __call__(self, obs: Array, action: Array) -> Array:
@@ -72,4 +99,4 @@ class CriticEnsemble(nn.Module):
             out_axes=0,
             axis_size=self.n_critics,
         )
-        return stacked(self.hidden, name="critics")(obs, action)
+        return stacked(self.hidden, self.weight_init, name="critics")(obs, action)
