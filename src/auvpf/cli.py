@@ -20,6 +20,8 @@ COMMANDS: dict[str, str] = {
     "compare": "auvpf.evaluation.compare_cli",
     "plot-training": "auvpf.evaluation.plot_training_cli",
     "train": "auvpf.training.cli_train",
+    "paper": "auvpf.evaluation.paper_cli",
+    "ship": "auvpf.training.ship",
 }
 
 

@@ -1,0 +1,61 @@
+"""``auvpf paper``: the paper's comparison on its test path, from the shipped policies.
+
+Evaluates the shipped TD3 policy (``td3-paper``), the shipped DDPG policy
+(``ddpg-paper``) and the LOS + PID baseline on the test path of Tables 3-4,
+and writes Figs. 7-10, ``metrics.json`` (entries ``td3``, ``ddpg``, ``pid``)
+and ``report.md`` into ``--out`` (default ``results/paper``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from typing import Any
+
+__all__ = ["PAPER_CONTROLLERS", "register", "run"]
+
+#: metrics.json entry -> controller spec (a shipped policy name or ``pid``)
+PAPER_CONTROLLERS: dict[str, str] = {"td3": "td3-paper", "ddpg": "ddpg-paper", "pid": "pid"}
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``paper`` sub-command."""
+    p = subparsers.add_parser(
+        "paper",
+        help="the paper's comparison: shipped TD3, shipped DDPG and the PID on the test path",
+        description="Evaluate the shipped TD3 and DDPG policies and the LOS + PID baseline on "
+        "the paper's test path (Tables 3-4); write Figs. 7-10, metrics.json and report.md.",
+    )
+    p.add_argument("--out", default="results/paper", metavar="DIR", help="output folder")
+    p.add_argument("--no-overwrite", action="store_true",
+                   help="refuse to replace a non-empty output folder")  # fmt: skip
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf paper``."""
+    from auvpf.control.policy import available_policies
+    from auvpf.evaluation.comparison import resolve_policy, run_comparison
+    from auvpf.evaluation.scenarios import make_scenario
+
+    shipped = set(available_policies())
+    missing = [spec for spec in PAPER_CONTROLLERS.values() if spec != "pid" and spec not in shipped]
+    if missing:
+        raise FileNotFoundError(
+            f"shipped policies {', '.join(missing)} are not in this installation "
+            f"(shipped: {', '.join(sorted(shipped)) or 'none'}); train them with "
+            "'auvpf train' (docs/agents.md) or compare saved ones with 'auvpf compare'"
+        )
+    controllers = {name: resolve_policy(spec) for name, spec in PAPER_CONTROLLERS.items()}
+    command = "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    metrics = run_comparison(controllers, make_scenario("paper"), args.out,
+                             overwrite=not args.no_overwrite, command=command,
+                             log=lambda m: print(m, file=sys.stderr))  # fmt: skip
+    for name, m in metrics["controllers"].items():
+        print(
+            f"{name:5s} completed={m['completed']} path error RMS "
+            f"{m['path_error_rms_m']:.3f} m, chattering {m['chattering_index']:.4f} 1/s"
+        )
+    print(f"wrote {args.out}/metrics.json, {args.out}/report.md, {args.out}/figures/")
+    return 0

@@ -1,0 +1,164 @@
+"""``auvpf ship``: choose one trained policy among seeds and ship it in the package.
+
+The rule (never the paper's test path): every candidate run's final policy is
+evaluated on ``--validation`` Part II random paths (reset seeds 500, 501, ...,
+disjoint from the evaluation seeds, which start at 1000); the candidates are
+ranked by their mean 3D path-error RMS and the median one is shipped (with an
+even number of candidates, the better of the two middle ones). The choice,
+the scores and the command lines that trained the run are written into the
+shipped policy's metadata under ``shipping``.
+
+``auvpf ship td3-paper runs/paper/td3 --out-dir src/auvpf/data/policies``
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["VALIDATION_SEED_START", "median_index", "register", "run", "validation_scores"]
+
+VALIDATION_SEED_START = 500
+_META_DROP = ("format", "version", "network", "weights", "sha256")
+
+
+def export_checkpoint_policy(seed_dir: str | Path) -> Path:
+    """Write the actor of a seed folder's latest checkpoint as ``<seed_dir>/latest/policy``.
+
+    For a run stopped before its final policy was written (a budget shorter
+    than the protocol); returns the folder holding the exported policy.
+    """
+    import json
+
+    from auvpf.agents.config import config_from_dict
+    from auvpf.agents.td3 import TD3
+    from auvpf.training.checkpoint import read_checkpoint_meta
+    from auvpf.training.run import _export, _load, make_part_core
+
+    seed_dir = Path(seed_dir)
+    cfg_file = seed_dir / "config.json"
+    if not cfg_file.is_file():
+        cfg_file = seed_dir.parent / "config.json"
+    cfg = config_from_dict(json.loads(cfg_file.read_text()), str(cfg_file))
+    meta = read_checkpoint_meta(seed_dir)
+    part = int(meta["part"])
+    core = make_part_core(cfg, part)
+    carry, _ = _load(seed_dir, TD3(cfg.agent, 10, 3), core)
+    seed = (
+        json.loads((seed_dir / "run.json").read_text())["seeds"][0]
+        if (seed_dir / "run.json").is_file()
+        else int(seed_dir.name.removeprefix("seed_"))
+    )
+    _export(seed_dir / "latest", carry, cfg, core, part, int(seed))
+    return seed_dir / "latest"
+
+
+def _candidates(paths: list[str], from_checkpoint: bool = False) -> list[Path]:
+    """Seed folders' policies: each path is a seed folder or holds ``seed_<n>/`` folders.
+
+    A seed folder's final policy is used; with ``from_checkpoint`` its latest
+    checkpoint's actor is exported and used instead.
+    """
+    out: list[Path] = []
+    for text in paths:
+        p = Path(text)
+        marker = "checkpoint.json" if from_checkpoint else "policy.json"
+        if (p / marker).is_file():
+            seeds = [p]
+        else:
+            seeds = sorted(q for q in p.glob("seed_*") if (q / marker).is_file())
+        if not seeds:
+            raise FileNotFoundError(f"{p}: no {marker} here nor in seed_*/ (unfinished run?)")
+        out.extend(export_checkpoint_policy(q) if from_checkpoint else q for q in seeds)
+    return out
+
+
+def validation_scores(policy: Any, n_paths: int, max_time_s: float = 3000.0) -> dict[str, float]:
+    """Mean path-error RMS and completion rate on ``n_paths`` Part II validation paths."""
+    from auvpf.evaluation.comparison import run_comparison
+    from auvpf.evaluation.scenarios import make_scenario
+
+    scen = make_scenario(
+        "part2", seeds=n_paths, seed_start=VALIDATION_SEED_START, max_time_s=max_time_s
+    )
+    m = run_comparison({"candidate": policy}, scen, None)["controllers"]["candidate"]
+    runs = m["runs"].values()
+    return {
+        "path_error_rms_m": float(np.mean([r["path_error_rms_m"] for r in runs])),
+        "completion_rate": float(np.mean([bool(r["completed"]) for r in runs])),
+    }
+
+
+def median_index(scores: list[float]) -> int:
+    """Index of the median score (the better of the two middle ones for an even count)."""
+    order = np.argsort(np.asarray(scores), kind="stable")
+    return int(order[(len(scores) - 1) // 2])
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf ship``."""
+    from auvpf.control.policy import load_policy, save_policy
+
+    if args.validation < 1:
+        raise ValueError(f"--validation must be at least 1, got {args.validation}")
+    runs = _candidates(args.runs, args.from_checkpoint)
+    table: list[dict[str, Any]] = []
+    for folder in runs:
+        policy = load_policy(folder)
+        score = validation_scores(policy, args.validation, args.max_time)
+        cmd_file = next(
+            (
+                d / "command.txt"
+                for d in (folder, folder.parent, folder.parent.parent)
+                if (d / "command.txt").is_file()
+            ),
+            folder / "command.txt",
+        )
+        commands = cmd_file.read_text().splitlines() if cmd_file.is_file() else []
+        table.append({"run": str(folder), **score, "commands": commands})
+        print(f"{folder}: path error RMS {score['path_error_rms_m']:.3f} m, "
+              f"completed {score['completion_rate']:.0%} of {args.validation} paths")  # fmt: skip
+    chosen = table[median_index([t["path_error_rms_m"] for t in table])]
+    policy = load_policy(chosen["run"])
+    meta = {k: v for k, v in policy.meta.items() if k not in _META_DROP}
+    meta["shipping"] = {
+        "name": args.name,
+        "rule": f"median of {len(table)} candidate(s) by mean 3D path-error RMS on "
+        f"{args.validation} Part II paths (reset seeds {VALIDATION_SEED_START}-"
+        f"{VALIDATION_SEED_START + args.validation - 1})",
+        "chosen": chosen["run"],
+        "retrain": chosen["commands"],
+        "candidates": table,
+        "command": "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+    }
+    target = save_policy(Path(args.out_dir) / args.name, policy.layers, meta)
+    print(f"shipped {chosen['run']} as {args.name}: {target}")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``ship`` sub-command."""
+    default_dir = Path(__file__).resolve().parent.parent / "data" / "policies"
+    p = subparsers.add_parser(
+        "ship", help="choose the median seed on Part II validation paths and ship its policy",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )  # fmt: skip
+    p.add_argument("name", help="shipped name, e.g. td3-paper")
+    p.add_argument("runs", nargs="+", help="run folders (a multi-seed folder counts each seed)")
+    p.add_argument("--validation", type=int, default=20, metavar="N",
+                   help="number of Part II validation paths (default 20)")  # fmt: skip
+    p.add_argument("--max-time", type=float, default=3000.0, metavar="SECONDS",
+                   help="time limit of each validation run (default 3000 s)")  # fmt: skip
+    p.add_argument("--out-dir", default=str(default_dir),
+                   help="where the shipped policies live (default: the package's)")  # fmt: skip
+    p.add_argument(
+        "--from-checkpoint",
+        action="store_true",
+        help="use each seed's latest checkpoint (a run stopped before its end)",
+    )
+    p.set_defaults(func=run)

@@ -1,0 +1,61 @@
+"""``auvpf ship`` (median-seed rule on Part II validation paths) and ``auvpf paper``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from auvpf.cli import main
+from auvpf.control.policy import available_policies, load_policy
+from auvpf.training.ship import median_index
+
+
+def test_median_index_picks_the_middle_and_the_better_of_two_middles():
+    assert median_index([3.0, 1.0, 2.0]) == 2
+    assert median_index([0.9]) == 0
+    assert median_index([4.0, 1.0, 3.0, 2.0]) == 3  # sorted 1,2,3,4: the better middle is 2.0
+
+
+def test_ship_exports_a_checkpoint_and_records_the_rule(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--part", "1", "--total-steps", "600",
+                 "--max-steps", "200", "--set", "train.learning_starts=200",
+                 "--set", "train.checkpoint_every=300", "--set", "train.chunk_steps=300",
+                 "--out", str(run), "--quiet"]) == 0  # fmt: skip
+    out = tmp_path / "policies"
+    assert main(["ship", "mine", str(run), "--validation", "2", "--max-time", "20",
+                 "--from-checkpoint", "--out-dir", str(out)]) == 0  # fmt: skip
+    shipped = load_policy(out / "mine.json")
+    exported = load_policy(run / "latest")
+    for (w1, b1), (w2, b2) in zip(shipped.layers, exported.layers, strict=True):
+        np.testing.assert_array_equal(w1, w2)
+        np.testing.assert_array_equal(b1, b2)
+    meta = json.loads((out / "mine.json").read_text())
+    assert meta["weights"] == "mine.npz" and meta["global_step"] == 600
+    ship = meta["shipping"]
+    assert ship["chosen"] == str(run / "latest")
+    assert "median of 1 candidate(s)" in ship["rule"] and "seeds 500-501" in ship["rule"]
+    assert any("auvpf train" in c for c in ship["retrain"])
+    assert ship["candidates"][0]["completion_rate"] == 0.0  # 20 s cannot finish a Part II path
+
+
+def test_ship_refuses_a_folder_without_a_policy(tmp_path, capsys):
+    assert main(["ship", "x", str(tmp_path), "--out-dir", str(tmp_path / "o")]) == 2
+    assert "no policy.json" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(
+    not {"td3-paper", "ddpg-paper"} <= set(available_policies()),
+    reason="the trained policies are not shipped in this checkout",
+)
+def test_paper_command_shipped_policies_complete_the_test_path(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["paper", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())["controllers"]
+    assert set(metrics) == {"td3", "ddpg", "pid"}
+    for name in ("td3", "ddpg", "pid"):
+        assert metrics[name]["completed"] is True, name
+        assert metrics[name]["path_error_rms_m"] < 3.0
+    assert (out / "report.md").is_file() and (out / "figures").is_dir()
