@@ -113,17 +113,26 @@ def test_same_seed_same_run_and_chunking_does_not_change_the_result():
                               other.agent.actor["params"]["Dense_0"]["kernel"])
 
 
-def test_vmapped_seeds_match_single_seed_runs():
+def test_vmapped_seeds_match_single_seed_runs_also_after_a_seed_finishes():
     core, agent = CORE, AGENT
     keys = jax.random.split(jax.random.PRNGKey(5), 2)
     batched = jax.vmap(lambda k: init_carry(agent, core, k))(keys)
-    batched, _ = make_chunk(agent, core, CFG.train, episodes=1000, n_seeds=2)(batched)
+    batched, out = make_chunk(agent, core, CFG.train, episodes=5, n_seeds=2)(batched)
+    single_chunk = make_chunk(agent, core, CFG.train, episodes=5)
+    ends = []
     for i in range(2):
-        single, _ = CHUNK(init_carry(agent, core, keys[i]))
+        single, sout = single_chunk(init_carry(agent, core, keys[i]))
         np.testing.assert_allclose(single.agent.actor["params"]["Dense_0"]["kernel"],
                                    batched.agent.actor["params"]["Dense_0"]["kernel"][i],
                                    rtol=1e-5, atol=1e-6)
-        assert int(single.episode) == int(batched.episode[i])
+        for name in ("episode", "step", "global_step"):
+            assert int(getattr(single, name)) == int(getattr(batched, name)[i])
+        assert int(single.buffer.size) == int(batched.buffer.size[i])
+        np.testing.assert_array_equal(single.buffer.data.obs, batched.buffer.data.obs[i])
+        np.testing.assert_array_equal(np.asarray(sout.done), np.asarray(out.done)[i])
+        ends.append(int(single.step))
+    assert int(single.episode) == 5 and max(ends) < 40  # both finished inside the chunk
+    assert ends[0] != ends[1], "the seeds should finish at different steps"
 
 
 def test_next_part_keeps_agent_and_buffer_and_continues_global_step():

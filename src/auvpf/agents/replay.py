@@ -52,12 +52,23 @@ def buffer_init(capacity: int, obs_size: int, action_size: int) -> ReplayBuffer:
     return ReplayBuffer(data=data, ptr=jnp.int32(0), size=jnp.int32(0))
 
 
-def buffer_add(buf: ReplayBuffer, tr: Batch) -> ReplayBuffer:
-    """Insert one transition (unbatched fields) at ``ptr``, overwriting the oldest when full."""
+def buffer_add(buf: ReplayBuffer, tr: Batch, active: Array | None = None) -> ReplayBuffer:
+    """Insert one transition (unbatched fields) at ``ptr``, overwriting the oldest when full.
+
+    With ``active`` (a boolean scalar) given, an inactive insert rewrites the row it would
+    overwrite with its old contents and leaves ``ptr`` and ``size``: a row-sized select,
+    for ``vmap`` (where a select over the whole buffer would copy it every step).
+    """
     i = buf.ptr
-    data = jax.tree.map(lambda store, x: store.at[i].set(x.astype(store.dtype)), buf.data, tr)
     cap = buf.capacity
-    return ReplayBuffer(data=data, ptr=(i + 1) % cap, size=jnp.minimum(buf.size + 1, cap))
+    if active is None:
+        data = jax.tree.map(lambda store, x: store.at[i].set(x.astype(store.dtype)), buf.data, tr)
+        return ReplayBuffer(data=data, ptr=(i + 1) % cap, size=jnp.minimum(buf.size + 1, cap))
+    data = jax.tree.map(
+        lambda store, x: store.at[i].set(jnp.where(active, x.astype(store.dtype), store[i])),
+        buf.data, tr)
+    n = active.astype(jnp.int32)
+    return ReplayBuffer(data=data, ptr=(i + n) % cap, size=jnp.minimum(buf.size + n, cap))
 
 
 def buffer_sample(buf: ReplayBuffer, key: Array, batch_size: int) -> Batch:

@@ -107,9 +107,15 @@ def next_part_carry(prev: Carry, core: Any, keep_buffer: bool) -> Carry:
     return _fresh_counters(prev.agent, buf, env_state, obs, key, prev.global_step)
 
 
-def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int,
-              total_steps: int = 0) -> Callable[[Carry], tuple[Carry, StepOut]]:
-    """One environment step with its updates, as a pure function of the carry."""
+def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_steps: int = 0,
+              masked: bool = False) -> Callable[[Carry], tuple[Carry, StepOut]]:
+    """One environment step with its updates, as a pure function of the carry.
+
+    A finished part idles through ``lax.cond``. With ``masked`` (used under ``vmap``,
+    where a cond turns into a select over the whole carry, replay buffer included)
+    the step instead always runs and gates each effect on ``active``: a row-sized
+    buffer write, no update, unchanged env, key and counters. Both give the same values.
+    """
     cfg = agent.config
     limit = total_steps if total_steps > 0 else _NO_LIMIT
     start_updates = max(tcfg.learning_starts, cfg.batch_size)
@@ -131,7 +137,7 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int,
     def no_updates(ag: AgentState, buf: ReplayBuffer, key: Array) -> tuple:
         return ag, jnp.float32(0.0), jnp.float32(0.0), jnp.int32(0), jnp.int32(0)
 
-    def live(c: Carry) -> tuple[Carry, StepOut]:
+    def live(c: Carry, gate: Array | None = None) -> tuple[Carry, StepOut]:
         key, k_rand, k_noise, k_reset, k_upd = jax.random.split(c.key, 5)
         warm = c.buffer.size < tcfg.learning_starts
         a_rand = jax.random.uniform(k_rand, (n_act,), jnp.float32, -1.0, 1.0)
@@ -142,11 +148,13 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int,
         es, next_obs, reward, terminated, truncated, info = core.step(c.env_state, action)
         # bootstrap through truncation: only a true terminal state has terminated = 1
         buf = buffer_add(c.buffer, Batch(c.obs, action, reward, next_obs,
-                                         terminated.astype(jnp.float32)))
-        done = terminated | truncated
+                                         terminated.astype(jnp.float32)), gate)
+        done = terminated | truncated if gate is None else (terminated | truncated) & gate
         es, obs = jax.lax.cond(done, lambda: core.reset(k_reset), lambda: (es, next_obs))
 
         do_upd = (buf.size >= start_updates) & (c.step % tcfg.train_freq == 0)
+        if gate is not None:
+            do_upd = do_upd & gate
         ag, cl, al, nc, na = jax.lax.cond(do_upd, updates, no_updates, c.agent, buf, k_upd)
 
         ep_return = c.ep_return + reward
@@ -170,6 +178,11 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int,
             ep_return=keep(ep_return), ep_length=keep(ep_length), ep_critic_loss=keep(ep_cl),
             ep_actor_loss=keep(ep_al), ep_n_critic=keep(ep_nc), ep_n_actor=keep(ep_na),
         )  # fmt: skip
+        if gate is not None:
+            small = lambda new, old: jnp.where(gate, new, old)  # noqa: E731
+            nxt = nxt._replace(**{f: jax.tree.map(small, getattr(nxt, f), getattr(c, f))
+                                  for f in Carry._fields if f not in ("agent", "buffer")})
+            out = out._replace(global_step=nxt.global_step)
         return nxt, out
 
     def idle(c: Carry) -> tuple[Carry, StepOut]:
@@ -180,6 +193,8 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int,
 
     def step(c: Carry) -> tuple[Carry, StepOut]:
         active = (c.episode < episodes) & (c.step < limit)
+        if masked:
+            return live(c, active)
         return jax.lax.cond(active, live, idle, c)
 
     return step
@@ -191,7 +206,7 @@ def make_chunk(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_st
 
     ``n_seeds > 0`` maps the chunk over a leading seed axis of the carry (``vmap``).
     """
-    step = make_step(agent, core, tcfg, episodes, total_steps)
+    step = make_step(agent, core, tcfg, episodes, total_steps, masked=n_seeds > 0)
 
     def chunk(c: Carry) -> tuple[Carry, StepOut]:
         return jax.lax.scan(lambda cc, _: step(cc), c, None, length=tcfg.chunk_steps)
