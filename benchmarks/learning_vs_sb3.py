@@ -29,13 +29,18 @@ FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 def config(algo: str, steps: int, max_steps: int):
     from auvpf.agents.config import load_config
 
-    return load_config(algo, overrides={
-        "part1": {"episodes": 10**6, "total_steps": steps, "max_steps": max_steps},
-        "train": {"tensorboard": False, "progress": False, "learning_starts": 1000}})
+    return load_config(
+        algo,
+        overrides={
+            "part1": {"episodes": 10**6, "total_steps": steps, "max_steps": max_steps},
+            "train": {"tensorboard": False, "progress": False, "learning_starts": 1000},
+        },
+    )
 
 
-def worker(backend: str, algo: str, seeds: list[int], steps: int, max_steps: int,
-           out: Path, n_eval: int) -> dict:
+def worker(
+    backend: str, algo: str, seeds: list[int], steps: int, max_steps: int, out: Path, n_eval: int
+) -> dict:
     from auvpf.control.policy import load_policy
     from auvpf.training.quick_eval import episode_returns
     from auvpf.training.run import make_part_core, train_seeds
@@ -69,8 +74,19 @@ def main() -> None:
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     if args.worker:
-        print(json.dumps(worker(args.worker, args.algo, seeds, args.steps, args.max_steps,
-                                args.out, args.eval_episodes)))
+        print(
+            json.dumps(
+                worker(
+                    args.worker,
+                    args.algo,
+                    seeds,
+                    args.steps,
+                    args.max_steps,
+                    args.out,
+                    args.eval_episodes,
+                )
+            )
+        )
         return
     cores = sorted(os.sched_getaffinity(0))
     env = {**os.environ, "XLA_FLAGS": FLAGS, "OMP_NUM_THREADS": "1"}
@@ -79,9 +95,12 @@ def main() -> None:
     for i, backend in enumerate(("jax", "sb3")):
         core = cores[i % len(cores)]
         procs[backend] = subprocess.Popen(
-            [sys.executable, __file__, "--worker", backend, *sys.argv[1:]], env=env,
-            stdout=subprocess.PIPE, text=True,
-            preexec_fn=lambda c=core: os.sched_setaffinity(0, {c}))
+            [sys.executable, __file__, "--worker", backend, *sys.argv[1:]],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+            preexec_fn=lambda c=core: os.sched_setaffinity(0, {c}),
+        )
     results = {}
     for backend, p in procs.items():
         out, _ = p.communicate()
@@ -89,15 +108,20 @@ def main() -> None:
             raise SystemExit(f"{backend} worker failed")
         results[backend] = json.loads(out.strip().splitlines()[-1])
     print(f"load average after: {os.getloadavg()}")
-    print(f"\n{args.algo}, Part I, {args.steps} env steps per run, episodes of "
-          f"{args.max_steps} steps, evaluation: mean return of {args.eval_episodes} "
-          "deterministic episodes (same initial conditions for every policy)\n")
+    print(
+        f"\n{args.algo}, Part I, {args.steps} env steps per run, episodes of "
+        f"{args.max_steps} steps, evaluation: mean return of {args.eval_episodes} "
+        "deterministic episodes (same initial conditions for every policy)\n"
+    )
     print("| backend | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std |")
     print("|---|" + "---|" * (len(seeds) + 1))
     for backend, scores in results.items():
         vals = np.array([scores[str(s)] for s in seeds])
-        print(f"| {backend} | " + " | ".join(f"{v:.0f}" for v in vals) +
-              f" | {vals.mean():.0f} ± {vals.std(ddof=1) if len(vals) > 1 else 0.0:.0f} |")
+        print(
+            f"| {backend} | "
+            + " | ".join(f"{v:.0f}" for v in vals)
+            + f" | {vals.mean():.0f} ± {vals.std(ddof=1) if len(vals) > 1 else 0.0:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -77,8 +77,11 @@ def spawn(kind: str, core: int, steps: int) -> subprocess.Popen:
     env = {**os.environ, "XLA_FLAGS": FLAGS, "OMP_NUM_THREADS": "1"}
     return subprocess.Popen(
         [sys.executable, __file__, "--worker", kind, "--steps", str(steps)],
-        env=env, stdout=subprocess.PIPE, text=True,
-        preexec_fn=lambda: os.sched_setaffinity(0, {core}))
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: os.sched_setaffinity(0, {core}),
+    )
 
 
 def result(proc: subprocess.Popen) -> float:

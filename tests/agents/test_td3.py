@@ -17,8 +17,9 @@ B = 16
 
 
 def small(algo: str = "td3", **changes) -> TD3:
-    cfg = dataclasses.replace(load_config(algo).agent, actor_hidden=(8, 6),
-                              critic_hidden=(7, 5, 9), **changes)
+    cfg = dataclasses.replace(
+        load_config(algo).agent, actor_hidden=(8, 6), critic_hidden=(7, 5, 9), **changes
+    )
     return TD3(cfg, 10, 3)
 
 
@@ -26,11 +27,13 @@ def batch(seed: int = 0, terminated=None) -> Batch:
     rng = np.random.default_rng(seed)
     term = rng.integers(0, 2, B)
     term = term if terminated is None else terminated
-    return Batch(obs=jnp.asarray(rng.normal(size=(B, 10)), jnp.float32),
-                 action=jnp.asarray(rng.uniform(-1, 1, (B, 3)), jnp.float32),
-                 reward=jnp.asarray(rng.normal(size=B), jnp.float32),
-                 next_obs=jnp.asarray(rng.normal(size=(B, 10)), jnp.float32),
-                 terminated=jnp.asarray(term, jnp.float32))
+    return Batch(
+        obs=jnp.asarray(rng.normal(size=(B, 10)), jnp.float32),
+        action=jnp.asarray(rng.uniform(-1, 1, (B, 3)), jnp.float32),
+        reward=jnp.asarray(rng.normal(size=B), jnp.float32),
+        next_obs=jnp.asarray(rng.normal(size=(B, 10)), jnp.float32),
+        terminated=jnp.asarray(term, jnp.float32),
+    )
 
 
 def np_mlp(params: dict, x: np.ndarray, out: str) -> np.ndarray:
@@ -46,29 +49,34 @@ def np_critics(critic: dict, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
     stacked = critic["params"]["critics"]
     n = next(iter(stacked.values()))["kernel"].shape[0]
     x = np.concatenate([obs, act], -1)
-    return np.stack([np_mlp(jax.tree.map(lambda p, i=i: np.asarray(p)[i], stacked), x, "id")
-                     for i in range(n)])
+    return np.stack(
+        [np_mlp(jax.tree.map(lambda p, i=i: np.asarray(p)[i], stacked), x, "id") for i in range(n)]
+    )
 
 
 def test_critic_target_is_clipped_double_q_with_clipped_smoothing_noise_by_hand():
     agent = small(target_noise=1.0, target_noise_clip=0.5, gamma=0.9)
     state = jax.jit(agent.init)(jax.random.PRNGKey(0))
     # make the targets differ from the online networks
-    state = state._replace(actor_target=jax.tree.map(lambda p: p * 3.0, state.actor_target),
-                           critic_target=jax.tree.map(lambda p: p + 0.1, state.critic_target))
+    state = state._replace(
+        actor_target=jax.tree.map(lambda p: p * 3.0, state.actor_target),
+        critic_target=jax.tree.map(lambda p: p + 0.1, state.critic_target),
+    )
     b, key = batch(1), jax.random.PRNGKey(7)
     raw = np.asarray(jax.random.normal(key, (B, 3)))
     eps = np.clip(1.0 * raw, -0.5, 0.5)
     assert (np.abs(raw) > 0.5).any(), "the test must exercise the noise clip"
-    next_a = np.clip(np_mlp(state.actor_target["params"], np.asarray(b.next_obs), "tanh") + eps,
-                     -1, 1)
+    next_a = np.clip(
+        np_mlp(state.actor_target["params"], np.asarray(b.next_obs), "tanh") + eps, -1, 1
+    )
     assert (np.abs(next_a) == 1).any(), "the test must exercise the action clip"
     q_next = np_critics(state.critic_target, np.asarray(b.next_obs), next_a)
     assert not np.allclose(q_next[0], q_next[1])
     y = np.asarray(b.reward) + 0.9 * (1 - np.asarray(b.terminated)) * q_next.min(0)
     np.testing.assert_allclose(agent.smoothing_noise(key, (B, 3)), eps, rtol=1e-6)
-    np.testing.assert_allclose(jax.jit(agent.critic_target)(state, b, jnp.asarray(eps)), y,
-                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        jax.jit(agent.critic_target)(state, b, jnp.asarray(eps)), y, rtol=1e-5, atol=1e-5
+    )
     # and the update's critic loss uses exactly that target: sum_i mean((Q_i - y)^2)
     q = np_critics(state.critic, np.asarray(b.obs), np.asarray(b.action))
     expected = ((q - y[None]) ** 2).mean(-1).sum()
@@ -86,6 +94,13 @@ def test_terminated_does_not_bootstrap_and_truncated_does():
     assert np.all(np.abs(np.asarray(go) - np.asarray(batch(2).reward)) > 1e-6)
 
 
+def moved(a, c) -> bool:
+    """Whether any leaf of pytree ``a`` differs from ``c``."""
+    return not all(
+        np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(c), strict=True)
+    )
+
+
 @pytest.mark.parametrize(("algo", "delay"), [("td3", 2), ("td3", 3), ("ddpg", 1)])
 def test_actor_and_targets_update_every_policy_delay_critic_updates(algo, delay):
     agent = small(algo, policy_delay=delay)
@@ -94,9 +109,6 @@ def test_actor_and_targets_update_every_policy_delay_critic_updates(algo, delay)
     upd = jax.jit(agent.update)
     for k in range(1, 2 * delay + 2):
         new, info = upd(state, b, jax.random.PRNGKey(k))
-        moved = lambda a, c: not all(  # noqa: E731
-            np.array_equal(x, y)
-            for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(c), strict=True))
         assert moved(new.critic, state.critic)
         expect = k % delay == 0
         assert moved(new.actor, state.actor) == expect
@@ -111,15 +123,21 @@ def test_soft_update_moves_targets_by_tau():
     tau = 0.25
     agent = small(policy_delay=1, tau=tau)
     state = jax.jit(agent.init)(jax.random.PRNGKey(3))
-    state = state._replace(actor_target=jax.tree.map(lambda p: p - 0.3, state.actor_target),
-                           critic_target=jax.tree.map(lambda p: p + 0.2, state.critic_target))
+    state = state._replace(
+        actor_target=jax.tree.map(lambda p: p - 0.3, state.actor_target),
+        critic_target=jax.tree.map(lambda p: p + 0.2, state.critic_target),
+    )
     new, _ = jax.jit(agent.update)(state, batch(4), jax.random.PRNGKey(4))
-    for online, old, target in ((new.actor, state.actor_target, new.actor_target),
-                                (new.critic, state.critic_target, new.critic_target)):
-        for o, t0, t1 in zip(jax.tree.leaves(online), jax.tree.leaves(old),
-                             jax.tree.leaves(target), strict=True):
-            np.testing.assert_allclose(t1, tau * np.asarray(o) + (1 - tau) * np.asarray(t0),
-                                       rtol=1e-6, atol=1e-7)
+    for online, old, target in (
+        (new.actor, state.actor_target, new.actor_target),
+        (new.critic, state.critic_target, new.critic_target),
+    ):
+        for o, t0, t1 in zip(
+            jax.tree.leaves(online), jax.tree.leaves(old), jax.tree.leaves(target), strict=True
+        ):
+            np.testing.assert_allclose(
+                t1, tau * np.asarray(o) + (1 - tau) * np.asarray(t0), rtol=1e-6, atol=1e-7
+            )
 
 
 def test_ddpg_config_has_one_critic_no_smoothing_noise_and_delay_one():
@@ -133,7 +151,11 @@ def test_ddpg_config_has_one_critic_no_smoothing_noise_and_delay_one():
     assert np.all(np.asarray(agent.smoothing_noise(jax.random.PRNGKey(0), (B, 3))) == 0.0)
     td3 = load_config("td3").agent
     assert (td3.n_critics, td3.policy_delay, td3.target_noise, td3.target_noise_clip) == (
-        2, 2, 0.2, 0.5)
+        2,
+        2,
+        0.2,
+        0.5,
+    )
 
 
 def test_paper_networks_have_the_figure_5_shapes():
@@ -150,8 +172,7 @@ def test_paper_networks_have_the_figure_5_shapes():
 def test_replay_buffer_wraps_around_and_counts():
     buf = buffer_init(3, 10, 3)
     for i in range(5):
-        tr = Batch(jnp.full(10, i), jnp.full(3, i), jnp.float32(i), jnp.full(10, i),
-                   jnp.float32(0))
+        tr = Batch(jnp.full(10, i), jnp.full(3, i), jnp.float32(i), jnp.full(10, i), jnp.float32(0))
         buf = buffer_add(buf, tr)
     assert int(buf.size) == 3 and int(buf.ptr) == 2
     np.testing.assert_array_equal(buf.data.reward, [3.0, 4.0, 2.0])

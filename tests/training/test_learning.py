@@ -19,15 +19,18 @@ from auvpf.training.loop import init_carry
 from auvpf.training.quick_eval import episode_returns
 from auvpf.training.run import make_part_core, train_seeds
 
-SHORT = {"part1": {"episodes": 40, "max_steps": 250},
-         "train": {"learning_starts": 1000, "chunk_steps": 500, "tensorboard": False,
-                   "progress": False}}
+SHORT = {
+    "part1": {"episodes": 40, "max_steps": 250},
+    "train": {"learning_starts": 1000, "chunk_steps": 500, "tensorboard": False, "progress": False},
+}
 
 
 def clearly_better(trained: np.ndarray, untrained: np.ndarray) -> None:
     gain = trained - untrained  # paired: the same initial conditions
     assert trained.mean() > untrained.mean() + 0.25 * abs(untrained.mean()), (
-        trained.mean(), untrained.mean())
+        trained.mean(),
+        untrained.mean(),
+    )
     assert (gain > 0).mean() >= 0.75, gain
 
 
@@ -43,8 +46,9 @@ def test_short_part_one_run_beats_the_untrained_policy(algo, tmp_path):
     untrained = episode_returns(actor_layers(start), core, 32)
     clearly_better(trained, untrained)
     # the exported policy is the trained actor
-    np.testing.assert_array_equal(load_policy(tmp_path).layers[0][0],
-                                  actor_layers(final.agent.actor)[0][0])
+    np.testing.assert_array_equal(
+        load_policy(tmp_path).layers[0][0], actor_layers(final.agent.actor)[0][0]
+    )
 
 
 @pytest.mark.slow
@@ -54,8 +58,9 @@ def test_short_sb3_run_beats_the_untrained_policy(tmp_path):
 
     cfg = load_config("ddpg", overrides={**SHORT, "part1": {"episodes": 30, "max_steps": 250}})
     core = make_part_core(cfg, 1)
-    untrained = episode_returns(sb3_actor_layers(make_sb3_model(cfg, make_env(cfg, 1), 0)),
-                                core, 32)
+    untrained = episode_returns(
+        sb3_actor_layers(make_sb3_model(cfg, make_env(cfg, 1), 0)), core, 32
+    )
     train_sb3(cfg, tmp_path, 0, [1], quiet=True)
     trained = episode_returns(load_policy(tmp_path).layers, core, 32)
     clearly_better(trained, untrained)

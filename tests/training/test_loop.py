@@ -27,13 +27,17 @@ class ToyCore:
     obs_size, action_size, max_steps = 10, 3, 7
 
     def observe(self, s: ToyState) -> jax.Array:
-        return jnp.concatenate([s.x, jnp.full(1, s.steps / 10.0), jnp.full(6, s.terminal_at / 10.0)]
-                               ).astype(jnp.float32)
+        return jnp.concatenate(
+            [s.x, jnp.full(1, s.steps / 10.0), jnp.full(6, s.terminal_at / 10.0)]
+        ).astype(jnp.float32)
 
     def reset(self, key):
         k1, k2 = jax.random.split(key)
-        s = ToyState(jax.random.uniform(k1, (3,), minval=-1, maxval=1), jnp.int32(0),
-                     jax.random.randint(k2, (), 3, 10))  # >= 7: never terminates
+        s = ToyState(
+            jax.random.uniform(k1, (3,), minval=-1, maxval=1),
+            jnp.int32(0),
+            jax.random.randint(k2, (), 3, 10),
+        )  # >= 7: never terminates
         return s, self.observe(s)
 
     def step(self, s, action):
@@ -45,10 +49,17 @@ class ToyCore:
 
 
 def setup(learning_starts=10, chunk=40, **train):
-    cfg = load_config("td3", overrides={"train": {"learning_starts": learning_starts,
-                                                  "chunk_steps": chunk, **train}})
-    agent = TD3(dataclasses.replace(cfg.agent, actor_hidden=(8,), critic_hidden=(8,),
-                                    batch_size=8, buffer_size=500), 10, 3)
+    cfg = load_config(
+        "td3",
+        overrides={"train": {"learning_starts": learning_starts, "chunk_steps": chunk, **train}},
+    )
+    agent = TD3(
+        dataclasses.replace(
+            cfg.agent, actor_hidden=(8,), critic_hidden=(8,), batch_size=8, buffer_size=500
+        ),
+        10,
+        3,
+    )
     return cfg, agent
 
 
@@ -73,7 +84,7 @@ def test_buffer_holds_true_next_obs_and_only_termination_stops_bootstrap():
     assert np.all(steps[truncated] == ToyCore.max_steps)
     # s' is the true next observation: equal to the next row's s unless the env was reset
     cont = ~done[:-1]
-    np.testing.assert_array_equal(d.next_obs[:n - 1][cont], d.obs[1:n][cont])
+    np.testing.assert_array_equal(d.next_obs[: n - 1][cont], d.obs[1:n][cont])
     assert np.all(d.obs[1:n][done[:-1], 3] == 0.0)  # a reset starts at step 0
     assert int(carry.episode) == done.sum() and int(carry.step) == n
     lengths = np.asarray(out.ep_length)[done]
@@ -109,8 +120,10 @@ def test_same_seed_same_run_and_chunking_does_not_change_the_result():
     for x, y, z in zip(jax.tree.leaves(a), jax.tree.leaves(b), jax.tree.leaves(c), strict=True):
         np.testing.assert_array_equal(x, y)
         np.testing.assert_array_equal(x, z)
-    assert not np.array_equal(a.agent.actor["params"]["Dense_0"]["kernel"],
-                              other.agent.actor["params"]["Dense_0"]["kernel"])
+    assert not np.array_equal(
+        a.agent.actor["params"]["Dense_0"]["kernel"],
+        other.agent.actor["params"]["Dense_0"]["kernel"],
+    )
 
 
 def test_vmapped_seeds_match_single_seed_runs_also_after_a_seed_finishes():
@@ -122,9 +135,12 @@ def test_vmapped_seeds_match_single_seed_runs_also_after_a_seed_finishes():
     ends = []
     for i in range(2):
         single, sout = single_chunk(init_carry(agent, core, keys[i]))
-        np.testing.assert_allclose(single.agent.actor["params"]["Dense_0"]["kernel"],
-                                   batched.agent.actor["params"]["Dense_0"]["kernel"][i],
-                                   rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(
+            single.agent.actor["params"]["Dense_0"]["kernel"],
+            batched.agent.actor["params"]["Dense_0"]["kernel"][i],
+            rtol=1e-5,
+            atol=1e-6,
+        )
         for name in ("episode", "step", "global_step"):
             assert int(getattr(single, name)) == int(getattr(batched, name)[i])
         assert int(single.buffer.size) == int(batched.buffer.size[i])
@@ -141,6 +157,8 @@ def test_next_part_keeps_agent_and_buffer_and_continues_global_step():
     nxt = next_part_carry(carry, core, keep_buffer=True)
     assert int(nxt.global_step) == 40 and int(nxt.step) == 0 and int(nxt.episode) == 0
     assert int(nxt.buffer.size) == 40
-    np.testing.assert_array_equal(nxt.agent.actor["params"]["Dense_0"]["kernel"],
-                                  carry.agent.actor["params"]["Dense_0"]["kernel"])
+    np.testing.assert_array_equal(
+        nxt.agent.actor["params"]["Dense_0"]["kernel"],
+        carry.agent.actor["params"]["Dense_0"]["kernel"],
+    )
     assert int(next_part_carry(carry, core, keep_buffer=False).buffer.size) == 0

@@ -19,10 +19,23 @@ from auvpf.control.policy import load_policy
 from auvpf.training.logs import CSV_COLUMNS
 
 # tiny networks and short episodes: these tests check the machinery, not learning
-TINY = ["--set", "agent.actor_hidden=[16]", "--set", "agent.critic_hidden=[16]",
-        "--set", "agent.batch_size=16", "--set", "agent.buffer_size=2000",
-        "--set", "train.learning_starts=100", "--set", "train.chunk_steps=100",
-        "--set", "train.tensorboard=false", "--quiet"]
+TINY = [
+    "--set",
+    "agent.actor_hidden=[16]",
+    "--set",
+    "agent.critic_hidden=[16]",
+    "--set",
+    "agent.batch_size=16",
+    "--set",
+    "agent.buffer_size=2000",
+    "--set",
+    "train.learning_starts=100",
+    "--set",
+    "train.chunk_steps=100",
+    "--set",
+    "train.tensorboard=false",
+    "--quiet",
+]
 
 
 def rows(path: Path) -> list[dict[str, str]]:
@@ -34,19 +47,49 @@ def rows(path: Path) -> list[dict[str, str]]:
 
 def test_two_part_run_writes_the_documented_folder(tmp_path):
     out = tmp_path / "run"
-    rc = main(["train", "--algo", "ddpg", "--out", str(out), "--episodes", "3",
-               "--max-steps", "60", "--seed", "1", *TINY])
+    rc = main(
+        [
+            "train",
+            "--algo",
+            "ddpg",
+            "--out",
+            str(out),
+            "--episodes",
+            "3",
+            "--max-steps",
+            "60",
+            "--seed",
+            "1",
+            *TINY,
+        ]
+    )
     assert rc == 0
-    for name in ("config.json", "run.json", "command.txt", "episodes.csv", "checkpoint.json",
-                 "policy.npz", "policy.json", "part1/policy.json", "part1/checkpoint.json",
-                 "part2/policy.json", "part2/checkpoint.json"):
+    for name in (
+        "config.json",
+        "run.json",
+        "command.txt",
+        "episodes.csv",
+        "checkpoint.json",
+        "policy.npz",
+        "policy.json",
+        "part1/policy.json",
+        "part1/checkpoint.json",
+        "part2/policy.json",
+        "part2/checkpoint.json",
+    ):
         assert (out / name).is_file(), name
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["agent"]["n_critics"] == 1 and cfg["part2"]["max_steps"] == 60
     assert "--algo ddpg" in (out / "command.txt").read_text()
     r = rows(out / "episodes.csv")
     assert [(int(x["part"]), int(x["episode"])) for x in r] == [
-        (1, 1), (1, 2), (1, 3), (2, 1), (2, 2), (2, 3)]
+        (1, 1),
+        (1, 2),
+        (1, 3),
+        (2, 1),
+        (2, 2),
+        (2, 3),
+    ]
     steps = [int(x["global_step"]) for x in r]
     assert steps == sorted(steps) and steps[2] == 180  # Part I episodes run to the limit
     rewards = [float(x["reward"]) for x in r[:3]]
@@ -58,8 +101,27 @@ def test_two_part_run_writes_the_documented_folder(tmp_path):
 
     # Part II alone, from Part I's networks of that run
     out2 = tmp_path / "p2"
-    assert main(["train", "--algo", "ddpg", "--part", "2", "--init", str(out), "--out",
-                 str(out2), "--episodes", "1", "--max-steps", "60", *TINY]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ddpg",
+                "--part",
+                "2",
+                "--init",
+                str(out),
+                "--out",
+                str(out2),
+                "--episodes",
+                "1",
+                "--max-steps",
+                "60",
+                *TINY,
+            ]
+        )
+        == 0
+    )
     r2 = rows(out2 / "episodes.csv")
     assert len(r2) == 1 and r2[0]["part"] == "2"
     assert int(r2[0]["global_step"]) == 180 + 60  # global step continues from Part I
@@ -76,8 +138,27 @@ def test_unknown_config_key_is_an_error_naming_key_and_file(tmp_path, capsys):
 @pytest.mark.slow
 def test_several_seeds_in_one_process_get_one_folder_each(tmp_path):
     out = tmp_path / "seeds"
-    assert main(["train", "--part", "1", "--seeds", "0,1", "--parallel", "vmap", "--out",
-                 str(out), "--episodes", "2", "--max-steps", "50", *TINY]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--part",
+                "1",
+                "--seeds",
+                "0,1",
+                "--parallel",
+                "vmap",
+                "--out",
+                str(out),
+                "--episodes",
+                "2",
+                "--max-steps",
+                "50",
+                *TINY,
+            ]
+        )
+        == 0
+    )
     a, b = load_policy(out / "seed_0"), load_policy(out / "seed_1")
     assert (a.meta["seed"], b.meta["seed"]) == (0, 1)
     assert not np.array_equal(a.layers[0][0], b.layers[0][0])
@@ -86,9 +167,25 @@ def test_several_seeds_in_one_process_get_one_folder_each(tmp_path):
 
 
 def _cmd(out: Path) -> list[str]:
-    return [sys.executable, "-m", "auvpf.cli", "train", "--part", "1", "--out", str(out),
-            "--total-steps", "6000", "--episodes", "1000", "--max-steps", "150",
-            "--set", "train.checkpoint_every=1000", *TINY]
+    return [
+        sys.executable,
+        "-m",
+        "auvpf.cli",
+        "train",
+        "--part",
+        "1",
+        "--out",
+        str(out),
+        "--total-steps",
+        "6000",
+        "--episodes",
+        "1000",
+        "--max-steps",
+        "150",
+        "--set",
+        "train.checkpoint_every=1000",
+        *TINY,
+    ]
 
 
 def _arrays(path: Path) -> dict[str, np.ndarray]:
@@ -98,9 +195,12 @@ def _arrays(path: Path) -> dict[str, np.ndarray]:
 
 @pytest.mark.slow
 def test_sigkill_then_resume_ends_bitwise_where_the_uninterrupted_run_ends(tmp_path):
-    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax-cache"),
-           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-           "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"}
+    env = {
+        **os.environ,
+        "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax-cache"),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+    }
     full, cut = tmp_path / "full", tmp_path / "cut"
     ref = subprocess.Popen(_cmd(full), env=env)
     victim = subprocess.Popen(_cmd(cut), env=env, stderr=subprocess.PIPE, text=True)
@@ -120,8 +220,13 @@ def test_sigkill_then_resume_ends_bitwise_where_the_uninterrupted_run_ends(tmp_p
     at = json.loads((cut / "checkpoint.json").read_text())["global_step"]
     assert 2000 <= at < 6000 and not (cut / "policy.json").exists()
 
-    resumed = subprocess.run([sys.executable, "-m", "auvpf.cli", "train", "--resume", str(cut),
-                              "--quiet"], env=env, capture_output=True, text=True, timeout=300)
+    resumed = subprocess.run(
+        [sys.executable, "-m", "auvpf.cli", "train", "--resume", str(cut), "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert f"resuming from global step {at}" in resumed.stderr
     assert ref.wait(timeout=300) == 0

@@ -3,5 +3,12 @@
 from auvpf.agents.config import ALGO_PRESETS, AgentConfig, RunConfig, TrainConfig, load_config
 from auvpf.agents.td3 import TD3, AgentState
 
-__all__ = ["ALGO_PRESETS", "TD3", "AgentConfig", "AgentState", "RunConfig", "TrainConfig",
-           "load_config"]
+__all__ = [
+    "ALGO_PRESETS",
+    "TD3",
+    "AgentConfig",
+    "AgentState",
+    "RunConfig",
+    "TrainConfig",
+    "load_config",
+]

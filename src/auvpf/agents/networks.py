@@ -41,8 +41,11 @@ def dense(width: int, fan_in: int, init: str) -> nn.Dense:
     def bias_init(key: Array, shape: tuple[int, ...], dtype: object = jnp.float32) -> Array:
         return jax.random.uniform(key, shape, dtype, -bound, bound)
 
-    return nn.Dense(width, kernel_init=nn.initializers.variance_scaling(
-        1.0 / 3.0, "fan_in", "uniform"), bias_init=bias_init)
+    return nn.Dense(
+        width,
+        kernel_init=nn.initializers.variance_scaling(1.0 / 3.0, "fan_in", "uniform"),
+        bias_init=bias_init,
+    )
 
 
 class Actor(nn.Module):

@@ -66,7 +66,9 @@ def buffer_add(buf: ReplayBuffer, tr: Batch, active: Array | None = None) -> Rep
         return ReplayBuffer(data=data, ptr=(i + 1) % cap, size=jnp.minimum(buf.size + 1, cap))
     data = jax.tree.map(
         lambda store, x: store.at[i].set(jnp.where(active, x.astype(store.dtype), store[i])),
-        buf.data, tr)
+        buf.data,
+        tr,
+    )
     n = active.astype(jnp.int32)
     return ReplayBuffer(data=data, ptr=(i + n) % cap, size=jnp.minimum(buf.size + n, cap))
 

@@ -78,8 +78,10 @@ def sb3_actor_layers(model: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     import torch
 
     linears = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)]
-    return [(m.weight.detach().cpu().numpy().T.copy(), m.bias.detach().cpu().numpy().copy())
-            for m in linears]
+    return [
+        (m.weight.detach().cpu().numpy().T.copy(), m.bias.detach().cpu().numpy().copy())
+        for m in linears
+    ]
 
 
 def _callback(log: Any, episodes: int, t_start: float, wall0: float) -> Any:
@@ -101,9 +103,16 @@ def _callback(log: Any, episodes: int, t_start: float, wall0: float) -> Any:
             vals = self.model.logger.name_to_value
             now = time.perf_counter()
             rate = (self.num_timesteps - self.s_last) / max(now - self.t_last, 1e-9)
-            log.add(self.num_timesteps, self.ret, self.length, bool(info.get("is_success")),
-                    float(vals.get("train/critic_loss", np.nan)),
-                    float(vals.get("train/actor_loss", np.nan)), rate, wall0 + now - t_start)
+            log.add(
+                self.num_timesteps,
+                self.ret,
+                self.length,
+                bool(info.get("is_success")),
+                float(vals.get("train/critic_loss", np.nan)),
+                float(vals.get("train/actor_loss", np.nan)),
+                rate,
+                wall0 + now - t_start,
+            )
             log.flush()
             self.t_last, self.s_last = now, self.num_timesteps
             self.ret, self.length, self.n = 0.0, 0, self.n + 1
@@ -112,8 +121,14 @@ def _callback(log: Any, episodes: int, t_start: float, wall0: float) -> Any:
     return EpisodeCSV()
 
 
-def train_sb3(cfg: RunConfig, folder: Path, seed: int, parts: Sequence[int],
-              init: Path | None = None, quiet: bool = False) -> Any:
+def train_sb3(
+    cfg: RunConfig,
+    folder: Path,
+    seed: int,
+    parts: Sequence[int],
+    init: Path | None = None,
+    quiet: bool = False,
+) -> Any:
     """Train with Stable-Baselines3 through ``parts``, write the run folder, return the model."""
     _require_sb3()
     from auvpf.control.policy import save_policy
@@ -135,14 +150,27 @@ def train_sb3(cfg: RunConfig, folder: Path, seed: int, parts: Sequence[int],
                 model.replay_buffer.reset()
         log = EpisodeLog(folder, part, tensorboard=cfg.train.tensorboard)
         budget = pcfg.total_steps or pcfg.episodes * task_config(cfg, pcfg).max_steps
-        model.learn(total_timesteps=budget, callback=_callback(log, pcfg.episodes, t_start, wall),
-                    reset_num_timesteps=False, progress_bar=False)
+        model.learn(
+            total_timesteps=budget,
+            callback=_callback(log, pcfg.episodes, t_start, wall),
+            reset_num_timesteps=False,
+            progress_bar=False,
+        )
         log.close()
         wall = time.perf_counter() - t_start
         core = make_part_core(cfg, part)
-        meta = policy_metadata(cfg.agent.algo, "sb3", core, core.kind, {
-            "part": part, "seed": seed, "global_step": int(model.num_timesteps),
-            "hyperparameters": config_to_dict(cfg)["agent"]})
+        meta = policy_metadata(
+            cfg.agent.algo,
+            "sb3",
+            core,
+            core.kind,
+            {
+                "part": part,
+                "seed": seed,
+                "global_step": int(model.num_timesteps),
+                "hyperparameters": config_to_dict(cfg)["agent"],
+            },
+        )
         for where in (folder / f"part{part}", folder):
             save_policy(where / "policy", sb3_actor_layers(model), meta)
     return model

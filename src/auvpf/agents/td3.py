@@ -69,13 +69,19 @@ class TD3:
 
     @property
     def actor_net(self) -> Actor:
-        return Actor(hidden=tuple(self.config.actor_hidden), action_size=self.action_size,
-                     weight_init=self.config.weight_init)
+        return Actor(
+            hidden=tuple(self.config.actor_hidden),
+            action_size=self.action_size,
+            weight_init=self.config.weight_init,
+        )
 
     @property
     def critic_net(self) -> CriticEnsemble:
-        return CriticEnsemble(hidden=tuple(self.config.critic_hidden),
-                              n_critics=self.config.n_critics, weight_init=self.config.weight_init)
+        return CriticEnsemble(
+            hidden=tuple(self.config.critic_hidden),
+            n_critics=self.config.n_critics,
+            weight_init=self.config.weight_init,
+        )
 
     @property
     def actor_tx(self) -> optax.GradientTransformation:
@@ -113,8 +119,9 @@ class TD3:
     def q1_value(self, critic_params: Any, obs: Array, action: Array) -> Array:
         """Q_1(s, a) of the first critic alone (the actor's objective needs no other)."""
         q1 = jax.tree.map(lambda p: p[0], critic_params["params"]["critics"])
-        critic = Critic(hidden=tuple(self.config.critic_hidden),
-                        weight_init=self.config.weight_init)
+        critic = Critic(
+            hidden=tuple(self.config.critic_hidden), weight_init=self.config.weight_init
+        )
         return critic.apply({"params": q1}, obs, action)
 
     def smoothing_noise(self, key: Array, shape: tuple[int, ...]) -> Array:

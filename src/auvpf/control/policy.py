@@ -81,8 +81,9 @@ class Policy:
         shape = [self.obs_size, *(w.shape[1] for w, _ in self.layers)]
         return f"Policy(algorithm={self.algorithm!r}, layers={shape})"
 
-    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         """Action for one observation (obs_size,) or a batch (N, obs_size).
 
         Returns ``(action, None)`` like Stable-Baselines3; the policy is deterministic,
@@ -121,13 +122,26 @@ def save_policy(path: str | Path, layers: Sequence[tuple[Any, Any]], meta: dict[
     np.savez(buf, **arrays)
     blob = buf.getvalue()
     sizes = [int(np.shape(layers[0][0])[0]), *(int(np.shape(w)[1]) for w, _ in layers)]
-    network = {"type": "mlp", "layer_sizes": sizes, "hidden": sizes[1:-1],
-               "activation": "relu", "output_activation": "tanh",
-               **meta.get("network", {})}
-    full = {"format": POLICY_FORMAT, "version": POLICY_VERSION, **meta, "network": network,
-            "weights": stem.name + ".npz", "sha256": hashlib.sha256(blob).hexdigest()}
-    for target, data in ((stem.with_suffix(".npz"), blob),
-                         (stem.with_suffix(".json"), (json.dumps(full, indent=1) + "\n").encode())):
+    network = {
+        "type": "mlp",
+        "layer_sizes": sizes,
+        "hidden": sizes[1:-1],
+        "activation": "relu",
+        "output_activation": "tanh",
+        **meta.get("network", {}),
+    }
+    full = {
+        "format": POLICY_FORMAT,
+        "version": POLICY_VERSION,
+        **meta,
+        "network": network,
+        "weights": stem.name + ".npz",
+        "sha256": hashlib.sha256(blob).hexdigest(),
+    }
+    for target, data in (
+        (stem.with_suffix(".npz"), blob),
+        (stem.with_suffix(".json"), (json.dumps(full, indent=1) + "\n").encode()),
+    ):
         tmp = target.with_name(target.name + ".tmp")
         tmp.write_bytes(data)
         os.replace(tmp, target)
@@ -179,18 +193,24 @@ def load_policy(path: str | Path) -> Policy:
     except (ValueError, UnicodeDecodeError) as exc:
         raise PolicyError(f"{js}: corrupt policy metadata (not valid JSON: {exc})") from exc
     if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT:
-        raise PolicyError(f"{js}: foreign file, not an auvpf policy (format "
-                          f"{meta.get('format') if isinstance(meta, dict) else None!r})")
+        raise PolicyError(
+            f"{js}: foreign file, not an auvpf policy (format "
+            f"{meta.get('format') if isinstance(meta, dict) else None!r})"
+        )
     if meta.get("version") != POLICY_VERSION:
-        raise PolicyError(f"{js}: policy format version {meta.get('version')} is not "
-                          f"supported (expected {POLICY_VERSION})")
+        raise PolicyError(
+            f"{js}: policy format version {meta.get('version')} is not "
+            f"supported (expected {POLICY_VERSION})"
+        )
     npz = js.parent / meta.get("weights", npz_guess.name)
     if not npz.is_file():
         raise PolicyError(f"{npz}: the policy weights file is missing")
     blob = npz.read_bytes()
     if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
-        raise PolicyError(f"{npz}: truncated or corrupt weights (SHA-256 does not match "
-                          f"{js.name}; {len(blob)} bytes)")
+        raise PolicyError(
+            f"{npz}: truncated or corrupt weights (SHA-256 does not match "
+            f"{js.name}; {len(blob)} bytes)"
+        )
     try:
         with np.load(io.BytesIO(blob), allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -209,8 +229,9 @@ def load_policy(path: str | Path) -> Policy:
             )
         layers.append((w, b))
     if not layers or len(arrays) != 2 * len(layers):
-        raise PolicyError(f"{npz}: mismatched with {js.name}: {len(arrays)} arrays for "
-                          f"layer sizes {sizes}")
+        raise PolicyError(
+            f"{npz}: mismatched with {js.name}: {len(arrays)} arrays for layer sizes {sizes}"
+        )
     for key in ("activation", "output_activation"):
         act = meta["network"].get(key, "relu")
         if act not in _ACTIVATIONS:

@@ -76,8 +76,13 @@ def save_checkpoint(folder: str | Path, tree: Any, meta: dict[str, Any]) -> Path
             old = json.loads((folder / META_NAME).read_text()).get("arrays")
         except (OSError, ValueError):
             old = None
-    full = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, **meta,
-            "arrays": name, "sha256": hashlib.sha256(blob).hexdigest()}
+    full = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        **meta,
+        "arrays": name,
+        "sha256": hashlib.sha256(blob).hexdigest(),
+    }
     _atomic_write(folder / META_NAME, (json.dumps(full, indent=1) + "\n").encode())
     if old and old != name and (folder / old).is_file():
         (folder / old).unlink()
@@ -96,8 +101,10 @@ def read_checkpoint_meta(folder: str | Path) -> dict[str, Any]:
     if meta.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: not an auvpf trainer checkpoint")
     if meta.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {meta.get('version')} is not "
-                              f"supported (expected {CHECKPOINT_VERSION})")
+        raise CheckpointError(
+            f"{path}: checkpoint version {meta.get('version')} is not "
+            f"supported (expected {CHECKPOINT_VERSION})"
+        )
     return meta
 
 

@@ -29,14 +29,22 @@ __all__ = ["register", "run"]
 
 def register(subparsers: Any) -> None:
     """Add the ``train`` sub-command."""
-    p = subparsers.add_parser("train", help="train TD3/DDPG: Part I (attitude) then Part II (path)",
-                              description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p = subparsers.add_parser(
+        "train",
+        help="train TD3/DDPG: Part I (attitude) then Part II (path)",
+        description=__doc__,
+        formatter_class=argparse.RawTextHelpFormatter,
+    )
     p.add_argument("--algo", choices=["td3", "ddpg"], default="td3", help="algorithm (preset)")
     p.add_argument("--config", type=Path, help="TOML/YAML/JSON file of overrides")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--seeds", help="several seeds, e.g. 0,1,2 (one seed_<n>/ folder each)")
-    p.add_argument("--parallel", choices=["processes", "vmap"], default="processes",
-                   help="several seeds: one pinned process per core (default) or vmap in one")
+    p.add_argument(
+        "--parallel",
+        choices=["processes", "vmap"],
+        default="processes",
+        help="several seeds: one pinned process per core (default) or vmap in one",
+    )
     p.add_argument("--out", type=Path, help="run folder (created)")
     p.add_argument("--part", type=int, choices=[1, 2], help="run only this part")
     p.add_argument("--init", type=Path, help="run folder whose Part I state Part II starts from")
@@ -45,8 +53,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-steps", type=int, help="episode step limit (default 3500 = 350 s)")
     p.add_argument("--resume", type=Path, help="continue the run in this folder")
     p.add_argument("--backend", choices=["jax", "sb3"], default="jax", help="trainer backend")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one config value (JSON value), e.g. train.chunk_steps=500")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config value (JSON value), e.g. train.chunk_steps=500",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     _PARSER["train"] = p
@@ -137,7 +150,8 @@ def _spawn(commands: list[list[str]]) -> int:
         while pending and len(running) < len(cores):
             core = next(c for c in cores if c not in running)
             running[core] = subprocess.Popen(
-                pending.pop(0), env=env, preexec_fn=lambda c=core: os.sched_setaffinity(0, {c}))
+                pending.pop(0), env=env, preexec_fn=lambda c=core: os.sched_setaffinity(0, {c})
+            )
         for core, proc in list(running.items()):
             if proc.poll() is not None:
                 rc = rc or proc.returncode
@@ -165,8 +179,15 @@ def run(args: argparse.Namespace) -> int:
             return _spawn([[*base, str(out / f"seed_{s}")] for s in seeds])
         from auvpf.training.run import train_seeds
 
-        train_seeds(cfg, _seed_dirs(out, seeds), seeds, plan["parts"],
-                    init=None, resume=True, quiet=args.quiet)
+        train_seeds(
+            cfg,
+            _seed_dirs(out, seeds),
+            seeds,
+            plan["parts"],
+            init=None,
+            resume=True,
+            quiet=args.quiet,
+        )
         return 0
 
     if args.out is None:
@@ -177,9 +198,14 @@ def run(args: argparse.Namespace) -> int:
     if args.init is not None and parts[0] != 2:
         raise ValueError("--init starts Part II from a Part I run: use it with --part 2")
     out: Path = args.out
-    plan = {"algo": args.algo, "seeds": seeds, "parts": parts, "backend": args.backend,
-            "parallel": args.parallel if len(seeds) > 1 else None,
-            "init": str(args.init) if args.init else None}
+    plan = {
+        "algo": args.algo,
+        "seeds": seeds,
+        "parts": parts,
+        "backend": args.backend,
+        "parallel": args.parallel if len(seeds) > 1 else None,
+        "init": str(args.init) if args.init else None,
+    }
     _write_run(out, cfg, plan)
     _log_command(out, args)
     if args.backend == "sb3":
@@ -192,9 +218,21 @@ def run(args: argparse.Namespace) -> int:
     if len(seeds) > 1 and args.parallel == "processes":
         cmds = []
         for s in seeds:
-            cmd = [sys.executable, "-m", "auvpf.cli", "train", "--quiet", "--algo", args.algo,
-                   "--config", str(out / "config.json"), "--seed", str(s),
-                   "--out", str(out / f"seed_{s}")]
+            cmd = [
+                sys.executable,
+                "-m",
+                "auvpf.cli",
+                "train",
+                "--quiet",
+                "--algo",
+                args.algo,
+                "--config",
+                str(out / "config.json"),
+                "--seed",
+                str(s),
+                "--out",
+                str(out / f"seed_{s}"),
+            ]
             if args.part:
                 cmd += ["--part", str(args.part)]
             if args.init:
@@ -203,8 +241,14 @@ def run(args: argparse.Namespace) -> int:
         return _spawn(cmds)
     from auvpf.training.run import train_seeds
 
-    train_seeds(cfg, _seed_dirs(out, seeds), seeds, parts,
-                init=_init_dirs(args.init, seeds), quiet=args.quiet)
+    train_seeds(
+        cfg,
+        _seed_dirs(out, seeds),
+        seeds,
+        parts,
+        init=_init_dirs(args.init, seeds),
+        quiet=args.quiet,
+    )
     return 0
 
 

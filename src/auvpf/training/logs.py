@@ -12,8 +12,19 @@ import numpy as np
 __all__ = ["CSV_COLUMNS", "EpisodeLog", "actor_layers", "policy_metadata"]
 
 #: columns of episodes.csv, in order (the evaluation code reads this file for Fig. 6)
-CSV_COLUMNS = ("part", "episode", "global_step", "reward", "reward_avg", "length", "success",
-               "critic_loss", "actor_loss", "steps_per_s", "wall_time_s")
+CSV_COLUMNS = (
+    "part",
+    "episode",
+    "global_step",
+    "reward",
+    "reward_avg",
+    "length",
+    "success",
+    "critic_loss",
+    "actor_loss",
+    "steps_per_s",
+    "wall_time_s",
+)
 #: reward_avg is the moving average over this many episodes of the same part (Fig. 6)
 AVG_WINDOW = 10
 
@@ -25,8 +36,14 @@ class EpisodeLog:
     dropped and the moving-average window is rebuilt from the rows kept.
     """
 
-    def __init__(self, folder: Path, part: int, resume_step: int | None = None,
-                 tensorboard: bool = True, window: list[float] | None = None):
+    def __init__(
+        self,
+        folder: Path,
+        part: int,
+        resume_step: int | None = None,
+        tensorboard: bool = True,
+        window: list[float] | None = None,
+    ):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.path = self.folder / "episodes.csv"
@@ -68,20 +85,44 @@ class EpisodeLog:
     def reward_avg(self) -> float:
         return float(np.mean(self.window)) if self.window else float("nan")
 
-    def add(self, global_step: int, reward: float, length: int, success: bool,
-            critic_loss: float, actor_loss: float, steps_per_s: float, wall: float) -> None:
+    def add(
+        self,
+        global_step: int,
+        reward: float,
+        length: int,
+        success: bool,
+        critic_loss: float,
+        actor_loss: float,
+        steps_per_s: float,
+        wall: float,
+    ) -> None:
         """Log one finished episode."""
         self.episode += 1
         self.window.append(reward)
-        row = [self.part, self.episode, global_step, f"{reward:.6g}", f"{self.reward_avg:.6g}",
-               length, int(success), f"{critic_loss:.6g}", f"{actor_loss:.6g}",
-               f"{steps_per_s:.1f}", f"{wall:.2f}"]
+        row = [
+            self.part,
+            self.episode,
+            global_step,
+            f"{reward:.6g}",
+            f"{self.reward_avg:.6g}",
+            length,
+            int(success),
+            f"{critic_loss:.6g}",
+            f"{actor_loss:.6g}",
+            f"{steps_per_s:.1f}",
+            f"{wall:.2f}",
+        ]
         self._csv.writerow(row)
         if self._tb is not None:
-            for name, value in (("reward", reward), ("reward_avg", self.reward_avg),
-                                ("length", length), ("success", float(success)),
-                                ("critic_loss", critic_loss), ("actor_loss", actor_loss),
-                                ("steps_per_s", steps_per_s)):
+            for name, value in (
+                ("reward", reward),
+                ("reward_avg", self.reward_avg),
+                ("length", length),
+                ("success", float(success)),
+                ("critic_loss", critic_loss),
+                ("actor_loss", actor_loss),
+                ("steps_per_s", steps_per_s),
+            ):
                 if np.isnan(value):
                     continue  # no update yet (warm-up) or no actor update this episode
                 self._tb.add_scalar(f"part{self.part}/{name}", value, global_step)
@@ -104,8 +145,9 @@ def actor_layers(actor_params: Any) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(np.asarray(p[n]["kernel"]), np.asarray(p[n]["bias"])) for n in names]
 
 
-def policy_metadata(algo: str, backend: str, core: Any, task_kind: str,
-                    extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def policy_metadata(
+    algo: str, backend: str, core: Any, task_kind: str, extra: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The JSON metadata of an exported policy (see :mod:`auvpf.control.policy`)."""
     import dataclasses
 
@@ -120,8 +162,10 @@ def policy_metadata(algo: str, backend: str, core: Any, task_kind: str,
         "obs_names": ["u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e"],
         "obs_max": dataclasses.asdict(cfg.obs_max),
         "action_names": ["tau_u", "tau_q", "tau_r"],
-        "action_limits": {"tau_min": list(core.vehicle.tau_min),
-                          "tau_max": list(core.vehicle.tau_max)},
+        "action_limits": {
+            "tau_min": list(core.vehicle.tau_min),
+            "tau_max": list(core.vehicle.tau_max),
+        },
         "task": {"kind": task_kind, "config": cfg.to_dict()},
         **(extra or {}),
     }

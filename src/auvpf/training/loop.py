@@ -83,13 +83,26 @@ def init_carry(agent: TD3, core: Any, key: Array, buffer_size: int | None = None
     return _fresh_counters(agent.init(k_agent), buf, env_state, obs, key, jnp.int32(0))
 
 
-def _fresh_counters(ag: AgentState, buf: ReplayBuffer, es: Any, obs: Array, key: Array,
-                    global_step: Array) -> Carry:
+def _fresh_counters(
+    ag: AgentState, buf: ReplayBuffer, es: Any, obs: Array, key: Array, global_step: Array
+) -> Carry:
     z32, zf = jnp.int32(0), jnp.float32(0.0)
-    carry = Carry(agent=ag, buffer=buf, env_state=es, obs=obs, key=key, step=z32,
-                 global_step=jnp.asarray(global_step, jnp.int32), episode=z32, ep_return=zf,
-                 ep_length=z32, ep_critic_loss=zf, ep_actor_loss=zf, ep_n_critic=z32,
-                 ep_n_actor=z32)
+    carry = Carry(
+        agent=ag,
+        buffer=buf,
+        env_state=es,
+        obs=obs,
+        key=key,
+        step=z32,
+        global_step=jnp.asarray(global_step, jnp.int32),
+        episode=z32,
+        ep_return=zf,
+        ep_length=z32,
+        ep_critic_loss=zf,
+        ep_actor_loss=zf,
+        ep_n_critic=z32,
+        ep_n_actor=z32,
+    )
     # distinct buffers for every leaf: the chunk donates its argument
     return jax.tree.map(lambda x: jnp.array(x, copy=True), carry)
 
@@ -107,8 +120,14 @@ def next_part_carry(prev: Carry, core: Any, keep_buffer: bool) -> Carry:
     return _fresh_counters(prev.agent, buf, env_state, obs, key, prev.global_step)
 
 
-def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_steps: int = 0,
-              masked: bool = False) -> Callable[[Carry], tuple[Carry, StepOut]]:
+def make_step(
+    agent: TD3,
+    core: Any,
+    tcfg: TrainConfig,
+    episodes: int,
+    total_steps: int = 0,
+    masked: bool = False,
+) -> Callable[[Carry], tuple[Carry, StepOut]]:
     """One environment step with its updates, as a pure function of the carry.
 
     A finished part idles through ``lax.cond``. With ``masked`` (used under ``vmap``,
@@ -127,8 +146,12 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_ste
             k_s, k_u = jax.random.split(k)
             a, info = agent.update(a, buffer_sample(buf, k_s, cfg.batch_size), k_u)
             did = ~jnp.isnan(info.actor_loss)
-            return (a, cl + info.critic_loss, al + jnp.where(did, info.actor_loss, 0.0),
-                    na + did.astype(jnp.int32)), None
+            return (
+                a,
+                cl + info.critic_loss,
+                al + jnp.where(did, info.actor_loss, 0.0),
+                na + did.astype(jnp.int32),
+            ), None
 
         init = (ag, jnp.float32(0.0), jnp.float32(0.0), jnp.int32(0))
         (ag, cl, al, na), _ = jax.lax.scan(one, init, jax.random.split(key, tcfg.gradient_steps))
@@ -147,8 +170,9 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_ste
 
         es, next_obs, reward, terminated, truncated, info = core.step(c.env_state, action)
         # bootstrap through truncation: only a true terminal state has terminated = 1
-        buf = buffer_add(c.buffer, Batch(c.obs, action, reward, next_obs,
-                                         terminated.astype(jnp.float32)), gate)
+        buf = buffer_add(
+            c.buffer, Batch(c.obs, action, reward, next_obs, terminated.astype(jnp.float32)), gate
+        )
         done = terminated | truncated if gate is None else (terminated | truncated) & gate
         es, obs = jax.lax.cond(done, lambda: core.reset(k_reset), lambda: (es, next_obs))
 
@@ -180,16 +204,27 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_ste
         )  # fmt: skip
         if gate is not None:
             small = lambda new, old: jnp.where(gate, new, old)  # noqa: E731
-            nxt = nxt._replace(**{f: jax.tree.map(small, getattr(nxt, f), getattr(c, f))
-                                  for f in Carry._fields if f not in ("agent", "buffer")})
+            nxt = nxt._replace(
+                **{
+                    f: jax.tree.map(small, getattr(nxt, f), getattr(c, f))
+                    for f in Carry._fields
+                    if f not in ("agent", "buffer")
+                }
+            )
             out = out._replace(global_step=nxt.global_step)
         return nxt, out
 
     def idle(c: Carry) -> tuple[Carry, StepOut]:
         zf = jnp.float32(0.0)
-        return c, StepOut(done=jnp.asarray(False), ep_return=zf, ep_length=jnp.int32(0),
-                          success=jnp.asarray(False), critic_loss=zf, actor_loss=zf,
-                          global_step=c.global_step)
+        return c, StepOut(
+            done=jnp.asarray(False),
+            ep_return=zf,
+            ep_length=jnp.int32(0),
+            success=jnp.asarray(False),
+            critic_loss=zf,
+            actor_loss=zf,
+            global_step=c.global_step,
+        )
 
     def step(c: Carry) -> tuple[Carry, StepOut]:
         active = (c.episode < episodes) & (c.step < limit)
@@ -200,8 +235,9 @@ def make_step(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_ste
     return step
 
 
-def make_chunk(agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_steps: int = 0,
-               n_seeds: int = 0) -> Callable[[Carry], tuple[Carry, StepOut]]:
+def make_chunk(
+    agent: TD3, core: Any, tcfg: TrainConfig, episodes: int, total_steps: int = 0, n_seeds: int = 0
+) -> Callable[[Carry], tuple[Carry, StepOut]]:
     """Jitted ``lax.scan`` of ``tcfg.chunk_steps`` steps; the carry argument is donated.
 
     ``n_seeds > 0`` maps the chunk over a leading seed axis of the carry (``vmap``).

@@ -27,8 +27,9 @@ def mlp_apply(layers: Sequence[tuple[Any, Any]], obs: jax.Array) -> jax.Array:
     return x
 
 
-def episode_returns(layers: Sequence[tuple[Any, Any]], core: Any, n_episodes: int = 16,
-                    seed: int = 12345) -> np.ndarray:
+def episode_returns(
+    layers: Sequence[tuple[Any, Any]], core: Any, n_episodes: int = 16, seed: int = 12345
+) -> np.ndarray:
     """Undiscounted return of each of ``n_episodes`` deterministic episodes.
 
     Each episode runs to ``core.max_steps`` steps or to termination (rewards after a

@@ -68,15 +68,30 @@ def _load(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
 
 
 def _export(folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int) -> None:
-    meta = policy_metadata(cfg.agent.algo, "jax", core, core.kind, {
-        "part": part, "seed": seed, "global_step": int(carry.global_step),
-        "hyperparameters": config_to_dict(cfg)["agent"]})
+    meta = policy_metadata(
+        cfg.agent.algo,
+        "jax",
+        core,
+        core.kind,
+        {
+            "part": part,
+            "seed": seed,
+            "global_step": int(carry.global_step),
+            "hyperparameters": config_to_dict(cfg)["agent"],
+        },
+    )
     save_policy(folder / "policy", actor_layers(jax.device_get(carry.agent.actor)), meta)
 
 
-def train_seeds(cfg: RunConfig, seed_dirs: Sequence[Path], seeds: Sequence[int],
-                parts: Sequence[int], init: Sequence[Path] | None = None,
-                resume: bool = False, quiet: bool = False) -> list[Carry]:
+def train_seeds(
+    cfg: RunConfig,
+    seed_dirs: Sequence[Path],
+    seeds: Sequence[int],
+    parts: Sequence[int],
+    init: Sequence[Path] | None = None,
+    resume: bool = False,
+    quiet: bool = False,
+) -> list[Carry]:
     """Train ``seeds`` (vmapped when more than one) through ``parts``; returns final carries.
 
     Parameters
@@ -111,8 +126,11 @@ def train_seeds(cfg: RunConfig, seed_dirs: Sequence[Path], seeds: Sequence[int],
         carries = [c for c, _ in loaded]
         wall0 = float(metas[0].get("wall_time_s", 0.0))
         for d, m in zip(seed_dirs, metas, strict=True):
-            print(f"auvpf train: resuming from global step {m['global_step']} (part "
-                  f"{m['part']}{', done' if m['part_done'] else ''}) in {d}", file=sys.stderr)
+            print(
+                f"auvpf train: resuming from global step {m['global_step']} (part "
+                f"{m['part']}{', done' if m['part_done'] else ''}) in {d}",
+                file=sys.stderr,
+            )
     for part in parts:
         if resume and part < start_part:
             continue
@@ -127,42 +145,86 @@ def train_seeds(cfg: RunConfig, seed_dirs: Sequence[Path], seeds: Sequence[int],
             carries = [next_part_carry(c, core, cfg.train.keep_buffer) for c in carries]
         elif init:
             prev = make_part_core(cfg, 1 if part == 2 else 2)
-            carries = [next_part_carry(_load(Path(d), agent, prev)[0], core,
-                                       cfg.train.keep_buffer) for d in init]
+            carries = [
+                next_part_carry(_load(Path(d), agent, prev)[0], core, cfg.train.keep_buffer)
+                for d in init
+            ]
         else:
             carries = [init_carry(agent, core, jax.random.PRNGKey(s)) for s in seeds]
-        carries, wall0 = _run_part(agent, core, cfg, part, pcfg.episodes, pcfg.total_steps,
-                                   carries, seed_dirs, seeds, resume_step, wall0, quiet)
+        carries, wall0 = _run_part(
+            agent,
+            core,
+            cfg,
+            part,
+            pcfg.episodes,
+            pcfg.total_steps,
+            carries,
+            seed_dirs,
+            seeds,
+            resume_step,
+            wall0,
+            quiet,
+        )
     return carries or []
 
 
-def _run_part(agent: TD3, core: Any, cfg: RunConfig, part: int, episodes: int,
-              total_steps: int, carries: list[Carry], seed_dirs: list[Path], seeds: Sequence[int],
-              resume_step: list[dict[str, Any]] | None, wall0: float,
-              quiet: bool) -> tuple[list[Carry], float]:
+def _run_part(
+    agent: TD3,
+    core: Any,
+    cfg: RunConfig,
+    part: int,
+    episodes: int,
+    total_steps: int,
+    carries: list[Carry],
+    seed_dirs: list[Path],
+    seeds: Sequence[int],
+    resume_step: list[dict[str, Any]] | None,
+    wall0: float,
+    quiet: bool,
+) -> tuple[list[Carry], float]:
     from tqdm import tqdm
 
     n = len(carries)
     tcfg = cfg.train
-    logs = [EpisodeLog(d, part, tensorboard=tcfg.tensorboard) if resume_step is None else
-            EpisodeLog(d, part, int(resume_step[i]["global_step"]), tcfg.tensorboard,
-                       resume_step[i].get("reward_window"))
-            for i, d in enumerate(seed_dirs)]
+    logs = [
+        EpisodeLog(d, part, tensorboard=tcfg.tensorboard)
+        if resume_step is None
+        else EpisodeLog(
+            d,
+            part,
+            int(resume_step[i]["global_step"]),
+            tcfg.tensorboard,
+            resume_step[i].get("reward_window"),
+        )
+        for i, d in enumerate(seed_dirs)
+    ]
     chunk = make_chunk(agent, core, tcfg, episodes, total_steps, n_seeds=n if n > 1 else 0)
     carry = _stack(carries) if n > 1 else carries[0]
     # the donated buffers must be owned by this function alone
     carry = jax.tree.map(lambda x: jnp.array(x, copy=True), carry)
-    bar = tqdm(total=episodes * n, initial=sum(lg.episode for lg in logs),
-               desc=f"part {part}", unit="ep", disable=quiet or not tcfg.progress, leave=False)
+    bar = tqdm(
+        total=episodes * n,
+        initial=sum(lg.episode for lg in logs),
+        desc=f"part {part}",
+        unit="ep",
+        disable=quiet or not tcfg.progress,
+        leave=False,
+    )
     t_start = time.perf_counter()
     last_ckpt = int(np.max(jax.device_get(carry.global_step))) // tcfg.checkpoint_every
 
     def meta(i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
-        return {"part": part, "part_done": done, "seed": int(seeds[i]),
-                "global_step": int(c.global_step), "step": int(c.step),
-                "episode": int(c.episode), "wall_time_s": wall,
-                "reward_window": list(logs[i].window),
-                "config": config_to_dict(cfg)}
+        return {
+            "part": part,
+            "part_done": done,
+            "seed": int(seeds[i]),
+            "global_step": int(c.global_step),
+            "step": int(c.step),
+            "episode": int(c.episode),
+            "wall_time_s": wall,
+            "reward_window": list(logs[i].window),
+            "config": config_to_dict(cfg),
+        }
 
     def checkpoint(c_all: Carry, done: bool, wall: float, where: str | None = None) -> None:
         host = jax.device_get(c_all)
@@ -185,13 +247,24 @@ def _run_part(agent: TD3, core: Any, cfg: RunConfig, part: int, episodes: int,
         for i in range(n):
             o = jax.tree.map(lambda x, i=i: x[i], per_seed)
             for j in np.nonzero(o.done)[0]:
-                logs[i].add(int(o.global_step[j]), float(o.ep_return[j]), int(o.ep_length[j]),
-                            bool(o.success[j]), float(o.critic_loss[j]), float(o.actor_loss[j]),
-                            float(rates[i]), wall)
+                logs[i].add(
+                    int(o.global_step[j]),
+                    float(o.ep_return[j]),
+                    int(o.ep_length[j]),
+                    bool(o.success[j]),
+                    float(o.critic_loss[j]),
+                    float(o.actor_loss[j]),
+                    float(rates[i]),
+                    wall,
+                )
             logs[i].flush()
         bar.n = sum(lg.episode for lg in logs)
-        bar.set_postfix(steps_s=f"{rates.sum():.0f}", ep=logs[0].episode,
-                        avg=f"{logs[0].reward_avg:.1f}", step=int(steps_after.max()))
+        bar.set_postfix(
+            steps_s=f"{rates.sum():.0f}",
+            ep=logs[0].episode,
+            avg=f"{logs[0].reward_avg:.1f}",
+            step=int(steps_after.max()),
+        )
         mark = int(steps_after.max()) // tcfg.checkpoint_every
         if mark > last_ckpt:
             last_ckpt = mark
