@@ -47,22 +47,28 @@ class _NoopEnv(gym.Env):
         return self._obs.copy(), 0.0, False, False, {}
 
 
-def gym_step_us(env: gym.Env, n: int, repeats: int) -> float:
+def gym_step_us(env: gym.Env, n: int, repeats: int) -> tuple[float, float]:
+    """Best wall-clock and process-CPU microseconds per step over ``repeats``.
+
+    The CPU time of this process is reported beside the wall time because it
+    does not count time slices given to other processes on a busy machine.
+    """
     env.reset(seed=0)
     a = np.array([0.3, 0.1, -0.1], np.float32)
     for _ in range(500):
         env.step(a)
-    best = float("inf")
+    best_wall = best_cpu = float("inf")
     for _ in range(repeats):
         env.reset(seed=0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             env.step(a)
-        best = min(best, (time.perf_counter() - t0) / n * 1e6)
-    return best
+        best_wall = min(best_wall, (time.perf_counter() - t0) / n * 1e6)
+        best_cpu = min(best_cpu, (time.process_time() - c0) / n * 1e6)
+    return best_wall, best_cpu
 
 
-def batched_rate(n_vehicles: int, steps: int, repeats: int) -> float:
+def batched_rate(n_vehicles: int, steps: int, repeats: int) -> tuple[float, float]:
     core = make_core("path", TaskConfig(max_steps=10**9))
     keys = jax.random.split(jax.random.key(0), n_vehicles)
     state, _ = jax.vmap(core.reset)(keys)
@@ -78,12 +84,13 @@ def batched_rate(n_vehicles: int, steps: int, repeats: int) -> float:
         return jax.lax.scan(body, s, None, length=steps)
 
     jax.block_until_ready(run(state))
-    best = float("inf")
+    best_wall = best_cpu = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(run(state))
-        best = min(best, time.perf_counter() - t0)
-    return n_vehicles * steps / best
+        best_wall = min(best_wall, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return n_vehicles * steps / best_wall, n_vehicles * steps / best_cpu
 
 
 def main() -> None:
@@ -93,24 +100,30 @@ def main() -> None:
     ap.add_argument("--json", default=None, help="also write the results here")
     args = ap.parse_args()
     res: dict[str, object] = {"jax": jax.__version__, "device": str(jax.devices()[0])}
-    noop = gym_step_us(_NoopEnv(), args.steps, args.repeats)
+    res["load_average_1min"] = os.getloadavg()[0]
+    noop, noop_cpu = gym_step_us(_NoopEnv(), args.steps, args.repeats)
     env = gym.make("auvpf/PaperPath-v0", max_episode_steps=10**9)
-    us = gym_step_us(env, args.steps, args.repeats)
-    raw = gym_step_us(env.unwrapped, args.steps, args.repeats)
-    res["gym_step_us"] = round(us, 2)
-    res["gym_step_unwrapped_us"] = round(raw, 2)
-    res["noop_env_step_us"] = round(noop, 2)
+    us, us_cpu = gym_step_us(env, args.steps, args.repeats)
+    raw, raw_cpu = gym_step_us(env.unwrapped, args.steps, args.repeats)
+    res["gym_step_us"] = {"wall": round(us, 2), "cpu": round(us_cpu, 2)}
+    res["gym_step_unwrapped_us"] = {"wall": round(raw, 2), "cpu": round(raw_cpu, 2)}
+    res["noop_env_step_us"] = {"wall": round(noop, 2), "cpu": round(noop_cpu, 2)}
+    print(f"load average (1 min) at start: {res['load_average_1min']:.2f}")
     print(
-        f"Gymnasium step, auvpf/PaperPath-v0 via gym.make: {us:7.2f} us "
-        f"(unwrapped {raw:.2f} us; no-op env baseline {noop:.2f} us, ratio {us / noop:.1f}x)"
+        f"Gymnasium step, auvpf/PaperPath-v0 via gym.make: {us:7.2f} us wall, "
+        f"{us_cpu:.2f} us CPU (unwrapped {raw:.2f} / {raw_cpu:.2f} us; no-op env "
+        f"baseline {noop:.2f} / {noop_cpu:.2f} us)"
     )
     rates = {}
     for n in (1, 16, 64, 256, 1024, 4096):
         steps = max(50, min(4000, 400_000 // n))
-        rate = batched_rate(n, steps, args.repeats)
-        rates[n] = rate
-        print(f"batched core, N = {n:5d}: {rate / 1e6:8.3f} M vehicle-steps/s")
-    res["batched_vehicle_steps_per_s"] = {str(k): round(v) for k, v in rates.items()}
+        wall, cpu = batched_rate(n, steps, args.repeats)
+        rates[n] = {"wall": round(wall), "cpu": round(cpu)}
+        print(
+            f"batched core, N = {n:5d}: {wall / 1e6:8.3f} M vehicle-steps/s wall, "
+            f"{cpu / 1e6:.3f} M per CPU-second"
+        )
+    res["batched_vehicle_steps_per_s"] = {str(k): v for k, v in rates.items()}
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=2)
