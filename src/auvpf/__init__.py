@@ -11,7 +11,7 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-from auvpf.envs import register_envs as _register_envs
+from auvpf.registration import register_envs as _register_envs
 
 _register_envs()
 

@@ -149,3 +149,25 @@ def test_vector_env_matches_single_env_steps():
     _, obs_1, r_1, *_ = core.step(state, a[2])
     np.testing.assert_allclose(obs_v[2], np.asarray(obs_1), atol=1e-6)
     assert r_v[2] == pytest.approx(float(r_1), rel=1e-6)
+
+
+def test_import_auvpf_and_load_a_policy_without_jax(tmp_path):
+    """Registration is by entry-point string: a controller runs with NumPy alone."""
+    import subprocess
+    import sys
+
+    from auvpf.control.policy import save_policy
+
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(size=(10, 4)), np.zeros(4)), (rng.normal(size=(4, 3)), np.zeros(3))]
+    save_policy(tmp_path / "p", layers, {"algorithm": "td3"})
+    code = (
+        "import sys\n"
+        "sys.modules['jax'] = None\n"  # any 'import jax' now raises ImportError
+        "import gymnasium as gym, auvpf\n"
+        "assert 'auvpf/PaperPath-v0' in gym.registry\n"
+        f"a, _ = auvpf.load_policy({str(tmp_path / 'p.json')!r}).predict([0.1] * 10)\n"
+        "print(a.shape)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "(3,)"
