@@ -9,8 +9,6 @@ Examples
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -91,14 +89,16 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import auvpf  # noqa: F401
+    from auvpf.evaluation.comparison import staged_output
     from auvpf.evaluation.rollout import rollout
+    from auvpf.evaluation.scenarios import parse_current
     from auvpf.evaluation.trajectory import save_run
 
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
     kwargs: dict[str, Any] = {}
     if args.current is not None:
-        kwargs["current"] = _parse_action(args.current)
+        kwargs["current"] = parse_current(args.current)
     if args.scenario == "paper":
         env_id = "auvpf/PaperPath-v0"
     else:
@@ -111,16 +111,8 @@ def run(args: argparse.Namespace) -> int:
     traj = rollout(ConstantController(action), env, seed=args.seed,
                    meta={"controller": args.controller, "scenario": args.scenario})  # fmt: skip
     out = Path(args.out)
-    tmp = Path(tempfile.mkdtemp(prefix=".simulate-", dir=out.parent if out.parent.exists()
-                                else None))  # fmt: skip
-    try:
+    with staged_output(out, overwrite=True) as tmp:  # replaces a previous run, never partial
         save_run(traj, tmp)
-        if out.exists():
-            shutil.rmtree(out)
-        shutil.move(str(tmp), str(out))
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     last = {k: float(traj[k][-1]) for k in ("time", "x", "y", "z", "path_error")}
     print(
         f"{len(traj)} steps, t = {last['time']:.1f} s, final position "
