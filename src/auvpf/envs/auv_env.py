@@ -20,6 +20,7 @@ from auvpf.envs.common import (
     compiled,
     overrides_from_options,
     unpack_info,
+    unpack_reset,
 )
 from auvpf.tasks.core import TaskCore, waypoints_array
 
@@ -127,9 +128,7 @@ class AUVEnv(gym.Env[np.ndarray, np.ndarray]):
         out = np.asarray(out)
         if self.core.fixed_waypoints is None:
             self._waypoints = np.asarray(self.state.waypoints, dtype=np.float64)
-        info = {"eta": out[10:15].astype(np.float64), "nu": out[15:20].astype(np.float64),
-                "u_d": float(out[20]), "waypoint_index": 1}  # fmt: skip
-        return out[:10].copy(), info
+        return unpack_reset(out)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._flat is None:

@@ -80,7 +80,6 @@ def _sub(cls: type, value: Any, name: str) -> Any:
 def compiled(core: TaskCore) -> dict[str, Any]:
     """Jitted functions of a core, shared by every env instance with the same core."""
     import jax
-    import jax.numpy as jnp
     from jax.flatten_util import ravel_pytree
 
     proto, _ = core.reset(jax.random.key(0))
@@ -88,7 +87,7 @@ def compiled(core: TaskCore) -> dict[str, Any]:
 
     def reset_flat(key: Any, overrides: Any) -> tuple[Any, Any]:
         s, obs = core.reset(key, overrides)
-        return ravel_pytree(s)[0], pack_reset(core, s, obs)
+        return ravel_pytree(s)[0], pack_reset(s, obs)
 
     def step_flat(flat: Any, action: Any) -> tuple[Any, Any]:
         s = unravel(flat)
@@ -99,7 +98,6 @@ def compiled(core: TaskCore) -> dict[str, Any]:
         "reset": jax.jit(reset_flat),
         "step": jax.jit(step_flat, donate_argnums=0),
         "unravel": unravel,
-        "jnp": jnp,
     }
 
 
@@ -146,7 +144,8 @@ def pack_step(obs: Any, reward: Any, term: Any, info: dict[str, Any]) -> Any:
     return jnp.concatenate(parts)
 
 
-def pack_reset(core: TaskCore, s: Any, obs: Any) -> Any:
+def pack_reset(s: Any, obs: Any) -> Any:
+    """[obs (10), eta (5), nu (5), u_d (1)] of a fresh episode; see :func:`unpack_reset`."""
     import jax.numpy as jnp
 
     return jnp.concatenate([obs, s.eta, s.nu, s.u_d[None]]).astype(jnp.float32)
@@ -157,6 +156,13 @@ _SCALAR_INDEX = tuple(
     (n, SLICES[n].start) for n, w in STEP_LAYOUT if w == 1 and n not in ("reward", "terminated")
 )
 _TERMS_START = SLICES["reward_terms"].start
+
+
+def unpack_reset(out: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+    """``(obs, info)`` of a reset from the packed output of :func:`pack_reset` (NumPy)."""
+    info = {"eta": out[10:15].astype(np.float64), "nu": out[15:20].astype(np.float64),
+            "u_d": float(out[20]), "waypoint_index": 1}  # fmt: skip
+    return out[:10].copy(), info
 
 
 def unpack_info(out: np.ndarray) -> dict[str, Any]:

@@ -52,12 +52,14 @@ def run(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     controllers = {name: resolve_policy(spec) for name, spec in pairs}
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
-                             figures=not args.no_figures, command=_command(), log=_log)  # fmt: skip
+                             figures=not args.no_figures, command=invoked_command(),
+                             log=_log)  # fmt: skip
     _print_summary(metrics, args.out)
     return 0
 
 
-def _command() -> str:
+def invoked_command() -> str:
+    """This process's ``auvpf ...`` command line, shell-quoted (recorded in outputs)."""
     return "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 

@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from auvpf.evaluation.compare_cli import (
-    _command,
     _log,
     _print_summary,
     add_scenario_arguments,
+    invoked_command,
     scenario_from_args,
 )
 from auvpf.evaluation.comparison import resolve_policy, run_comparison
@@ -29,7 +29,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         name = Path(args.policy).stem or "policy"
     metrics = run_comparison({name: policy}, scenario, args.out, overwrite=args.overwrite,
-                             figures=not args.no_figures, command=_command(), log=_log)  # fmt: skip
+                             figures=not args.no_figures, command=invoked_command(),
+                             log=_log)  # fmt: skip
     _print_summary(metrics, args.out)
     return 0
 

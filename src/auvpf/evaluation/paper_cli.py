@@ -9,7 +9,6 @@ and ``report.md`` into ``--out`` (default ``results/paper``).
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from typing import Any
 
@@ -36,6 +35,7 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
     from auvpf.control.policy import available_policies
+    from auvpf.evaluation.compare_cli import invoked_command
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
     from auvpf.evaluation.scenarios import make_scenario
 
@@ -48,9 +48,8 @@ def run(args: argparse.Namespace) -> int:
             "'auvpf train' (docs/agents.md) or compare saved ones with 'auvpf compare'"
         )
     controllers = {name: resolve_policy(spec) for name, spec in PAPER_CONTROLLERS.items()}
-    command = "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     metrics = run_comparison(controllers, make_scenario("paper"), args.out,
-                             overwrite=not args.no_overwrite, command=command,
+                             overwrite=not args.no_overwrite, command=invoked_command(),
                              log=lambda m: print(m, file=sys.stderr))  # fmt: skip
     for name, m in metrics["controllers"].items():
         print(

@@ -14,8 +14,6 @@ shipped policy's metadata under ``shipping``.
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +101,7 @@ def median_index(scores: list[float]) -> int:
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf ship``."""
     from auvpf.control.policy import load_policy, save_policy
+    from auvpf.evaluation.compare_cli import invoked_command
 
     if args.validation < 1:
         raise ValueError(f"--validation must be at least 1, got {args.validation}")
@@ -134,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
         "chosen": chosen["run"],
         "retrain": chosen["commands"],
         "candidates": table,
-        "command": "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        "command": invoked_command(),
     }
     target = save_policy(Path(args.out_dir) / args.name, policy.layers, meta)
     print(f"shipped {chosen['run']} as {args.name}: {target}")
