@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shlex
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ def test_median_index_picks_the_middle_and_the_better_of_two_middles():
     assert median_index([4.0, 1.0, 3.0, 2.0]) == 3  # sorted 1,2,3,4: the better middle is 2.0
 
 
-def test_ship_exports_a_checkpoint_and_records_the_rule(tmp_path):
+def test_ship_exports_a_checkpoint_and_records_the_rule(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["train", "--algo", "td3", "--part", "1", "--total-steps", "600",
                  "--max-steps", "200", "--set", "train.learning_starts=200",
@@ -37,8 +38,31 @@ def test_ship_exports_a_checkpoint_and_records_the_rule(tmp_path):
     ship = meta["shipping"]
     assert ship["chosen"] == str(run / "latest")
     assert "median of 1 candidate(s)" in ship["rule"] and "seeds 500-501" in ship["rule"]
-    assert any("auvpf train" in c for c in ship["retrain"])
+    assert any("auvpf train" in c for c in ship["commands"])
     assert ship["candidates"][0]["completion_rate"] == 0.0  # 20 s cannot finish a Part II path
+
+    # the recorded retrain command, run from scratch, gives the same config and the same weights
+    retrain = shlex.split(ship["retrain"])
+    assert retrain[:6] == ["auvpf", "train", "--algo", "td3", "--seed", "0"]
+    assert "part1.total_steps=600" in retrain and "train.learning_starts=200" in retrain
+    again = tmp_path / "again"
+    retrain[retrain.index("--out") + 1] = str(again)
+    assert main([*retrain[1:], "--quiet"]) == 0
+    assert json.loads((again / "config.json").read_text()) == json.loads(
+        (run / "config.json").read_text()
+    )
+    for (w1, b1), (w2, b2) in zip(
+        load_policy(again).layers, load_policy(run).layers, strict=True
+    ):
+        np.testing.assert_array_equal(w1, w2)
+        np.testing.assert_array_equal(b1, b2)
+
+    # a run that stopped before its last part holds an earlier part's policy: refused
+    plan = json.loads((run / "run.json").read_text())
+    (run / "run.json").write_text(json.dumps({**plan, "parts": [1, 2]}))
+    assert main(["ship", "again", str(run), "--validation", "1", "--out-dir", str(out)]) == 2
+    assert "from part 1 of a run planned as parts [1, 2]" in capsys.readouterr().err
+    assert not (out / "again.json").exists()
 
 
 def test_ship_refuses_a_folder_without_a_policy(tmp_path, capsys):

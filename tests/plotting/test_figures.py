@@ -8,6 +8,7 @@ import pytest
 from auvpf.evaluation.trajectory import BASE_COLUMNS, Trajectory
 from auvpf.plotting import (
     draw_test_figures,
+    load_training_run,
     moving_average,
     plot_errors,
     plot_path_3d,
@@ -79,3 +80,22 @@ def test_training_figure_shades_seeds_and_averages_them(tmp_path):
     expect = moving_average(np.arange(10) + 5.0, 3)  # mean of the two seeds' averages
     assert line.get_ydata() == pytest.approx(expect)
     assert len(fig.axes[0].collections) == 1  # the min-max band across seeds
+
+
+def test_training_figure_pools_run_folders_and_keeps_the_longest_seed(tmp_path):
+    # seed 0 trained 12 Part I episodes, seed 1 only 6 (a shorter budget), in separate folders
+    for s, n in ((0, 12), (1, 6)):
+        d = tmp_path / f"run{s}"
+        d.mkdir()
+        rows = ["part,episode,reward"] + [f"1,{i + 1},{10.0 * s + i}" for i in range(n)]
+        (d / "episodes.csv").write_text("\n".join(rows) + "\n")
+    seeds = load_training_run(f"{tmp_path / 'run0'},{tmp_path / 'run1'}")
+    assert [len(t["1"]["reward"]) for t in seeds] == [12, 6]
+    fig = plot_training({"td3": seeds}, window=1)
+    y = fig.axes[0].get_lines()[0].get_ydata()
+    assert len(y) == 12
+    # mean over both seeds while both exist, then seed 0 alone
+    np.testing.assert_allclose(y[:6], np.arange(6) + 5.0)
+    np.testing.assert_allclose(y[6:], np.arange(6, 12, dtype=float))
+    band = fig.axes[0].collections[0].get_paths()[0].vertices
+    assert band[:, 0].max() <= 6.0  # the band spans only the episodes two seeds reached

@@ -20,7 +20,7 @@ def run(args: argparse.Namespace) -> int:
     runs: dict[str, Any] = {}
     for item in args.runs:
         name, _, folder = item.rpartition("=") if "=" in item else ("", "", item)
-        label = name or Path(folder).resolve().name
+        label = name or Path(folder.split(",")[0]).resolve().name
         if label in runs:
             raise ValueError(f"training run label {label!r} is given twice (use NAME=RUN_DIR)")
         runs[label] = load_training_run(folder)
@@ -35,7 +35,8 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "plot-training", help="draw Fig. 6 (episode rewards per training part) from run folders",
         description="Draw episode rewards and their moving average per training part (Fig. 6). "
-                    "A run folder holds episodes.csv or seed_<n>/episodes.csv (seeds shaded).",
+                    "A run folder holds episodes.csv or seed_<n>/episodes.csv (seeds shaded); "
+                    "NAME=DIR1,DIR2,... pools the seeds of several run folders into one curve.",
     )  # fmt: skip
     p.add_argument("runs", nargs="+", metavar="[NAME=]RUN_DIR", help="training run folders")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")

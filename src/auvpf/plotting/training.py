@@ -4,7 +4,8 @@ A training run folder holds ``episodes.csv`` (columns ``part, episode,
 reward``, …) or, for several seeds, ``seed_<n>/episodes.csv``. Each run
 folder given is one curve (one colour); with several seeds the line is the
 mean over seeds of the moving average and the band spans the seeds' minimum
-to maximum. With one seed the raw episode rewards are drawn faintly behind
+to maximum (seeds of unequal length: over the seeds that reached each
+episode). With one seed the raw episode rewards are drawn faintly behind
 the moving average, as in the paper.
 """
 
@@ -73,7 +74,13 @@ def read_episodes(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
 
 
 def load_training_run(folder: str | Path) -> list[dict[str, dict[str, np.ndarray]]]:
-    """All seeds of a run folder: ``episodes.csv`` itself or every ``seed_*/episodes.csv``."""
+    """All seeds of a run folder: ``episodes.csv`` itself or every ``seed_*/episodes.csv``.
+
+    ``folder`` may also be several folders joined by commas (the seeds of one
+    configuration trained into separate run folders); their seeds are pooled.
+    """
+    if isinstance(folder, str) and "," in folder:
+        return [t for f in folder.split(",") if f for t in load_training_run(f)]
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"training run {folder}: no such folder")
@@ -83,6 +90,18 @@ def load_training_run(folder: str | Path) -> list[dict[str, dict[str, np.ndarray
     if not seeds:
         raise FileNotFoundError(f"training run {folder}: no episodes.csv nor seed_*/episodes.csv")
     return [read_episodes(p) for p in seeds]
+
+
+def _seed_stack(curves: Sequence[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Curves of unequal length as a ``(seeds, n)`` array padded with NaN, and the count per column.
+
+    Seeds trained for fewer episodes (a shorter budget) end early; the mean
+    and the band at each episode are over the seeds that reached it.
+    """
+    out = np.full((len(curves), n), np.nan)
+    for i, c in enumerate(curves):
+        out[i, : len(c)] = c[:n]
+    return out, np.sum(np.isfinite(out), axis=0)
 
 
 def _part_title(part: str) -> str:
@@ -115,15 +134,18 @@ def plot_training(runs: Mapping[str, Sequence[dict[str, dict[str, np.ndarray]]]]
                 tabs = [t[part] for t in seeds if part in t]
                 if not tabs:
                     continue
-                n = min(len(t["reward"]) for t in tabs)
-                ep = tabs[0]["episode"][:n]
-                raw = np.stack([t["reward"][:n] for t in tabs])
-                avg = np.stack([moving_average(r, window) for r in raw])
+                n = max(len(t["reward"]) for t in tabs)
+                ep = next(t["episode"] for t in tabs if len(t["reward"]) == n)
+                avg, count = _seed_stack([moving_average(t["reward"], window) for t in tabs], n)
                 if len(tabs) == 1:
-                    ax.plot(ep, raw[0], color=c, alpha=0.3, lw=0.6, label=f"{label} episode reward")
+                    ax.plot(ep, tabs[0]["reward"], color=c, alpha=0.3, lw=0.6,
+                            label=f"{label} episode reward")  # fmt: skip
                 else:
-                    ax.fill_between(ep, avg.min(0), avg.max(0), color=c, alpha=0.2, lw=0)
-                ax.plot(ep, avg.mean(0), color=c,
+                    band = count >= 2
+                    lo = np.where(band, np.nanmin(avg, axis=0), np.nan)
+                    hi = np.where(band, np.nanmax(avg, axis=0), np.nan)
+                    ax.fill_between(ep, lo, hi, where=band, color=c, alpha=0.2, lw=0)
+                ax.plot(ep, np.nanmean(avg, axis=0), color=c,
                         label=f"{label} average ({window} ep.)" + (
                             f", {len(tabs)} seeds" if len(tabs) > 1 else ""))  # fmt: skip
             ax.set_title(_part_title(part))

@@ -14,12 +14,21 @@ shipped policy's metadata under ``shipping``.
 from __future__ import annotations
 
 import argparse
+import json
+import shlex
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["VALIDATION_SEED_START", "median_index", "register", "run", "validation_scores"]
+__all__ = [
+    "VALIDATION_SEED_START",
+    "median_index",
+    "register",
+    "retrain_command",
+    "run",
+    "validation_scores",
+]
 
 VALIDATION_SEED_START = 500
 _META_DROP = ("format", "version", "network", "weights", "sha256")
@@ -31,29 +40,67 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
     For a run stopped before its final policy was written (a budget shorter
     than the protocol); returns the folder holding the exported policy.
     """
-    import json
-
     from auvpf.agents.config import config_from_dict
     from auvpf.agents.td3 import TD3
     from auvpf.training.checkpoint import read_checkpoint_meta
     from auvpf.training.run import _export, _load, make_part_core
 
     seed_dir = Path(seed_dir)
-    cfg_file = seed_dir / "config.json"
-    if not cfg_file.is_file():
-        cfg_file = seed_dir.parent / "config.json"
+    cfg_file, run_file = _run_files(seed_dir)
     cfg = config_from_dict(json.loads(cfg_file.read_text()), str(cfg_file))
     meta = read_checkpoint_meta(seed_dir)
     part = int(meta["part"])
     core = make_part_core(cfg, part)
     carry, _ = _load(seed_dir, TD3(cfg.agent, 10, 3), core)
-    seed = (
-        json.loads((seed_dir / "run.json").read_text())["seeds"][0]
-        if (seed_dir / "run.json").is_file()
-        else int(seed_dir.name.removeprefix("seed_"))
-    )
-    _export(seed_dir / "latest", carry, cfg, core, part, int(seed))
+    _export(seed_dir / "latest", carry, cfg, core, part, _seed_of(seed_dir, run_file))
     return seed_dir / "latest"
+
+
+def _run_files(seed_dir: Path) -> tuple[Path, Path]:
+    """The ``config.json`` and ``run.json`` that describe a seed folder (its own or its parent's)."""
+    found = []
+    for name in ("config.json", "run.json"):
+        f = seed_dir / name
+        found.append(f if f.is_file() else seed_dir.parent / name)
+    return found[0], found[1]
+
+
+def _seed_of(seed_dir: Path, run_file: Path) -> int:
+    if seed_dir.name.startswith("seed_"):
+        return int(seed_dir.name.removeprefix("seed_"))
+    return int(json.loads(run_file.read_text())["seeds"][0])
+
+
+def retrain_command(seed_dir: str | Path, out: str | None = None) -> str:
+    """The ``auvpf train`` command line that retrains one seed folder from scratch.
+
+    Built from the folder's resolved ``config.json``: every value that differs
+    from the algorithm preset becomes a ``--set`` override, so the command holds
+    even where the run was started under other defaults or resumed by hand.
+    """
+    from auvpf.agents.config import config_from_dict, config_to_dict, load_config
+
+    seed_dir = Path(seed_dir)
+    if seed_dir.name == "latest":
+        seed_dir = seed_dir.parent
+    cfg_file, run_file = _run_files(seed_dir)
+    data = config_to_dict(config_from_dict(json.loads(cfg_file.read_text()), str(cfg_file)))
+    algo = data["agent"]["algo"]
+    base = config_to_dict(load_config(algo))
+    plan = json.loads(run_file.read_text()) if run_file.is_file() else {}
+    words = ["auvpf", "train", "--algo", algo, "--seed", str(_seed_of(seed_dir, run_file))]
+    if plan.get("parts") and list(plan["parts"]) != [1, 2]:
+        words += ["--part", str(plan["parts"][0])]
+    if plan.get("init"):
+        words += ["--init", str(plan["init"])]
+    if plan.get("backend", "jax") != "jax":
+        words += ["--backend", str(plan["backend"])]
+    words += ["--out", out or str(Path("runs") / "retrain" / f"{algo}-seed{words[5]}")]
+    for section, values in data.items():
+        for key, value in values.items():
+            if base.get(section, {}).get(key) != value:
+                words += ["--set", shlex.quote(f"{section}.{key}={json.dumps(value)}")]
+    return " ".join(words)
 
 
 def _candidates(paths: list[str], from_checkpoint: bool = False) -> list[Path]:
@@ -72,8 +119,30 @@ def _candidates(paths: list[str], from_checkpoint: bool = False) -> list[Path]:
             seeds = sorted(q for q in p.glob("seed_*") if (q / marker).is_file())
         if not seeds:
             raise FileNotFoundError(f"{p}: no {marker} here nor in seed_*/ (unfinished run?)")
+        if not from_checkpoint:
+            for q in seeds:
+                _check_finished(q)
         out.extend(export_checkpoint_policy(q) if from_checkpoint else q for q in seeds)
     return out
+
+
+def _check_finished(seed_dir: Path) -> None:
+    """Refuse a seed folder whose final policy is from an earlier part than its plan's last.
+
+    A run writes its policy at the end of each part, so a run stopped in Part II
+    holds Part I's policy; shipping that by mistake is what this prevents.
+    """
+    _, run_file = _run_files(seed_dir)
+    if not run_file.is_file():
+        return
+    parts = json.loads(run_file.read_text()).get("parts") or []
+    part = json.loads((seed_dir / "policy.json").read_text()).get("part")
+    if parts and part is not None and int(part) < max(parts):
+        raise ValueError(
+            f"{seed_dir / 'policy.json'}: the policy is from part {part} of a run planned as "
+            f"parts {list(parts)}: the run is unfinished (continue it with auvpf train --resume, "
+            "or ship its latest checkpoint with --from-checkpoint)"
+        )
 
 
 def validation_scores(policy: Any, n_paths: int, max_time_s: float = 3000.0) -> dict[str, float]:
@@ -119,7 +188,9 @@ def run(args: argparse.Namespace) -> int:
             folder / "command.txt",
         )
         commands = cmd_file.read_text().splitlines() if cmd_file.is_file() else []
-        table.append({"run": str(folder), **score, "commands": commands})
+        table.append(
+            {"run": str(folder), **score, "retrain": retrain_command(folder), "commands": commands}
+        )
         print(f"{folder}: path error RMS {score['path_error_rms_m']:.3f} m, "
               f"completed {score['completion_rate']:.0%} of {args.validation} paths")  # fmt: skip
     chosen = table[median_index([t["path_error_rms_m"] for t in table])]
@@ -131,7 +202,8 @@ def run(args: argparse.Namespace) -> int:
         f"{args.validation} Part II paths (reset seeds {VALIDATION_SEED_START}-"
         f"{VALIDATION_SEED_START + args.validation - 1})",
         "chosen": chosen["run"],
-        "retrain": chosen["commands"],
+        "retrain": chosen["retrain"],
+        "commands": chosen["commands"],
         "candidates": table,
         "command": invoked_command(),
     }
