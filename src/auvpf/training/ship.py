@@ -57,7 +57,7 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
 
 
 def _run_files(seed_dir: Path) -> tuple[Path, Path]:
-    """The ``config.json`` and ``run.json`` that describe a seed folder (its own or its parent's)."""
+    """The ``config.json`` and ``run.json`` of a seed folder (its own or its parent's)."""
     found = []
     for name in ("config.json", "run.json"):
         f = seed_dir / name
