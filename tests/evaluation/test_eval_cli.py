@@ -59,6 +59,34 @@ def test_compare_two_controllers_over_seeds_gives_runs_and_aggregate(short_path_
     assert not (out / "figures").exists()
 
 
+def test_compare_pools_a_comma_group_into_one_entry_across_members_and_runs(
+    short_path_file, tmp_path
+):
+    gains = tmp_path / "soft.json"
+    gains.write_text(json.dumps({"heading_kp": 2.0, "heading_kd": 2.0}))
+    out = tmp_path / "cmp"
+    rc = main(["compare", f"both=pid,pid:{gains}", "tuned=pid", f"soft=pid:{gains}",
+               "--scenario", str(short_path_file), "--seeds", "2", "--no-figures",
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    ctrl = json.loads((out / "metrics.json").read_text())["controllers"]
+    both = ctrl["both"]
+    assert list(both["runs"]) == ["s0-seed_1000", "s0-seed_1001", "s1-seed_1000", "s1-seed_1001"]
+    assert both["members"] == {"s0": "pid", "s1": f"pid:{gains}"}
+    # the pooled runs are exactly the members' own runs (same seeds, deterministic)
+    for member, single in (("s0", "tuned"), ("s1", "soft")):
+        for run in ("seed_1000", "seed_1001"):
+            assert both["runs"][f"{member}-{run}"]["path_error_rms_m"] == pytest.approx(
+                ctrl[single]["runs"][run]["path_error_rms_m"], rel=1e-12
+            )
+    values = [r["path_error_rms_m"] for r in both["runs"].values()]
+    assert both["aggregate"]["path_error_rms_m"]["n"] == 4
+    assert both["path_error_rms_m"] == pytest.approx(sum(values) / 4)
+    assert (out / "runs" / "both" / "s1-seed_1001" / "trajectory.csv").is_file()
+    assert main(["compare", "bad=pid,,pid", "--scenario", str(short_path_file),
+                 "--out", str(tmp_path / "x")]) == 2  # fmt: skip
+
+
 @pytest.mark.parametrize(
     "args, message",
     [

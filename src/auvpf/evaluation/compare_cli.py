@@ -7,7 +7,7 @@ import shlex
 import sys
 from typing import Any
 
-from auvpf.evaluation.comparison import parse_named_policy, resolve_policy, run_comparison
+from auvpf.evaluation.comparison import parse_named_policy, resolve_controller, run_comparison
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
 __all__ = ["add_scenario_arguments", "register", "run", "scenario_from_args"]
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if dup:
         raise ValueError(f"controller name {dup[0]!r} is given twice")
     scenario = scenario_from_args(args)
-    controllers = {name: resolve_policy(spec) for name, spec in pairs}
+    controllers = {name: resolve_controller(spec) for name, spec in pairs}
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
                              log=_log)  # fmt: skip
@@ -81,6 +81,8 @@ def register(subparsers: Any) -> None:
                     "(one entry per name), Figs. 7-10 and report.md with a metrics table.",
     )  # fmt: skip
     p.add_argument("controllers", nargs="+", metavar="NAME=PATH|pid",
-                   help="a controller: a saved policy, 'pid' or 'pid:GAINS.json'")  # fmt: skip
+                   help="a controller: a saved policy, 'pid' or 'pid:GAINS.json'; "
+                        "PATH1,PATH2,... pools several policies (e.g. seeds) into one entry, "
+                        "whose mean and interval are then across policies and runs")  # fmt: skip
     add_scenario_arguments(p)
     p.set_defaults(func=run)

@@ -10,6 +10,11 @@ computes the metrics and their aggregate, and writes into ``out``::
     figures/fig{7,8,9,10}_*.{png,pdf} Figs. 7-10 of the first run, all controllers
     runs/<controller>/<run>/trajectory.csv, waypoints.csv
 
+A controller may be a :class:`PolicyGroup`: several policies of one method
+(the seeds of a training configuration) whose runs are pooled into one entry,
+so its mean and interval are across seeds and paths; its run ids are
+``<member>-<run>`` (members ``s0``, ``s1``, … in the order given).
+
 Everything is written into a temporary folder beside ``out`` and moved into
 place at the end, so a failure leaves nothing partial behind.
 """
@@ -34,6 +39,7 @@ from auvpf.evaluation.stats import aggregate_runs
 from auvpf.evaluation.trajectory import Trajectory, save_run
 
 __all__ = [
+    "PolicyGroup",
     "check_compatible",
     "parse_named_policy",
     "resolve_policy",
@@ -71,6 +77,40 @@ def resolve_policy(spec: str) -> Policy:
     if not callable(getattr(policy, "predict", None)):
         raise ValueError(f"policy {spec}: the loaded object has no predict(obs, deterministic)")
     return policy
+
+
+class PolicyGroup:
+    """Several policies evaluated as one controller (e.g. the seeds of one method).
+
+    Parameters
+    ----------
+    members : sequence of Policy
+        The policies, evaluated in order on every run of the scenario.
+    specs : sequence of str, optional
+        Where each member came from (recorded in ``metrics.json``).
+    """
+
+    def __init__(self, members: Any, specs: Any = None) -> None:
+        self.members = list(members)
+        if not self.members:
+            raise ValueError("a policy group needs at least one member")
+        self.specs = [str(s) for s in specs] if specs is not None else None
+        if self.specs is not None and len(self.specs) != len(self.members):
+            raise ValueError("a policy group needs one spec per member")
+
+    def labels(self) -> list[str]:
+        """Member labels used in run ids: ``s0``, ``s1``, …"""
+        return [f"s{j}" for j in range(len(self.members))]
+
+
+def resolve_controller(spec: str) -> Policy | PolicyGroup:
+    """:func:`resolve_policy`, or a :class:`PolicyGroup` for comma-joined specs."""
+    parts = [p.strip() for p in spec.split(",")]
+    if len(parts) == 1:
+        return resolve_policy(spec)
+    if not all(parts):
+        raise ValueError(f"controller {spec!r}: an empty entry in a comma-separated group")
+    return PolicyGroup([resolve_policy(p) for p in parts], parts)
 
 
 def parse_named_policy(text: str) -> tuple[str, str]:
@@ -163,6 +203,13 @@ def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     return entry
 
 
+def _members(policy: Any) -> dict[str, Any]:
+    """Label -> policy: a group's members, or ``{"": policy}`` for a single policy."""
+    if isinstance(policy, PolicyGroup):
+        return dict(zip(policy.labels(), policy.members, strict=True))
+    return {"": policy}
+
+
 def run_comparison(
     controllers: Mapping[str, Policy],
     scenario: Scenario,
@@ -177,8 +224,9 @@ def run_comparison(
 
     Parameters
     ----------
-    controllers : mapping of str to Policy
-        Name -> anything with ``predict(obs, deterministic=True)``.
+    controllers : mapping of str to Policy or PolicyGroup
+        Name -> anything with ``predict(obs, deterministic=True)``, or a
+        :class:`PolicyGroup` whose members' runs are pooled into one entry.
     scenario : Scenario
         From :func:`auvpf.evaluation.scenarios.make_scenario`.
     out : path, optional
@@ -205,7 +253,8 @@ def run_comparison(
     probe = scenario.make_env()
     try:
         for name, policy in controllers.items():
-            check_compatible(name, policy, probe)
+            for member in _members(policy).values():
+                check_compatible(name, member, probe)
     finally:
         probe.close()
     trajs: dict[str, dict[str, Trajectory]] = {}
@@ -215,9 +264,13 @@ def run_comparison(
         trajs[name] = {}
         runs: dict[str, dict[str, Any]] = {}
         try:
-            for run_id, seed, options in scenario.runs:
+            for label, member, (scen_run, seed, options) in (
+                (label, member, r) for label, member in _members(policy).items()
+                for r in scenario.runs
+            ):  # fmt: skip
+                run_id = f"{label}-{scen_run}" if label else scen_run
                 meta = {"controller": name, "scenario": scenario.name, "run": run_id}
-                tr = rollout(policy, env, seed=seed, options=options, meta=meta)
+                tr = rollout(member, env, seed=seed, options=options, meta=meta)
                 m = compute_metrics(
                     tr.columns, tr.waypoints,
                     switch_radius=tr.meta.get("switch_radius", 5.0),
@@ -230,6 +283,10 @@ def run_comparison(
         finally:
             env.close()
         per_ctrl[name] = _summary(runs)
+        if isinstance(policy, PolicyGroup):
+            per_ctrl[name]["members"] = dict(
+                zip(policy.labels(), policy.specs or policy.labels(), strict=True)
+            )
     metrics = _json_safe({
         "scenario": scenario.describe(),
         "command": command,
@@ -247,7 +304,10 @@ def run_comparison(
         if figures:
             from auvpf.plotting.figures import draw_test_figures
 
-            drawn = draw_test_figures({n: t[first] for n, t in trajs.items()}, tmp / "figures")
+            # a group shows its first member's run
+            shown = {n: t[first] if first in t else next(iter(t.values()))
+                     for n, t in trajs.items()}  # fmt: skip
+            drawn = draw_test_figures(shown, tmp / "figures")
             fig_paths = {stem: f"figures/{p[0].name}" for stem, p in drawn.items()}
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
         (tmp / "report.md").write_text(render_report(metrics, fig_paths, first) + "\n",
