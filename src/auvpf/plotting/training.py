@@ -126,7 +126,7 @@ def plot_training(runs: Mapping[str, Sequence[dict[str, dict[str, np.ndarray]]]]
             parts.extend(p for p in table if p not in parts)
     colors = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange")
     with mpl.rc_context(STYLE):
-        fig = Figure(figsize=(WIDTH, 2.6), layout="constrained")
+        fig = Figure(figsize=(WIDTH, 3.0), layout="constrained")
         axes = np.atleast_1d(fig.subplots(1, len(parts), squeeze=False)[0])
         for ax, part in zip(axes, parts, strict=True):
             for i, (label, seeds) in enumerate(runs.items()):
@@ -145,13 +145,17 @@ def plot_training(runs: Mapping[str, Sequence[dict[str, dict[str, np.ndarray]]]]
                     lo = np.where(band, np.nanmin(avg, axis=0), np.nan)
                     hi = np.where(band, np.nanmax(avg, axis=0), np.nan)
                     ax.fill_between(ep, lo, hi, where=band, color=c, alpha=0.2, lw=0)
+                seeds_text = f", {len(tabs)} seeds" if len(tabs) > 1 else ""
+                if len(tabs) > 1 and count[-1] < len(tabs):
+                    last_all = int(np.argmax(count < len(tabs))) - 1
+                    seeds_text += f" to ep. {ep[last_all]:g}, {int(count[-1])} after"
                 ax.plot(ep, np.nanmean(avg, axis=0), color=c,
-                        label=f"{label} average ({window} ep.)" + (
-                            f", {len(tabs)} seeds" if len(tabs) > 1 else ""))  # fmt: skip
+                        label=f"{label} average ({window} ep.){seeds_text}")  # fmt: skip
             ax.set_title(_part_title(part))
             ax.set_xlabel("episode")
         axes[0].set_ylabel("episode reward")
-        axes[0].legend(loc="lower right")
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(2, len(labels)))
     return fig
 
 
