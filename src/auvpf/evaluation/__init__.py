@@ -3,7 +3,12 @@
 See docs/evaluation.md for every metric's definition.
 """
 
-from auvpf.evaluation.comparison import resolve_policy, run_comparison
+from auvpf.evaluation.comparison import (
+    PolicyGroup,
+    resolve_controller,
+    resolve_policy,
+    run_comparison,
+)
 from auvpf.evaluation.metrics import compute_metrics
 from auvpf.evaluation.rollout import rollout
 from auvpf.evaluation.scenarios import Scenario, make_scenario
@@ -11,6 +16,7 @@ from auvpf.evaluation.stats import aggregate_runs, bootstrap_ci, iqm, stratified
 from auvpf.evaluation.trajectory import Trajectory, load_run, save_run
 
 __all__ = [
+    "PolicyGroup",
     "Scenario",
     "Trajectory",
     "aggregate_runs",
@@ -19,6 +25,7 @@ __all__ = [
     "iqm",
     "load_run",
     "make_scenario",
+    "resolve_controller",
     "resolve_policy",
     "rollout",
     "run_comparison",
