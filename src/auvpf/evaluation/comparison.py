@@ -22,6 +22,7 @@ place at the end, so a failure leaves nothing partial behind.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -264,10 +265,9 @@ def run_comparison(
         trajs[name] = {}
         runs: dict[str, dict[str, Any]] = {}
         try:
-            for label, member, (scen_run, seed, options) in (
-                (label, member, r) for label, member in _members(policy).items()
-                for r in scenario.runs
-            ):  # fmt: skip
+            for (label, member), (scen_run, seed, options) in itertools.product(
+                _members(policy).items(), scenario.runs
+            ):
                 run_id = f"{label}-{scen_run}" if label else scen_run
                 meta = {"controller": name, "scenario": scenario.name, "run": run_id}
                 tr = rollout(member, env, seed=seed, options=options, meta=meta)

@@ -88,14 +88,15 @@ def retrain_command(seed_dir: str | Path, out: str | None = None) -> str:
     algo = data["agent"]["algo"]
     base = config_to_dict(load_config(algo))
     plan = json.loads(run_file.read_text()) if run_file.is_file() else {}
-    words = ["auvpf", "train", "--algo", algo, "--seed", str(_seed_of(seed_dir, run_file))]
+    seed = _seed_of(seed_dir, run_file)
+    words = ["auvpf", "train", "--algo", algo, "--seed", str(seed)]
     if plan.get("parts") and list(plan["parts"]) != [1, 2]:
         words += ["--part", str(plan["parts"][0])]
     if plan.get("init"):
         words += ["--init", str(plan["init"])]
     if plan.get("backend", "jax") != "jax":
         words += ["--backend", str(plan["backend"])]
-    words += ["--out", out or str(Path("runs") / "retrain" / f"{algo}-seed{words[5]}")]
+    words += ["--out", out or str(Path("runs") / "retrain" / f"{algo}-seed{seed}")]
     for section, values in data.items():
         for key, value in values.items():
             if base.get(section, {}).get(key) != value:
