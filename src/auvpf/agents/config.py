@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,6 +75,17 @@ class AgentConfig:
     weight_init: str = "pytorch"
     """``"pytorch"``: U(+-1/sqrt(fan_in)) kernels and biases (torch.nn.Linear, as SB3);
     ``"flax"``: LeCun-normal kernels, zero biases."""
+    caps_temporal: float = 0.0
+    """CAPS temporal weight λ_T (Mysore et al., ICRA 2021): the actor loss gains
+    λ_T mean ||μ(s) − μ(s')||; 0 = the paper's objective."""
+    caps_spatial: float = 0.0
+    """CAPS spatial weight λ_S: the actor loss gains λ_S mean ||μ(s) − μ(s̃)||,
+    s̃ ~ N(s, caps_sigma²) in the normalised observation; 0 = off."""
+    caps_sigma: float = 0.05
+    """Std of the CAPS spatial perturbation s̃ − s (normalised observation units)."""
+    caps_q_scale: bool = True
+    """Multiply the CAPS terms by the batch's mean |Q| (no gradient), so that λ_T and
+    λ_S are relative to the size of the policy-gradient term whatever the reward scale."""
 
 
 #: what each algorithm changes in AgentConfig: DDPG is TD3 with one critic, no smoothing, delay 1
@@ -109,6 +121,10 @@ class TrainConfig:
     """Write TensorBoard events when ``tensorboardX`` is installed."""
     progress: bool = True
     """Show a tqdm progress bar (steps/s, episode, average reward, time left)."""
+    snapshot_every: int = 0
+    """Every this many environment steps (at the chunk that crosses each multiple) the
+    actor is also exported to ``part<N>/snapshots/step_<global step>.{npz,json}``, for
+    choosing a checkpoint on validation paths afterwards; 0 = no snapshots."""
 
 
 @dataclass(frozen=True)
@@ -283,6 +299,12 @@ def _validate(cfg: RunConfig) -> None:
         raise ConfigError(f"invalid agent config: {a}")
     if t.chunk_steps < 1 or t.train_freq < 1 or t.gradient_steps < 0 or t.checkpoint_every < 1:
         raise ConfigError(f"invalid train config: {t}")
+    if t.snapshot_every < 0:
+        raise ConfigError(f"train.snapshot_every = {t.snapshot_every}: must be >= 0")
+    for name in ("caps_temporal", "caps_spatial", "caps_sigma"):
+        v = getattr(a, name)
+        if not (math.isfinite(v) and v >= 0):
+            raise ConfigError(f"agent.{name} = {v!r}: must be a finite number >= 0")
     for name in ("part1", "part2"):
         p = getattr(cfg, name)
         if p.episodes < 1 or p.total_steps < 0 or p.max_steps < 0:

@@ -8,6 +8,15 @@ One update, as in the paper's Fig. 4:
 3. every ``policy_delay`` critic updates: actor step on ``-mean(Q_1(s, mu(s)))`` and soft
    target updates ``theta' <- tau theta + (1 - tau) theta'`` of the actor and the critics.
 
+With CAPS (Mysore et al., "Regularizing Action Policies for Smooth Control with
+Reinforcement Learning", ICRA 2021; ``caps_temporal`` λ_T, ``caps_spatial`` λ_S)
+the actor loss of step 3 is
+
+    -mean Q_1(s, mu(s)) + k (λ_T mean ||mu(s) - mu(s')|| + λ_S mean ||mu(s) - mu(s~)||),
+
+with s' the stored next observation, s~ = s + N(0, caps_sigma^2) and k = mean |Q_1|
+(no gradient) when ``caps_q_scale``, else 1. λ_T = λ_S = 0 is the paper's objective.
+
 DDPG (``ALGO_PRESETS["ddpg"]``) is the same code with one critic, no smoothing noise and
 ``policy_delay = 1``. ``terminated`` is 1 only for a true terminal state: a time-limit
 truncation is stored as 0, so the target bootstraps through it.
@@ -27,7 +36,24 @@ from auvpf.agents.config import AgentConfig
 from auvpf.agents.networks import Actor, Critic, CriticEnsemble
 from auvpf.agents.replay import Batch
 
-__all__ = ["TD3", "AgentState", "UpdateInfo"]
+__all__ = ["TD3", "AgentState", "UpdateInfo", "caps_terms"]
+
+
+def caps_terms(act: Any, obs: Array, next_obs: Array, key: Array | None, sigma: float
+               ) -> tuple[Array, Array]:  # fmt: skip
+    """CAPS temporal and spatial terms of an actor ``act(obs) -> action``.
+
+    Returns ``(L_T, L_S)``: the batch means of ||act(s) - act(s')||_2 and of
+    ||act(s) - act(s~)||_2 with s~ = s + sigma N(0, I) drawn from ``key`` (L_S = 0
+    when ``key`` is None).
+    """
+    a = act(obs)
+    l_t = jnp.mean(jnp.linalg.norm(a - act(next_obs), axis=-1))
+    if key is None:
+        return l_t, jnp.zeros((), a.dtype)
+    noisy = obs + sigma * jax.random.normal(key, obs.shape, obs.dtype)
+    l_s = jnp.mean(jnp.linalg.norm(a - act(noisy), axis=-1))
+    return l_t, l_s
 
 
 class AgentState(NamedTuple):
@@ -142,6 +168,10 @@ class TD3:
     def update(self, state: AgentState, batch: Batch, key: Array) -> tuple[AgentState, UpdateInfo]:
         """One critic update and, every ``policy_delay`` of them, an actor + target update."""
         c = self.config
+        caps = c.caps_temporal > 0 or c.caps_spatial > 0
+        k_caps = None
+        if c.caps_spatial > 0:  # only then is the key split (the paper's runs stay bit-equal)
+            key, k_caps = jax.random.split(key)
         noise = self.smoothing_noise(key, batch.action.shape)
         y = jax.lax.stop_gradient(self.critic_target(state, batch, noise))
 
@@ -159,7 +189,16 @@ class TD3:
 
         def actor_step(s: AgentState) -> tuple[AgentState, Array]:
             def actor_loss_fn(params: Any) -> Array:
-                return -self.q1_value(s.critic, batch.obs, self.act(params, batch.obs)).mean()
+                q = self.q1_value(s.critic, batch.obs, self.act(params, batch.obs))
+                loss = -q.mean()
+                if caps:
+                    l_t, l_s = caps_terms(
+                        lambda o: self.act(params, o), batch.obs, batch.next_obs, k_caps,
+                        c.caps_sigma,
+                    )  # fmt: skip
+                    k = jax.lax.stop_gradient(jnp.abs(q).mean()) if c.caps_q_scale else 1.0
+                    loss = loss + k * (c.caps_temporal * l_t + c.caps_spatial * l_s)
+                return loss
 
             loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
             u, actor_opt = self.actor_tx.update(g, s.actor_opt, s.actor)

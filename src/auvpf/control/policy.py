@@ -77,6 +77,19 @@ class Policy:
         """The observation maxima (eq. 11) the policy was trained with."""
         return dict(self.meta.get("obs_max", {}))
 
+    @property
+    def task_overrides(self) -> dict[str, Any]:
+        """The controller-side task settings it was trained with (observation, θ_d limit).
+
+        An evaluation builds this policy's env with them (see
+        ``auvpf.tasks.config.CONTROLLER_FIELDS``); a policy from before they
+        existed has none (the paper's observation and guidance).
+        """
+        from auvpf.tasks.config import CONTROLLER_FIELDS
+
+        cfg = self.meta.get("task", {}).get("config", {})
+        return {k: cfg[k] for k in CONTROLLER_FIELDS if k in cfg}
+
     def __repr__(self) -> str:
         shape = [self.obs_size, *(w.shape[1] for w, _ in self.layers)]
         return f"Policy(algorithm={self.algorithm!r}, layers={shape})"

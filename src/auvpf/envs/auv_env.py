@@ -96,7 +96,7 @@ class AUVEnv(gym.Env[np.ndarray, np.ndarray]):
         self.core: TaskCore = build_core(self.KIND, **kwargs)
         self._fns = compiled(self.core)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (10,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.core.obs_size,), np.float32)
         self._flat: Any = None
         self._waypoints: np.ndarray | None = waypoints_array(self.core)
 
@@ -127,7 +127,9 @@ class AUVEnv(gym.Env[np.ndarray, np.ndarray]):
         self._flat, out = self._fns["reset"](key, ov)
         out = np.asarray(out)
         if self.core.fixed_waypoints is None:
-            self._waypoints = np.asarray(self.state.waypoints, dtype=np.float64)
+            st = self.state
+            n = int(st.n_waypoints)
+            self._waypoints = np.asarray(st.waypoints, dtype=np.float64)[:n]
         return unpack_reset(out)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -137,8 +139,8 @@ class AUVEnv(gym.Env[np.ndarray, np.ndarray]):
         self._flat, out = self._fns["step"](self._flat, a)
         out = np.asarray(out)
         obs = out[SLICES["obs"]].copy()
-        reward = float(out[10])
-        terminated = bool(out[11] > 0.5)
+        reward = float(out[SLICES["reward"].start])
+        terminated = bool(out[SLICES["terminated"].start] > 0.5)
         return obs, reward, terminated, False, unpack_info(out)
 
     # ----------------------------------------------------------------- pickling

@@ -101,9 +101,10 @@ def compiled(core: TaskCore) -> dict[str, Any]:
     }
 
 
-#: layout of the packed step output (name, width)
+#: layout of the packed step output (name, width); the observation, whose width is the
+#: core's ``obs_size``, follows the reward terms at the end
 STEP_LAYOUT: tuple[tuple[str, int], ...] = (
-    ("obs", 10), ("reward", 1), ("terminated", 1), ("time", 1), ("eta", 5), ("nu", 5),
+    ("reward", 1), ("terminated", 1), ("time", 1), ("eta", 5), ("nu", 5),
     ("tau", 3), ("action", 3), ("waypoint_index", 1), ("theta_d", 1), ("psi_d", 1),
     ("u_d", 1), ("theta_e", 1), ("psi_e", 1), ("u_e", 1), ("along_track_error", 1),
     ("horizontal_cross_track_error", 1), ("vertical_track_error", 1),
@@ -119,6 +120,7 @@ def _slices() -> dict[str, slice]:
         out[name] = slice(i, i + width)
         i += width
     out["reward_terms"] = slice(i, i + len(TERM_NAMES))
+    out["obs"] = slice(i + len(TERM_NAMES), None)
     return out
 
 
@@ -131,9 +133,7 @@ def pack_step(obs: Any, reward: Any, term: Any, info: dict[str, Any]) -> Any:
 
     parts = []
     for name, _ in STEP_LAYOUT:
-        if name == "obs":
-            v = obs
-        elif name == "reward":
+        if name == "reward":
             v = reward
         elif name == "terminated":
             v = term
@@ -141,17 +141,18 @@ def pack_step(obs: Any, reward: Any, term: Any, info: dict[str, Any]) -> Any:
             v = info[name]
         parts.append(jnp.atleast_1d(jnp.asarray(v, jnp.float32)))
     parts.append(jnp.stack([info["reward_terms"][k] for k in TERM_NAMES]).astype(jnp.float32))
+    parts.append(jnp.asarray(obs, jnp.float32))
     return jnp.concatenate(parts)
 
 
 def pack_reset(s: Any, obs: Any) -> Any:
-    """[obs (10), eta (5), nu (5), u_d (1)] of a fresh episode; see :func:`unpack_reset`."""
+    """[eta (5), nu (5), u_d (1), obs (obs_size)] of a fresh episode; see :func:`unpack_reset`."""
     import jax.numpy as jnp
 
-    return jnp.concatenate([obs, s.eta, s.nu, s.u_d[None]]).astype(jnp.float32)
+    return jnp.concatenate([s.eta, s.nu, s.u_d[None], obs]).astype(jnp.float32)
 
 
-_VECTOR_SLICES = tuple((n, SLICES[n]) for n, w in STEP_LAYOUT if w > 1 and n != "obs")
+_VECTOR_SLICES = tuple((n, SLICES[n]) for n, w in STEP_LAYOUT if w > 1)
 _SCALAR_INDEX = tuple(
     (n, SLICES[n].start) for n, w in STEP_LAYOUT if w == 1 and n not in ("reward", "terminated")
 )
@@ -160,9 +161,9 @@ _TERMS_START = SLICES["reward_terms"].start
 
 def unpack_reset(out: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
     """``(obs, info)`` of a reset from the packed output of :func:`pack_reset` (NumPy)."""
-    info = {"eta": out[10:15].astype(np.float64), "nu": out[15:20].astype(np.float64),
-            "u_d": float(out[20]), "waypoint_index": 1}  # fmt: skip
-    return out[:10].copy(), info
+    info = {"eta": out[0:5].astype(np.float64), "nu": out[5:10].astype(np.float64),
+            "u_d": float(out[10]), "waypoint_index": 1}  # fmt: skip
+    return out[11:].copy(), info
 
 
 def unpack_info(out: np.ndarray) -> dict[str, Any]:
@@ -173,7 +174,9 @@ def unpack_info(out: np.ndarray) -> dict[str, Any]:
     for n, sl in _VECTOR_SLICES:
         info[n] = wide[sl]
     info["waypoint_index"] = round(info["waypoint_index"])
-    info["reward_terms"] = dict(zip(TERM_NAMES, values[_TERMS_START:], strict=True))
+    info["reward_terms"] = dict(
+        zip(TERM_NAMES, values[_TERMS_START : _TERMS_START + len(TERM_NAMES)], strict=True)
+    )
     info["is_success"] = values[SLICES["terminated"].start] > 0.5
     return info
 

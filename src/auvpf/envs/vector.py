@@ -61,7 +61,9 @@ class AUVVectorEnv(gym.vector.VectorEnv):
         self.core = build_core(kind, max_steps=int(max_episode_steps), **kwargs)
         self._fns = _compiled(self.core)
         self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (10,), np.float32)
+        self.single_observation_space = spaces.Box(
+            -np.inf, np.inf, (self.core.obs_size,), np.float32
+        )
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._state: Any = None

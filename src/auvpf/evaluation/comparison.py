@@ -155,6 +155,11 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def controller_task(policy: Any) -> dict[str, Any]:
+    """A controller's own task settings (observation variant, θ_d limit); {} for the PID."""
+    return dict(getattr(policy, "task_overrides", None) or {})
+
+
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11).
 
@@ -163,6 +168,12 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
     """
     recorded = getattr(policy, "obs_max", None)
     core = getattr(env.unwrapped, "core", None)
+    size = getattr(policy, "obs_size", None)
+    if core is not None and isinstance(size, int) and size != core.obs_size:
+        raise ValueError(
+            f"controller {name}: takes {size} observations, but the environment's "
+            f"observation {core.config.observation!r} has {core.obs_size}"
+        )
     if not isinstance(recorded, Mapping) or not recorded or core is None:
         return
     used = core.config.obs_max
@@ -251,23 +262,28 @@ def run_comparison(
     if not controllers:
         raise ValueError("no controllers to evaluate")
     say = log or (lambda _msg: None)
-    probe = scenario.make_env()
-    try:
-        for name, policy in controllers.items():
-            for member in _members(policy).values():
+    for name, policy in controllers.items():
+        for member in _members(policy).values():
+            probe = scenario.make_env(controller_task(member))
+            try:
                 check_compatible(name, member, probe)
-    finally:
-        probe.close()
+            finally:
+                probe.close()
     trajs: dict[str, dict[str, Trajectory]] = {}
     per_ctrl: dict[str, Any] = {}
     for name, policy in controllers.items():
-        env = scenario.make_env()
         trajs[name] = {}
         runs: dict[str, dict[str, Any]] = {}
+        envs: dict[Any, Any] = {}
         try:
             for (label, member), (scen_run, seed, options) in itertools.product(
                 _members(policy).items(), scenario.runs
             ):
+                task = controller_task(member)
+                env_key = json.dumps(task, sort_keys=True)
+                if env_key not in envs:
+                    envs[env_key] = scenario.make_env(task)
+                env = envs[env_key]
                 run_id = f"{label}-{scen_run}" if label else scen_run
                 meta = {"controller": name, "scenario": scenario.name, "run": run_id}
                 tr = rollout(member, env, seed=seed, options=options, meta=meta)
@@ -281,7 +297,8 @@ def run_comparison(
                 say(f"{name} {run_id}: completed={m['completed']} "
                     f"RMS={m['path_error_rms_m']:.3f} m, t={m['duration_s']:.0f} s")  # fmt: skip
         finally:
-            env.close()
+            for env in envs.values():
+                env.close()
         per_ctrl[name] = _summary(runs)
         if isinstance(policy, PolicyGroup):
             per_ctrl[name]["members"] = dict(

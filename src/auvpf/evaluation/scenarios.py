@@ -8,6 +8,14 @@
     …``: random P0 → WP1 → WP2 paths, initial attitude and desired speed as in
     Table 2. The default seeds start at 1000; the PID gains were tuned on
     seeds below 1000 (:mod:`auvpf.evaluation.tuning`).
+``suite:val``, ``suite:test``
+    ``auvpf/PathFollowing-v0`` with the ``multileg`` path generator
+    (:mod:`auvpf.tasks.paths`: 3–8 legs of 50–250 m, turns up to ±150°,
+    climbs up to ±25°, every direction), start attitude and speeds as in
+    Table 2, reset seeds 2000–2049 (``val``, 50 paths: every choice is made on
+    it) and 3000–3099 (``test``, 100 paths: reported, never used to choose).
+    Training draws its multi-leg paths from seeds that never collide with
+    these (JAX keys split from the run's seed, not reset seeds).
 ``FILE``
     ``auvpf/PathFollowing-v0`` with ``waypoints=FILE`` (CSV/YAML/JSON, P0
     first). With one run (the default) the start is set like Table 3: θ = 0,
@@ -28,9 +36,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Scenario", "make_scenario", "parse_current"]
+__all__ = ["SUITES", "Scenario", "make_scenario", "parse_current", "suite_config"]
+
+
+def suite_config() -> Any:
+    """The task config of the multi-leg suites (the ``multileg`` generator's defaults)."""
+    from auvpf.tasks.config import PathConfig, TaskConfig
+
+    return TaskConfig(paths=PathConfig(generator="multileg"))
+
 
 PART2_SEED_START = 1000  # evaluation seeds; tuning uses seeds below this
+#: name -> (first reset seed, number of paths) of the multi-leg suites
+SUITES: dict[str, tuple[int, int]] = {"val": (2000, 50), "test": (3000, 100)}
 
 
 @dataclass(frozen=True)
@@ -50,15 +68,30 @@ class Scenario:
     current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Constant earth-frame current [m/s]."""
 
-    def make_env(self) -> Any:
-        """A fresh environment for this scenario."""
+    def make_env(self, task_overrides: dict[str, Any] | None = None) -> Any:
+        """A fresh environment for this scenario.
+
+        ``task_overrides`` are a controller's own task settings (its observation
+        variant and θ_d limit: ``auvpf.tasks.config.CONTROLLER_FIELDS``).
+        """
         import gymnasium as gym
 
         from auvpf.envs import register_envs
 
         register_envs()
         steps = round(self.max_time_s / 0.1)  # Δt = 0.1 s (Table 1)
-        return gym.make(self.env_id, max_episode_steps=steps, **self.env_kwargs)
+        kwargs = dict(self.env_kwargs)
+        if task_overrides:
+            from auvpf.tasks.config import CONTROLLER_FIELDS, TaskConfig
+
+            bad = sorted(set(task_overrides) - set(CONTROLLER_FIELDS))
+            if bad:
+                raise ValueError(
+                    f"task overrides {bad}: only {CONTROLLER_FIELDS} belong to a controller"
+                )
+            base = kwargs.get("config") or TaskConfig()
+            kwargs["config"] = base.replace(**task_overrides)
+        return gym.make(self.env_id, max_episode_steps=steps, **kwargs)
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (for metrics.json and reports)."""
@@ -136,6 +169,18 @@ def make_scenario(
         n = 10 if seeds is None else seeds
         runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
         return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+    if name.startswith("suite:"):
+        which = name.removeprefix("suite:")
+        if which not in SUITES:
+            raise ValueError(f"scenario {name!r}: unknown suite (known: "
+                             f"{', '.join('suite:' + k for k in SUITES)})")  # fmt: skip
+        first, count = SUITES[which]
+        n = count if seeds is None else seeds
+        if n > count:
+            raise ValueError(f"scenario {name!r} has {count} paths; --seeds {n} asks for more")
+        kwargs["config"] = suite_config()
+        runs = tuple((f"seed_{s}", s, None) for s in range(first, first + n))
+        return Scenario(name, "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
     path = Path(name)
     if not path.is_file():
         raise FileNotFoundError(f"scenario {name!r}: not 'paper' or 'part2' and no such path file")

@@ -12,7 +12,19 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-__all__ = ["ConfigError", "ObservationScale", "RewardWeights", "TaskConfig", "from_mapping"]
+__all__ = [
+    "CONTROLLER_FIELDS",
+    "ConfigError",
+    "ObservationScale",
+    "PathConfig",
+    "RewardWeights",
+    "TaskConfig",
+    "from_mapping",
+]
+
+#: task fields that belong to the controller (its input and its guidance), not to the
+#: scenario: an evaluation builds each learned controller's env with its own values
+CONTROLLER_FIELDS = ("observation", "theta_d_max")
 
 
 class ConfigError(ValueError):
@@ -58,6 +70,54 @@ class ObservationScale:
 
 
 @dataclass(frozen=True)
+class PathConfig:
+    """Random paths of the ``path`` task and where the vehicle starts (:mod:`auvpf.tasks.paths`)."""
+
+    generator: str = "part2"
+    """``"part2"`` (Algorithm 1), ``"part2_rotated"`` or ``"multileg"``."""
+    legs: tuple[int, int] = (3, 8)
+    """multileg: range of the number of legs (waypoints after P0)."""
+    leg_length: tuple[float, float] = (50.0, 250.0)
+    """multileg: range of a leg's length [m]."""
+    turn_max_deg: float = 150.0
+    """multileg: largest course change between two legs [deg]."""
+    climb_max_deg: float = 25.0
+    """multileg: largest climb or dive angle of a leg [deg]."""
+    depth: tuple[float, float] = (10.0, 100.0)
+    """multileg: band of waypoint depths [m]."""
+    start_offset: tuple[float, float] = (0.0, 0.0)
+    """Largest horizontal (in a random direction) and vertical (up or down) displacement
+    of the start from P0 [m], so that recovery onto the path is learned; 0 = start at P0."""
+
+    def __post_init__(self) -> None:
+        lo, hi = self.legs
+        if int(lo) != lo or int(hi) != hi or not 1 <= lo <= hi:
+            raise ConfigError(
+                f"task config: paths.legs = {self.legs!r} must be integers 1 <= min <= max"
+            )
+        for name in ("leg_length", "depth"):
+            a, b = getattr(self, name)
+            if not (math.isfinite(a) and math.isfinite(b) and 0 <= a <= b):
+                raise ConfigError(f"task config: paths.{name} = {(a, b)!r} must be 0 <= min <= max")
+        if self.leg_length[1] <= 0:
+            raise ConfigError(f"task config: paths.leg_length = {self.leg_length!r} must be > 0")
+        if not (0 <= self.turn_max_deg <= 180):
+            raise ConfigError(
+                f"task config: paths.turn_max_deg = {self.turn_max_deg!r} must be in [0, 180]"
+            )
+        if not (0 <= self.climb_max_deg < 90):
+            raise ConfigError(
+                f"task config: paths.climb_max_deg = {self.climb_max_deg!r} must be in [0, 90)"
+            )
+        if len(self.start_offset) != 2 or not all(
+            math.isfinite(v) and v >= 0 for v in self.start_offset
+        ):
+            raise ConfigError(
+                f"task config: paths.start_offset = {self.start_offset!r} must be two numbers >= 0"
+            )
+
+
+@dataclass(frozen=True)
 class TaskConfig:
     """Everything that defines an episode apart from the vehicle."""
 
@@ -89,6 +149,13 @@ class TaskConfig:
     """Range of the random initial surge speed, Table 2 [m/s]."""
     desired_speed_range: tuple[float, float] = (1.0, 1.5)
     """Range of the random desired surge speed, Table 2 [m/s]."""
+    observation: str = "paper"
+    """Observation variant (:mod:`auvpf.tasks.observations`): ``"paper"`` (eq. 8),
+    ``"invariant"`` or ``"invariant_tau"``."""
+    theta_d_max: float = math.pi / 2
+    """Saturation of the LOS desired pitch |θ_d| [rad]; π/2 (the default) never binds."""
+    paths: PathConfig = field(default_factory=PathConfig)
+    """Random paths of the ``path`` task and the start displacement."""
 
     def __post_init__(self) -> None:
         for name in ("dt", "lookahead", "switch_radius"):
@@ -111,7 +178,7 @@ class TaskConfig:
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ConfigError(f"task config: {name} = {(lo, hi)!r} must have min <= max")
-        for sub in (self.reward, self.obs_max):
+        for sub in (self.reward, self.obs_max):  # every weight and divisor is a plain number
             for f in fields(sub):
                 v = getattr(sub, f.name)
                 if not (math.isfinite(v) and v >= 0):
@@ -119,6 +186,23 @@ class TaskConfig:
         for f in fields(self.obs_max):
             if getattr(self.obs_max, f.name) <= 0:
                 raise ConfigError(f"task config: obs_max.{f.name} must be positive")
+        if not (math.isfinite(self.theta_d_max) and 0 < self.theta_d_max <= math.pi / 2):
+            raise ConfigError(
+                f"task config: theta_d_max = {self.theta_d_max!r} must be in (0, pi/2] rad"
+            )
+        from auvpf.tasks.observations import OBSERVATIONS
+        from auvpf.tasks.paths import PATH_GENERATORS
+
+        if self.observation not in OBSERVATIONS:
+            raise ConfigError(
+                f"task config: observation = {self.observation!r} "
+                f"(known: {', '.join(sorted(OBSERVATIONS))})"
+            )
+        if self.paths.generator not in PATH_GENERATORS:
+            raise ConfigError(
+                f"task config: paths.generator = {self.paths.generator!r} "
+                f"(known: {', '.join(sorted(PATH_GENERATORS))})"
+            )
 
     @property
     def filter_alpha(self) -> float:
@@ -134,6 +218,13 @@ class TaskConfig:
         return dataclasses.asdict(self)
 
 
+_NESTED: dict[str, type] = {
+    "reward": RewardWeights,
+    "obs_max": ObservationScale,
+    "paths": PathConfig,
+}
+
+
 def _build(cls: type, data: dict[str, Any], where: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
@@ -142,18 +233,9 @@ def _build(cls: type, data: dict[str, Any], where: str) -> Any:
     for key, value in data.items():
         if key not in known:
             raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
-        if key == "reward":
-            value = (
-                value
-                if isinstance(value, RewardWeights)
-                else _build(RewardWeights, value, f"{where}.reward")
-            )
-        elif key == "obs_max":
-            value = (
-                value
-                if isinstance(value, ObservationScale)
-                else _build(ObservationScale, value, f"{where}.obs_max")
-            )
+        sub = _NESTED.get(key)
+        if sub is not None:
+            value = value if isinstance(value, sub) else _build(sub, value, f"{where}.{key}")
         elif isinstance(value, list):
             value = tuple(value)
         kwargs[key] = value

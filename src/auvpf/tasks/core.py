@@ -10,7 +10,9 @@ Gymnasium wrappers in :mod:`auvpf.envs`.
 Kinds of task:
 
 ``attitude``  Part I: random initial and target heading / pitch / speed (Table 2).
-``path``      Part II: start [0, U(0,250), U(0,50)], WP1 [250, ...], WP2 [500, ...].
+``path``      Part II: random paths from the generator ``config.paths.generator``
+              (:mod:`auvpf.tasks.paths`; the default ``part2`` is Algorithm 1:
+              start [0, U(0,250), U(0,50)], WP1 [250, ...], WP2 [500, ...]).
 ``fixed``     a given path; the vehicle starts at its first row (P0), with
               attitude and speeds drawn as in Part II.
 ``paper``     the test scenario: Table 3's start and Table 4's waypoints.
@@ -29,6 +31,8 @@ from jax import Array
 from auvpf.guidance.los import distance_to_path, los_guidance, switch_waypoint, wrap_angle
 from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
 from auvpf.tasks.config import TaskConfig
+from auvpf.tasks.observations import Observation, get_observation
+from auvpf.tasks.paths import get_path_generator
 from auvpf.vehicle.dynamics import rk4_step
 from auvpf.vehicle.params import VehicleParams, load_vehicle
 
@@ -39,9 +43,6 @@ KINDS = ("attitude", "path", "fixed", "paper")
 #: order of the entries of the ``overrides`` array of :meth:`TaskCore.reset`
 OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
 
-PART2_X = (0.0, 250.0, 500.0)  # [m] x of the start, WP1 and WP2 (Table 2)
-PART2_Y_MAX = 250.0  # [m]
-PART2_Z_MAX = 50.0  # [m]
 ATTITUDE_START = (0.0, 0.0, 50.0)  # [m] Part I has no path; the position only moves
 
 
@@ -70,8 +71,22 @@ class TaskCore:
     config: TaskConfig
     fixed_waypoints: tuple[tuple[float, float, float], ...] | None = None
 
-    obs_size = 10
     action_size = 3
+
+    @property
+    def observation(self) -> Observation:
+        """The observation variant (``config.observation``): names, units, function."""
+        return get_observation(self.config.observation)
+
+    @property
+    def obs_size(self) -> int:
+        """Length of the observation vector."""
+        return self.observation.size
+
+    @property
+    def obs_names(self) -> tuple[str, ...]:
+        """Names of the observation entries, in order."""
+        return self.observation.names
 
     # ------------------------------------------------------------------ properties
     @property
@@ -90,7 +105,7 @@ class TaskCore:
         if self.kind == "attitude":
             return 2
         if self.kind == "path":
-            return 3
+            return get_path_generator(self.config.paths.generator).rows(self.config.paths)
         assert self.fixed_waypoints is not None
         return len(self.fixed_waypoints)
 
@@ -103,6 +118,7 @@ class TaskCore:
         """
         c = self.config
         k = jax.random.split(key, 8)
+        n_valid = None
         pr = c.pitch_range
         psi0 = jax.random.uniform(k[0], minval=-jnp.pi, maxval=jnp.pi)
         theta0 = jax.random.uniform(k[1], minval=-pr, maxval=pr)
@@ -115,8 +131,8 @@ class TaskCore:
         if self.kind == "attitude":
             wp = jnp.array([ATTITUDE_START, ATTITUDE_START], dtype=jnp.float32)
         elif self.kind == "path":
-            yz = jax.random.uniform(k[6], (3, 2)) * jnp.array([PART2_Y_MAX, PART2_Z_MAX])
-            wp = jnp.concatenate([jnp.array(PART2_X)[:, None], yz], axis=1)
+            gen = get_path_generator(c.paths.generator)
+            wp, n_valid = gen.fn(k[6], c.paths)
         else:
             wp = jnp.asarray(self.fixed_waypoints, dtype=jnp.float32)
         if self.kind == "paper":
@@ -129,14 +145,23 @@ class TaskCore:
             pick = lambda j, drawn: jnp.where(jnp.isnan(ov[j]), drawn, ov[j])  # noqa: E731
             psi0, theta0, u0, u_d = (pick(j, v) for j, v in enumerate((psi0, theta0, u0, u_d)))
         f32 = jnp.float32
+        start = wp[0]
+        off_h, off_v = c.paths.start_offset
+        if self.kind in ("path", "fixed") and (off_h > 0 or off_v > 0):
+            ko = jax.random.split(k[7], 3)
+            r = off_h * jnp.sqrt(jax.random.uniform(ko[0]))  # uniform over the disc
+            ang = jax.random.uniform(ko[1], minval=-jnp.pi, maxval=jnp.pi)
+            dz = jax.random.uniform(ko[2], minval=-off_v, maxval=off_v)
+            start = start + jnp.stack([r * jnp.cos(ang), r * jnp.sin(ang), dz])
+            start = start.at[2].set(jnp.maximum(start[2], 1.0))  # stay below the surface
         state = EnvState(
-            eta=jnp.stack([wp[0, 0], wp[0, 1], wp[0, 2], theta0, wrap_angle(psi0)]).astype(f32),
+            eta=jnp.stack([start[0], start[1], start[2], theta0, wrap_angle(psi0)]).astype(f32),
             nu=jnp.stack([u0, 0.0 * u0, 0.0 * u0, 0.0 * u0, 0.0 * u0]).astype(f32),
             tau=jnp.zeros(3, f32),
             time=jnp.zeros((), f32),
             steps=jnp.zeros((), jnp.int32),
             waypoints=wp.astype(f32),
-            n_waypoints=jnp.asarray(wp.shape[0], jnp.int32),
+            n_waypoints=jnp.asarray(wp.shape[0] if n_valid is None else n_valid, jnp.int32),
             segment=jnp.zeros((), jnp.int32),
             u_d=jnp.asarray(u_d, f32),
             theta_target=jnp.asarray(theta_t, f32),
@@ -150,7 +175,9 @@ class TaskCore:
         if self.kind == "attitude":
             return s.theta_target, s.psi_target, None
         g = los_guidance(s.eta[:3], s.waypoints, s.segment, self.config.lookahead)
-        return g.theta_d, g.psi_d, g
+        lim = self.config.theta_d_max
+        theta_d = g.theta_d if lim >= np.pi / 2 else jnp.clip(g.theta_d, -lim, lim)
+        return theta_d, g.psi_d, g
 
     def _errors(self, s: EnvState) -> tuple[Array, Array, Array, Array, Array, Any]:
         theta_d, psi_d, g = self._desired(s)
@@ -160,11 +187,10 @@ class TaskCore:
         return theta_e, psi_e, u_e, theta_d, psi_d, g
 
     def _obs(self, s: EnvState, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
-        raw = jnp.concatenate([s.nu, s.eta[3:5], jnp.stack([theta_e, psi_e, u_e])])
-        return (raw / jnp.asarray(self.config.obs_max.as_tuple())).astype(jnp.float32)
+        return self.observation.fn(self, s, theta_e, psi_e, u_e)
 
     def observe(self, s: EnvState) -> Array:
-        """Observation of eq. (8), normalised by eq. (11): (10,) float32."""
+        """The observation (``config.observation``; eq. 8 normalised by eq. 11 by default)."""
         theta_e, psi_e, u_e, *_ = self._errors(s)
         return self._obs(s, theta_e, psi_e, u_e)
 

@@ -159,7 +159,8 @@ def policy_metadata(
         "backend": backend,
         "package": "auvpf",
         "package_version": __version__,
-        "obs_names": ["u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e"],
+        "observation": cfg.observation,
+        "obs_names": list(core.obs_names),
         "obs_max": dataclasses.asdict(cfg.obs_max),
         "action_names": ["tau_u", "tau_q", "tau_r"],
         "action_limits": {

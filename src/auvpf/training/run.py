@@ -39,7 +39,7 @@ from auvpf.training.checkpoint import (
 from auvpf.training.logs import EpisodeLog, actor_layers, policy_metadata
 from auvpf.training.loop import Carry, init_carry, make_chunk, next_part_carry, part_finished
 
-__all__ = ["make_part_core", "train_seeds"]
+__all__ = ["make_agent", "make_part_core", "train_seeds"]
 
 
 def make_part_core(cfg: RunConfig, part: int) -> Any:
@@ -48,6 +48,14 @@ def make_part_core(cfg: RunConfig, part: int) -> Any:
 
     pcfg = cfg.part1 if part == 1 else cfg.part2
     return make_core(pcfg.task, task_config(cfg, pcfg))
+
+
+def make_agent(cfg: RunConfig) -> TD3:
+    """The agent of a run, sized by its task's observation (both parts share it)."""
+    core = make_part_core(cfg, 1)
+    if make_part_core(cfg, 2).obs_size != core.obs_size:
+        raise ValueError("part1 and part2 have different observation sizes")
+    return TD3(cfg.agent, core.obs_size, core.action_size)
 
 
 def _slice(tree: Any, i: int | None) -> Any:
@@ -67,7 +75,10 @@ def _load(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
     return load_checkpoint(folder, tmpl)
 
 
-def _export(folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int) -> None:
+def _export(
+    folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int,
+    stem: str = "policy",
+) -> None:  # fmt: skip
     meta = policy_metadata(
         cfg.agent.algo,
         "jax",
@@ -80,7 +91,7 @@ def _export(folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, se
             "hyperparameters": config_to_dict(cfg)["agent"],
         },
     )
-    save_policy(folder / "policy", actor_layers(jax.device_get(carry.agent.actor)), meta)
+    save_policy(folder / stem, actor_layers(jax.device_get(carry.agent.actor)), meta)
 
 
 def train_seeds(
@@ -112,7 +123,7 @@ def train_seeds(
     quiet : bool
         No progress bar.
     """
-    agent = TD3(cfg.agent, 10, 3)
+    agent = make_agent(cfg)
     seed_dirs = [Path(d) for d in seed_dirs]
     carries: list[Carry] | None = None
     start_part, done_flag, wall0 = parts[0], False, 0.0
@@ -212,6 +223,8 @@ def _run_part(
     )
     t_start = time.perf_counter()
     last_ckpt = int(np.max(jax.device_get(carry.global_step))) // tcfg.checkpoint_every
+    snap_every = tcfg.snapshot_every
+    last_snap = int(np.max(jax.device_get(carry.global_step))) // snap_every if snap_every else 0
 
     def meta(i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
         return {
@@ -265,6 +278,13 @@ def _run_part(
             avg=f"{logs[0].reward_avg:.1f}",
             step=int(steps_after.max()),
         )
+        if snap_every and int(steps_after.max()) // snap_every > last_snap:
+            last_snap = int(steps_after.max()) // snap_every
+            host = jax.device_get(carry)
+            for i, d in enumerate(seed_dirs):
+                ci = _slice(host, i if n > 1 else None)
+                name = f"step_{int(ci.global_step):09d}"
+                _export(d / f"part{part}" / "snapshots", ci, cfg, core, part, int(seeds[i]), name)
         mark = int(steps_after.max()) // tcfg.checkpoint_every
         if mark > last_ckpt:
             last_ckpt = mark

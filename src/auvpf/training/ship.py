@@ -41,9 +41,8 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
     than the protocol); returns the folder holding the exported policy.
     """
     from auvpf.agents.config import config_from_dict
-    from auvpf.agents.td3 import TD3
     from auvpf.training.checkpoint import read_checkpoint_meta
-    from auvpf.training.run import _export, _load, make_part_core
+    from auvpf.training.run import _export, _load, make_agent, make_part_core
 
     seed_dir = Path(seed_dir)
     cfg_file, run_file = _run_files(seed_dir)
@@ -51,7 +50,7 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
     meta = read_checkpoint_meta(seed_dir)
     part = int(meta["part"])
     core = make_part_core(cfg, part)
-    carry, _ = _load(seed_dir, TD3(cfg.agent, 10, 3), core)
+    carry, _ = _load(seed_dir, make_agent(cfg), core)
     _export(seed_dir / "latest", carry, cfg, core, part, _seed_of(seed_dir, run_file))
     return seed_dir / "latest"
 

@@ -1,0 +1,130 @@
+"""Observation functions of the task core: each declares its entries and computes them.
+
+An observation is a pure, jittable function of the episode state and the
+guidance errors, plus the names, units and divisors of its entries. The core
+selects one by ``TaskConfig.observation``; its size, the Gymnasium spaces, the
+agent's input size and the policy metadata all come from here.
+
+``paper``
+    eq. (8) normalised by eq. (11): ``[u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e]``.
+``invariant``
+    heading-invariant: absolute ψ dropped, so heading enters only through
+    ψ_e, given as ``sin ψ_e, cos ψ_e`` (ψ_e wraps at ±π, where a policy of
+    the raw angle would see a jump). Rotating the whole scenario about the
+    vertical axis leaves it unchanged.
+``invariant_tau``
+    ``invariant`` plus the applied (filtered) ``τ_u, τ_q, τ_r`` divided by
+    their limits: the filter state of eq. (13) and the smoothing reward of
+    eq. (15) depend on them, so with them the task is Markov.
+
+A new variant is one :func:`register_observation` call (docs/extending.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import jax.numpy as jnp
+from jax import Array
+
+__all__ = ["OBSERVATIONS", "Observation", "get_observation", "register_observation"]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One observation variant."""
+
+    name: str
+    names: tuple[str, ...]
+    """Entry names, in order."""
+    units: tuple[str, ...]
+    """Unit of each raw entry before normalisation ("1" for sin/cos or a ratio)."""
+    fn: Callable[..., Array]
+    """``fn(core, state, theta_e, psi_e, u_e) -> (size,) float32``."""
+    doc: str = ""
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+
+OBSERVATIONS: dict[str, Observation] = {}
+
+
+def register_observation(obs: Observation) -> Observation:
+    """Add (or replace) an observation variant under ``obs.name``."""
+    if len(obs.units) != len(obs.names):
+        raise ValueError(
+            f"observation {obs.name!r}: {len(obs.names)} names, {len(obs.units)} units"
+        )
+    OBSERVATIONS[obs.name] = obs
+    return obs
+
+
+def get_observation(name: str) -> Observation:
+    """The registered observation variant ``name`` (ValueError naming the known ones)."""
+    try:
+        return OBSERVATIONS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown observation {name!r} (known: {', '.join(sorted(OBSERVATIONS))})"
+        ) from None
+
+
+def _scale(core: Any, *names: str) -> Array:
+    m = core.config.obs_max
+    return jnp.asarray([getattr(m, n) for n in names], jnp.float32)
+
+
+def _paper(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
+    raw = jnp.concatenate([s.nu, s.eta[3:5], jnp.stack([theta_e, psi_e, u_e])])
+    return (raw / jnp.asarray(core.config.obs_max.as_tuple())).astype(jnp.float32)
+
+
+def _invariant(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
+    scaled = jnp.concatenate([s.nu, s.eta[3:4], jnp.stack([theta_e])]) / _scale(
+        core, "u", "v", "w", "q", "r", "theta", "theta_e"
+    )
+    extra = jnp.stack([jnp.sin(psi_e), jnp.cos(psi_e), u_e / core.config.obs_max.u_e])
+    return jnp.concatenate([scaled, extra]).astype(jnp.float32)
+
+
+def _invariant_tau(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
+    tau_n = s.tau / jnp.asarray(core.vehicle.tau_scale, jnp.float32)
+    return jnp.concatenate([_invariant(core, s, theta_e, psi_e, u_e), tau_n]).astype(jnp.float32)
+
+
+_KIN = ("u", "v", "w", "q", "r")
+_KIN_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s")
+_INV = (*_KIN, "theta", "theta_e", "sin_psi_e", "cos_psi_e", "u_e")
+_INV_UNITS = (*_KIN_UNITS, "rad", "rad", "1", "1", "m/s")
+
+register_observation(
+    Observation(
+        "paper",
+        (*_KIN, "theta", "psi", "theta_e", "psi_e", "u_e"),
+        (*_KIN_UNITS, "rad", "rad", "rad", "rad", "m/s"),
+        _paper,
+        "eq. (8), each entry divided by obs_max (eq. 11)",
+    )
+)
+register_observation(
+    Observation(
+        "invariant",
+        _INV,
+        _INV_UNITS,
+        _invariant,
+        "eq. (8) without ψ; ψ_e as sin/cos; the rest divided by obs_max",
+    )
+)
+register_observation(
+    Observation(
+        "invariant_tau",
+        (*_INV, "tau_u", "tau_q", "tau_r"),
+        (*_INV_UNITS, "N", "N m", "N m"),
+        _invariant_tau,
+        "invariant plus the applied (filtered) torques divided by their limits",
+    )
+)
