@@ -12,7 +12,7 @@ import numpy as np
 
 from auvpf.guidance.path import load_waypoints, validate_waypoints
 from auvpf.tasks.config import ConfigError, ObservationScale, RewardWeights, TaskConfig
-from auvpf.tasks.core import OVERRIDE_FIELDS, TaskCore, make_core
+from auvpf.tasks.core import FAILURE_REASONS, OVERRIDE_FIELDS, TaskCore, make_core
 from auvpf.vehicle.params import VehicleParams
 
 #: the core never truncates behind a Gymnasium wrapper: the registered TimeLimit does
@@ -108,7 +108,7 @@ STEP_LAYOUT: tuple[tuple[str, int], ...] = (
     ("tau", 3), ("action", 3), ("waypoint_index", 1), ("theta_d", 1), ("psi_d", 1),
     ("u_d", 1), ("theta_e", 1), ("psi_e", 1), ("u_e", 1), ("along_track_error", 1),
     ("horizontal_cross_track_error", 1), ("vertical_track_error", 1),
-    ("cross_track_error", 1),
+    ("cross_track_error", 1), ("failure", 1),
 )  # fmt: skip
 TERM_NAMES = ("path_following", "smoothing", "linear", "theta_atan", "psi_atan", "u_atan",
               "tau_q", "tau_r")  # fmt: skip
@@ -177,7 +177,9 @@ def unpack_info(out: np.ndarray) -> dict[str, Any]:
     info["reward_terms"] = dict(
         zip(TERM_NAMES, values[_TERMS_START : _TERMS_START + len(TERM_NAMES)], strict=True)
     )
-    info["is_success"] = values[SLICES["terminated"].start] > 0.5
+    info["failure"] = round(info["failure"])
+    info["failure_reason"] = FAILURE_REASONS.get(info["failure"], "unknown")
+    info["is_success"] = values[SLICES["terminated"].start] > 0.5 and info["failure"] == 0
     return info
 
 

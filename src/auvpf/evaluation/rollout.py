@@ -100,7 +100,8 @@ def rollout(
     columns = {k: np.asarray(v) for k, v in {**rows, **term_rows, **flags}.items()}
     core = getattr(env.unwrapped, "core", None)
     info_meta: dict[str, Any] = {"seed": seed, "terminated": bool(terminated),
-                                 "truncated": bool(truncated)}  # fmt: skip
+                                 "truncated": bool(truncated),
+                                 "failure": str(info.get("failure_reason", ""))}  # fmt: skip
     if core is not None:
         info_meta.update(
             dt=float(core.config.dt),

@@ -156,6 +156,13 @@ class TaskConfig:
     """Saturation of the LOS desired pitch |θ_d| [rad]; π/2 (the default) never binds."""
     paths: PathConfig = field(default_factory=PathConfig)
     """Random paths of the ``path`` task and the start displacement."""
+    max_pitch: float = math.radians(85.0)
+    """A pitch |θ| beyond this ends the episode as a failure [rad] (the Euler-angle
+    kinematics are singular at ±90°); so does any non-finite state."""
+    failure_penalty: float = 10_000.0
+    """Subtracted from the reward of the step that fails, so that ending an episode by
+    failing is never better for a learner than going on (≈ the worst reward for ever,
+    105 / (1 − γ) at γ = 0.99)."""
 
     def __post_init__(self) -> None:
         for name in ("dt", "lookahead", "switch_radius"):
@@ -186,6 +193,14 @@ class TaskConfig:
         for f in fields(self.obs_max):
             if getattr(self.obs_max, f.name) <= 0:
                 raise ConfigError(f"task config: obs_max.{f.name} must be positive")
+        if not (math.isfinite(self.max_pitch) and 0 < self.max_pitch < math.pi / 2):
+            raise ConfigError(
+                f"task config: max_pitch = {self.max_pitch!r} must be in (0, pi/2) rad"
+            )
+        if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0):
+            raise ConfigError(
+                f"task config: failure_penalty = {self.failure_penalty!r} must be >= 0"
+            )
         if not (math.isfinite(self.theta_d_max) and 0 < self.theta_d_max <= math.pi / 2):
             raise ConfigError(
                 f"task config: theta_d_max = {self.theta_d_max!r} must be in (0, pi/2] rad"

@@ -36,9 +36,21 @@ from auvpf.tasks.paths import get_path_generator
 from auvpf.vehicle.dynamics import rk4_step
 from auvpf.vehicle.params import VehicleParams, load_vehicle
 
-__all__ = ["KINDS", "OVERRIDE_FIELDS", "EnvState", "TaskCore", "make_core"]
+__all__ = [
+    "FAILURE_REASONS",
+    "KINDS",
+    "OVERRIDE_FIELDS",
+    "EnvState",
+    "TaskCore",
+    "make_core",
+]
 
 KINDS = ("attitude", "path", "fixed", "paper")
+
+#: ``info["failure"]`` codes: why an episode ended as a failure (0 = it did not)
+FAILURE_NONFINITE = 1
+FAILURE_PITCH = 2
+FAILURE_REASONS = {0: "", FAILURE_NONFINITE: "non-finite state", FAILURE_PITCH: "pitch limit"}
 
 #: order of the entries of the ``overrides`` array of :meth:`TaskCore.reset`
 OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
@@ -252,7 +264,20 @@ class TaskCore:
         terms = {"path_following": r_pf, "smoothing": r_s, **terms}
         reward = (r_pf + r_s).astype(jnp.float32)
 
-        terminated = reached  # eq. (17): last waypoint within R_T
+        # failure: a non-finite state (the model left its valid range) or a pitch past
+        # max_pitch (the Euler-angle kinematics are singular at ±90°). The episode ends with
+        # the failure penalty, and every output is kept finite so that a learner never
+        # stores a NaN.
+        finite = jnp.all(jnp.isfinite(eta)) & jnp.all(jnp.isfinite(nu))
+        pitched = jnp.abs(eta[3]) > c.max_pitch
+        failure = jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, 0))
+        failed = failure > 0
+        reward = jnp.where(jnp.isfinite(reward), reward, 0.0) - jnp.where(
+            failed, jnp.float32(c.failure_penalty), 0.0
+        )
+        obs = jnp.where(jnp.isfinite(obs), obs, 0.0)
+        reached = reached & ~failed
+        terminated = reached | failed  # eq. (17): last waypoint within R_T; or a failure
         truncated = (ns.steps >= c.max_steps) & ~terminated  # eq. (17): T = T_end
         if g is None:
             zero = jnp.zeros((), jnp.float32)
@@ -277,7 +302,8 @@ class TaskCore:
             "horizontal_cross_track_error": cross,
             "vertical_track_error": vert,
             "cross_track_error": dist,
-            "is_success": terminated,
+            "is_success": reached,
+            "failure": failure.astype(jnp.int32),
             "reward_terms": terms,
         }
         return ns, obs, reward, terminated, truncated, info
