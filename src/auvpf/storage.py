@@ -1,0 +1,474 @@
+"""Safe writes: atomic files, staged output folders, run locks and fault-injection points.
+
+Everything auvpf writes goes through this module, with these promises
+(docs/reliability.md):
+
+* a file is written to a temporary name beside it, flushed, ``fsync``'ed and moved
+  into place with ``os.replace`` (:func:`atomic_write`); a failed write removes its
+  temporary file, so a full disk leaves nothing behind;
+* an output folder is checked before any computing (:func:`check_output`): an
+  existing non-empty folder is refused unless ``overwrite``; with ``overwrite``
+  only the files the command writes are replaced, each by an atomic rename from a
+  staging folder (:func:`staged_output`); nothing else in the folder is touched,
+  and nothing is ever deleted that the command did not write;
+* a run folder has one writer at a time (:class:`RunLock`): an exclusive lock file
+  names the holder's pid and host, a second writer is refused, and the lock of a
+  holder that died is taken over with a message.
+
+Fault injection (for the tests): ``AUVPF_FAULT="point=N[,point=N...]"`` makes the
+N-th pass through the named :func:`fault_point` kill the process with SIGKILL,
+where the write it guards would otherwise go on (after half of the data for a
+``*-write`` point, before the rename for a ``*-commit`` point). Unset, a fault
+point costs one dictionary lookup.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import signal
+import socket
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = [
+    "LOCK_NAME",
+    "MANIFEST_NAME",
+    "OutputError",
+    "RunLock",
+    "RunLockError",
+    "atomic_write",
+    "check_output",
+    "describe_os_error",
+    "fault_point",
+    "fsync_dir",
+    "remove_stale_temporaries",
+    "staged_output",
+]
+
+#: the lock file of a run folder
+LOCK_NAME = ".auvpf.lock"
+#: the list of files an output command wrote (relative path -> SHA-256)
+MANIFEST_NAME = ".auvpf-output.json"
+#: staging folders end with this; ``.<name>.<pid>.<random>`` + suffix
+STAGING_SUFFIX = ".auvpf-staging"
+#: temporary files of atomic writes end with this
+TMP_SUFFIX = ".tmp"
+
+FAULT_ENV = "AUVPF_FAULT"
+_fault_hits: dict[str, int] = {}
+
+
+class OutputError(ValueError):
+    """An output folder or run folder that cannot (or must not) be written."""
+
+
+class RunLockError(OutputError):
+    """A run folder that another process holds."""
+
+
+# ---------------------------------------------------------------------------- faults
+def fault_point(name: str) -> bool:
+    """Whether this pass through ``name`` is the one ``$AUVPF_FAULT`` asks to fail."""
+    spec = os.environ.get(FAULT_ENV)
+    if not spec:
+        return False
+    for item in spec.split(","):
+        point, _, n = item.strip().partition("=")
+        if point == name:
+            _fault_hits[name] = _fault_hits.get(name, 0) + 1
+            return _fault_hits[name] == int(n or 1)
+    return False
+
+
+def crash() -> NoReturn:
+    """Die at once, as a kill would (no cleanup, no ``finally``)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.kill(os.getpid(), signal.SIGKILL)
+    raise SystemExit(137)  # pragma: no cover - not reached
+
+
+# ---------------------------------------------------------------------------- writes
+def describe_os_error(exc: OSError) -> str:
+    """``cannot write FILE: reason`` for an OSError (the one line the CLI prints)."""
+    what = exc.filename or ""
+    if isinstance(what, bytes | bytearray):
+        what = what.decode(errors="replace")
+    reason = exc.strerror or str(exc)
+    return f"cannot write {what}: {reason}" if what else f"cannot write: {reason}"
+
+
+def fsync_dir(folder: str | Path) -> None:
+    """``fsync`` a folder, so that a rename inside it survives a crash (where supported)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def fsync_file(path: str | Path) -> None:
+    """``fsync`` a file's data."""
+    with open(path, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
+def atomic_write(
+    path: str | Path, data: bytes | str, *, sync: bool = True, fault: str | None = None
+) -> Path:
+    """Write ``data`` to ``path`` atomically: a temporary file, fsync, ``os.replace``.
+
+    A failure (a full disk, a read-only folder) removes the temporary file and
+    leaves ``path`` as it was. ``fault`` names the fault points ``<fault>-write``
+    (killed after half of the data) and ``<fault>-commit`` (killed before the rename).
+    """
+    path = Path(path)
+    blob = data.encode() if isinstance(data, str) else data
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    try:
+        with open(tmp, "wb") as fh:
+            if fault and fault_point(f"{fault}-write"):
+                fh.write(blob[: len(blob) // 2])
+                fh.flush()
+                os.fsync(fh.fileno())
+                crash()
+            fh.write(blob)
+            fh.flush()
+            if sync:
+                os.fsync(fh.fileno())
+        if fault and fault_point(f"{fault}-commit"):
+            crash()
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    if sync:
+        fsync_dir(path.parent)
+    return path
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(
+    folder: str | Path, recursive: bool = True, tmp_files: bool = True
+) -> list[Path]:
+    """Remove what interrupted auvpf writes left in ``folder``; returns what was removed.
+
+    That is: staging folders (``*.auvpf-staging``) of processes that are no longer
+    running and, with ``tmp_files``, the ``*.tmp`` files of :func:`atomic_write`.
+    Use ``tmp_files`` only on a folder this process owns (a locked run folder).
+    """
+    folder = Path(folder)
+    removed: list[Path] = []
+    if not folder.is_dir():
+        return removed
+    for root, dirs, files in os.walk(folder):
+        for d in list(dirs):
+            if d.endswith(STAGING_SUFFIX):
+                dirs.remove(d)
+                if not _staging_owner_alive(d):
+                    shutil.rmtree(Path(root) / d, ignore_errors=True)
+                    removed.append(Path(root) / d)
+        for f in files if tmp_files else ():
+            if f.endswith(TMP_SUFFIX):
+                with contextlib.suppress(OSError):
+                    (Path(root) / f).unlink()
+                    removed.append(Path(root) / f)
+        if not recursive:
+            break
+    return removed
+
+
+def _staging_name(name: str) -> str:
+    return f".{name}.{os.getpid()}."
+
+
+def _staging_owner_alive(dirname: str) -> bool:
+    # .<name>.<pid>.<random>.auvpf-staging (mkdtemp's random part has no dots)
+    parts = dirname[: -len(STAGING_SUFFIX)].split(".")
+    return len(parts) >= 3 and parts[-2].isdigit() and _pid_alive(int(parts[-2]))
+
+
+def make_staging(folder: Path, name: str) -> Path:
+    """A new staging folder inside ``folder`` (same file system as its target)."""
+    return Path(tempfile.mkdtemp(prefix=_staging_name(name), suffix=STAGING_SUFFIX, dir=folder))
+
+
+# ---------------------------------------------------------------------------- outputs
+def _nearest_existing(path: Path) -> Path:
+    p = path
+    while not p.exists():
+        if p.parent == p:
+            break
+        p = p.parent
+    return p
+
+
+def _visible_entries(folder: Path) -> list[str]:
+    return sorted(
+        e.name for e in os.scandir(folder)
+        if not (e.name.endswith(STAGING_SUFFIX) and not _staging_owner_alive(e.name))
+    )  # fmt: skip
+
+
+def check_output(out: str | Path, overwrite: bool = False, option: str = "--overwrite") -> Path:
+    """Refuse an output folder before any computing; returns it as a Path.
+
+    Refused (:class:`OutputError`, one line naming the folder): a path that exists
+    and is not a folder; an existing non-empty folder unless ``overwrite``; a
+    folder where no file can be created (read-only, no permission).
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output {out}: exists and is not a folder")
+    if out.is_dir():
+        entries = _visible_entries(out)
+        if entries and not overwrite:
+            raise OutputError(
+                f"output {out}: the folder exists and is not empty (it holds {entries[0]!r}"
+                f"{' and more' if len(entries) > 1 else ''}); pass {option} to replace this "
+                "command's files in it "
+                "(nothing else is touched), or choose another folder"
+            )
+    where = _nearest_existing(out.absolute())
+    if not where.is_dir():
+        raise OutputError(f"output {out}: {where} is not a folder")
+    try:
+        probe = Path(tempfile.mkdtemp(prefix=_staging_name("probe"), suffix=STAGING_SUFFIX,
+                                      dir=where))  # fmt: skip
+    except OSError as exc:
+        raise OutputError(
+            f"output {out}: cannot write in {where} ({exc.strerror or exc})"
+        ) from None
+    probe.rmdir()
+    return out
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _files_under(root: Path) -> list[Path]:
+    return sorted(p.relative_to(root) for p in root.rglob("*") if p.is_file())
+
+
+def _read_manifest(out: Path) -> dict[str, Any]:
+    try:
+        data = json.loads((out / MANIFEST_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+@contextlib.contextmanager
+def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a staging folder whose files move into ``out`` when the block succeeds.
+
+    ``out`` is checked first (:func:`check_output`). A new ``out`` appears at once,
+    complete (the staging folder is renamed into place). An existing one (empty, or
+    any with ``overwrite``) receives each staged file by ``os.replace``; files of
+    ``out`` that the block did not write are left as they are, and ``out`` gains
+    ``.auvpf-output.json``, the list of the files this command wrote. On an
+    exception nothing in ``out`` changes.
+    """
+    out = check_output(out, overwrite)
+    existed = out.is_dir()
+    if existed:
+        remove_stale_temporaries(out, recursive=False, tmp_files=False)
+        stage = make_staging(out, "output")
+    else:
+        parent = out.absolute().parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            stage = make_staging(parent, out.absolute().name)
+        except OSError as exc:
+            raise OutputError(f"output {out}: {describe_os_error(exc)}") from None
+    try:
+        yield stage
+        files = _files_under(stage)
+        manifest = {"files": {str(f): _sha256(stage / f) for f in files}}
+        (stage / MANIFEST_NAME).write_text(json.dumps(manifest, indent=1) + "\n")
+        if not existed:
+            try:
+                os.rename(stage, out)
+            except OSError as exc:
+                raise OutputError(
+                    f"output {out}: appeared while this command ran ({exc.strerror}); "
+                    "nothing was written"
+                ) from None
+            fsync_dir(out.absolute().parent)
+            return
+        _move_into(stage, out, files)
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
+    # check every target first: nothing moves unless everything can
+    for f in files:
+        target = out / f
+        if target.is_dir():
+            raise OutputError(
+                f"output {out}: {target} is a folder, where this command writes a file; "
+                "nothing was written"
+            )
+        for parent in f.parents:
+            if str(parent) != "." and (out / parent).exists() and not (out / parent).is_dir():
+                raise OutputError(
+                    f"output {out}: {out / parent} is a file, where this command writes a "
+                    "folder; nothing was written"
+                )
+    old = _read_manifest(out).get("files", {})
+    for f in files:
+        (out / f).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(stage / f, out / f)
+    os.replace(stage / MANIFEST_NAME, out / MANIFEST_NAME)
+    fsync_dir(out)
+    left = sorted(n for n in old if n not in {str(f) for f in files} and (out / n).is_file())
+    if left:
+        print(
+            f"note: {len(left)} file(s) of an earlier output remain in {out} (e.g. {left[0]}); "
+            f"this command's files are listed in {out / MANIFEST_NAME}",
+            file=sys.stderr,
+        )
+
+
+# ---------------------------------------------------------------------------- locks
+try:  # pragma: no cover - always there on Linux and macOS
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None  # type: ignore[assignment]
+
+
+def _describe_holder(info: dict[str, Any]) -> str:
+    pid, host = info.get("pid", "?"), info.get("host", "?")
+    since = info.get("since")
+    when = f", since {since}" if since else ""
+    cmd = info.get("command")
+    return f"pid {pid} on host {host}{when}" + (f" ({cmd})" if cmd else "")
+
+
+class RunLock:
+    """An exclusive lock on a run folder: ``<folder>/.auvpf.lock``.
+
+    The lock file holds the holder's pid, host, start time and command line; the
+    exclusion itself is an ``flock`` on it, which the kernel releases when the
+    holder dies (however it dies). A second writer is refused with
+    :class:`RunLockError` naming the holder; the lock of a holder that is no
+    longer running is taken over, and :attr:`took_over` describes it.
+    """
+
+    def __init__(self, folder: str | Path, command: str | None = None) -> None:
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self.command = command
+        self.took_over: str | None = None
+        self._fd: int | None = None
+
+    def _read(self, fd: int) -> dict[str, Any]:
+        os.lseek(fd, 0, os.SEEK_SET)
+        raw = b""
+        while chunk := os.read(fd, 4096):
+            raw += chunk
+        try:
+            data = json.loads(raw.decode() or "{}")
+        except ValueError:
+            return {"pid": "?", "host": "?"} if raw.strip() else {}
+        return data if isinstance(data, dict) else {}
+
+    def acquire(self) -> RunLock:
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise OutputError(
+                f"{self.folder}: cannot lock the run folder ({describe_os_error(exc)})"
+            ) from None
+        try:
+            held = self._lock(fd)
+            old = self._read(fd)
+            if not held:
+                raise RunLockError(
+                    f"{self.folder}: another process is writing this run ("
+                    f"{_describe_holder(old)}); wait for it to end or stop it"
+                )
+            if old.get("pid") not in (None, os.getpid()):
+                self.took_over = (
+                    f"took over the lock of {self.folder} from {_describe_holder(old)}, "
+                    "which is no longer running"
+                )
+            me = {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "since": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "command": self.command,
+            }
+            os.ftruncate(fd, 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.write(fd, (json.dumps(me) + "\n").encode())
+            os.fsync(fd)
+        except BaseException:
+            os.close(fd)
+            raise
+        self._fd = fd
+        return self
+
+    def _lock(self, fd: int) -> bool:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return False
+            return True
+        # no flock (pragma: no cover): a live pid on this host holds it
+        old = self._read(fd)  # pragma: no cover
+        return not (
+            old.get("host") == socket.gethostname()
+            and isinstance(old.get("pid"), int)
+            and _pid_alive(old["pid"])
+        )  # pragma: no cover
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.ftruncate(self._fd, 0)  # an empty lock file is a free one
+        if fcntl is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+        os.close(self._fd)
+        self._fd = None
+
+    def __enter__(self) -> RunLock:
+        return self.acquire() if self._fd is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()

@@ -1,0 +1,161 @@
+"""auvpf.storage: atomic writes, staged output folders, run locks (issue 10)."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from auvpf.storage import (
+    LOCK_NAME,
+    MANIFEST_NAME,
+    OutputError,
+    RunLock,
+    RunLockError,
+    atomic_write,
+    check_output,
+    staged_output,
+)
+
+
+def test_atomic_write_replaces_whole_and_a_failed_write_leaves_nothing(tmp_path, monkeypatch):
+    f = tmp_path / "a.json"
+    atomic_write(f, "old")
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real(fd)))
+    atomic_write(f, "new")
+    assert f.read_text() == "new" and len(synced) == 2  # the file, then its folder
+
+    def boom(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", boom)
+    with pytest.raises(OSError, match="No space"):
+        atomic_write(f, "newer")
+    assert f.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # no .tmp left
+
+
+def test_staged_output_creates_a_new_folder_whole(tmp_path):
+    out = tmp_path / "new"
+    with staged_output(out) as stage:
+        (stage / "a.csv").write_text("1")
+        (stage / "sub").mkdir()
+        (stage / "sub" / "b.csv").write_text("2")
+        assert not out.exists()  # nothing appears before the block ends
+    assert (out / "a.csv").read_text() == "1" and (out / "sub" / "b.csv").read_text() == "2"
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
+    assert sorted(manifest["files"]) == ["a.csv", "sub/b.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new"]
+
+
+def test_existing_output_is_refused_and_overwrite_replaces_only_its_own_files(tmp_path, capsys):
+    out = tmp_path / "thesis"
+    out.mkdir()
+    (out / "thesis.tex").write_text("my thesis")
+    (out / "a.csv").write_text("old a")
+    with pytest.raises(OutputError, match=r"thesis.*not empty.*--overwrite"):
+        check_output(out)
+    with pytest.raises(OutputError):
+        with staged_output(out) as stage:
+            raise AssertionError("not reached")
+    with staged_output(out, overwrite=True) as stage:
+        (stage / "a.csv").write_text("new a")
+        (stage / "b.csv").write_text("b")
+    assert (out / "thesis.tex").read_text() == "my thesis"  # never touched
+    assert (out / "a.csv").read_text() == "new a" and (out / "b.csv").read_text() == "b"
+    # a second output without b.csv: b.csv is not deleted (it may be the user's by now),
+    # the manifest says what is current, and a note says what was left
+    with staged_output(out, overwrite=True) as stage:
+        (stage / "a.csv").write_text("newer a")
+    assert (out / "b.csv").read_text() == "b"
+    assert sorted(json.loads((out / MANIFEST_NAME).read_text())["files"]) == ["a.csv"]
+    assert "b.csv" in capsys.readouterr().err
+    leftovers = [p.name for p in out.iterdir() if "staging" in p.name]
+    assert leftovers == []
+
+
+def test_a_failure_inside_the_block_changes_nothing(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "a.csv").write_text("old")
+    with pytest.raises(RuntimeError):
+        with staged_output(out, overwrite=True) as stage:
+            (stage / "a.csv").write_text("half")
+            raise RuntimeError("computation failed")
+    assert sorted(p.name for p in out.iterdir()) == ["a.csv"]
+    assert (out / "a.csv").read_text() == "old"
+
+
+def test_output_that_is_a_file_or_where_a_file_must_go_is_refused(tmp_path):
+    f = tmp_path / "f"
+    f.write_text("x")
+    with pytest.raises(OutputError, match="not a folder"):
+        check_output(f)
+    out = tmp_path / "o"
+    (out / "runs").mkdir(parents=True)
+    with pytest.raises(OutputError, match="is a folder, where this command writes a file"):
+        with staged_output(out, overwrite=True) as stage:
+            (stage / "runs").write_text("x")
+    assert list((out / "runs").iterdir()) == []
+
+
+def test_the_current_folder_is_refused_without_overwrite(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.txt").write_text("x")
+    with pytest.raises(OutputError, match="not empty"):
+        check_output(".")
+    with staged_output(".", overwrite=True) as stage:
+        (stage / "trajectory.csv").write_text("t")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST_NAME, "mine.txt",
+                                                          "trajectory.csv"]  # fmt: skip
+
+
+def test_a_second_lock_holder_is_refused_naming_the_first(tmp_path):
+    with RunLock(tmp_path, "auvpf train --out x") as lock:
+        info = json.loads((tmp_path / LOCK_NAME).read_text())
+        assert info["pid"] == os.getpid() and info["host"] == socket.gethostname()
+        assert lock.took_over is None
+        # another process tries
+        code = (
+            "import sys; from auvpf.storage import RunLock, RunLockError\n"
+            f"try: RunLock({str(tmp_path)!r}).acquire()\n"
+            "except RunLockError as e: print(e); sys.exit(3)\n"
+        )
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})  # fmt: skip
+        assert p.returncode == 3, p.stderr
+        assert f"pid {os.getpid()} on host {socket.gethostname()}" in p.stdout
+        assert "another process is writing this run" in p.stdout
+    # released: free again, and the file says so (empty)
+    assert (tmp_path / LOCK_NAME).read_text() == ""
+    with RunLock(tmp_path) as again:
+        assert again.took_over is None
+
+
+def test_the_lock_of_a_dead_holder_is_taken_over_with_a_message(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / LOCK_NAME).write_text(
+        json.dumps({"pid": dead.pid, "host": socket.gethostname(), "since": "earlier"})
+    )
+    with RunLock(tmp_path) as lock:
+        assert lock.took_over is not None
+        assert f"pid {dead.pid}" in lock.took_over and "no longer running" in lock.took_over
+        assert json.loads((tmp_path / LOCK_NAME).read_text())["pid"] == os.getpid()
+
+
+def test_a_lock_in_a_folder_that_cannot_be_written_is_one_clear_error(tmp_path):
+    with pytest.raises(OutputError, match=r"cannot lock the run folder"):
+        RunLock(tmp_path / "missing" / "run").acquire()
+
+
+def test_the_same_process_cannot_take_a_lock_twice(tmp_path):
+    with RunLock(tmp_path):
+        with pytest.raises(RunLockError):
+            RunLock(tmp_path).acquire()
