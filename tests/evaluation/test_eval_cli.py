@@ -126,7 +126,11 @@ def test_non_empty_output_needs_overwrite(short_path_file, tmp_path, capsys):
     assert "--overwrite" in capsys.readouterr().err
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     assert main([*args, "--overwrite"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "report.md", "runs"]
+    # --overwrite replaces only this command's files: the user's keep.txt stays (issue 10)
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".auvpf-output.json", "keep.txt", "metrics.json", "report.md", "runs",
+    ]  # fmt: skip
+    assert (out / "keep.txt").read_text() == "x"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.csv"]  # no temp left
 
 

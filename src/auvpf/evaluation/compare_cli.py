@@ -25,11 +25,26 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                         "the PID was tuned on seeds below 1000)")  # fmt: skip
     p.add_argument("--current", default=None, metavar="VX,VY,VZ",
                    help="constant ocean current in the earth frame [m/s]")  # fmt: skip
-    p.add_argument("--max-time", type=float, default=3000.0, metavar="SECONDS",
+    p.add_argument("--max-time", type=_max_time, default=3000.0, metavar="SECONDS",
                    help="time limit of a run (default 3000 s)")  # fmt: skip
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into an existing non-empty folder, replacing only this "
+                        "command's files")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
+
+
+def _max_time(text: str) -> float:
+    """``--max-time``: a number of seconds, at least one control step (0.1 s)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (value >= 0.1 and value < 1e9):  # NaN fails too
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: must be at least 0.1 s (one control step) and finite"
+        )
+    return value
 
 
 def scenario_from_args(args: argparse.Namespace) -> Any:
@@ -44,6 +59,9 @@ def _log(msg: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf compare``."""
+    from auvpf.storage import check_output
+
+    check_output(args.out, args.overwrite)  # before any computing
     pairs = [parse_named_policy(t) for t in args.controllers]
     names = [n for n, _ in pairs]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -55,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
                              figures=not args.no_figures, command=invoked_command(),
                              log=_log)  # fmt: skip
     _print_summary(metrics, args.out)
-    return 0
+    from auvpf.evaluation.checks import report_non_finite
+
+    return report_non_finite(metrics, "compare")
 
 
 def invoked_command() -> str:

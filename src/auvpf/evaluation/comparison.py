@@ -25,9 +25,6 @@ import contextlib
 import itertools
 import json
 import math
-import os
-import shutil
-import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -129,30 +126,17 @@ def parse_named_policy(text: str) -> tuple[str, str]:
 
 @contextlib.contextmanager
 def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
-    """Yield a temporary folder that replaces ``out`` when the block succeeds.
+    """Yield a staging folder whose files move into ``out`` when the block succeeds.
 
-    ``out`` must not exist, be an empty folder, or ``overwrite`` must be true.
-    On an exception the temporary folder is removed and ``out`` is untouched.
+    :func:`auvpf.storage.staged_output`: ``out`` must not exist, be an empty
+    folder, or ``overwrite`` must be true; then only the files the block writes
+    replace their namesakes in ``out`` (nothing else there is touched). On an
+    exception nothing in ``out`` changes.
     """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"output {out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ValueError(f"output {out}: folder is not empty (pass --overwrite to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
+    from auvpf.storage import staged_output as _staged
+
+    with _staged(out, overwrite) as tmp:
         yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = None
-    if out.exists():
-        old = out.parent / f"{tmp.name}.old"
-        os.replace(out, old)
-    os.replace(tmp, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def controller_task(policy: Any) -> dict[str, Any]:

@@ -20,6 +20,9 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf evaluate``."""
+    from auvpf.storage import check_output
+
+    check_output(args.out, args.overwrite)  # before any computing
     scenario = scenario_from_args(args)
     policy = resolve_policy(args.policy)
     if args.name:
@@ -32,7 +35,9 @@ def run(args: argparse.Namespace) -> int:
                              figures=not args.no_figures, command=invoked_command(),
                              log=_log)  # fmt: skip
     _print_summary(metrics, args.out)
-    return 0
+    from auvpf.evaluation.checks import report_non_finite
+
+    return report_non_finite(metrics, "evaluate")
 
 
 def register(subparsers: Any) -> None:

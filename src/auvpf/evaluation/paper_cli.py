@@ -27,8 +27,11 @@ def register(subparsers: Any) -> None:
         "the paper's test path (Tables 3-4); write Figs. 7-10, metrics.json and report.md.",
     )
     p.add_argument("--out", default="results/paper", metavar="DIR", help="output folder")
-    p.add_argument("--no-overwrite", action="store_true",
-                   help="refuse to replace a non-empty output folder")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into an existing non-empty folder, replacing only this "
+                        "command's files")  # fmt: skip
+    # the old opt-in, now the default: accepted and ignored
+    p.add_argument("--no-overwrite", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
@@ -38,7 +41,9 @@ def run(args: argparse.Namespace) -> int:
     from auvpf.evaluation.compare_cli import invoked_command
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
     from auvpf.evaluation.scenarios import make_scenario
+    from auvpf.storage import check_output
 
+    check_output(args.out, args.overwrite)  # before any computing
     shipped = set(available_policies())
     missing = [spec for spec in PAPER_CONTROLLERS.values() if spec != "pid" and spec not in shipped]
     if missing:
@@ -49,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         )
     controllers = {name: resolve_policy(spec) for name, spec in PAPER_CONTROLLERS.items()}
     metrics = run_comparison(controllers, make_scenario("paper"), args.out,
-                             overwrite=not args.no_overwrite, command=invoked_command(),
+                             overwrite=args.overwrite, command=invoked_command(),
                              log=lambda m: print(m, file=sys.stderr))  # fmt: skip
     for name, m in metrics["controllers"].items():
         print(

@@ -9,6 +9,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +83,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--current", default=None, help="ocean current VX,VY,VZ [m/s]")
     p.add_argument("--out", default="runs/simulate", help="output folder")
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into an existing non-empty folder, replacing only "
+        "trajectory.csv and waypoints.csv",
+    )
     p.set_defaults(func=run)  # fmt: skip
 
 
@@ -89,13 +96,15 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import auvpf  # noqa: F401
-    from auvpf.evaluation.comparison import staged_output
+    from auvpf.evaluation.checks import DIVERGED_HINT
     from auvpf.evaluation.rollout import rollout
     from auvpf.evaluation.scenarios import parse_current
     from auvpf.evaluation.trajectory import save_run
+    from auvpf.storage import check_output, staged_output
 
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    out = check_output(args.out, args.overwrite)  # before any computing
     kwargs: dict[str, Any] = {}
     if args.current is not None:
         kwargs["current"] = parse_current(args.current)
@@ -110,15 +119,39 @@ def run(args: argparse.Namespace) -> int:
     action = ZERO_ACTION if args.controller == "zero" else args.action
     traj = rollout(ConstantController(action), env, seed=args.seed,
                    meta={"controller": args.controller, "scenario": args.scenario})  # fmt: skip
-    out = Path(args.out)
-    with staged_output(out, overwrite=True) as tmp:  # replaces a previous run, never partial
+    with staged_output(out, overwrite=args.overwrite) as tmp:  # never partial
         save_run(traj, tmp)
     last = {k: float(traj[k][-1]) for k in ("time", "x", "y", "z", "path_error")}
+    bad = first_non_finite(traj)
+    failure = traj.meta.get("failure") or ""
+    if failure:
+        end = f"failed: {failure}"
+    elif traj.meta["terminated"]:
+        end = "reached the last waypoint"
+    else:
+        end = "not complete"
     print(
         f"{len(traj)} steps, t = {last['time']:.1f} s, final position "
         f"[{last['x']:.1f}, {last['y']:.1f}, {last['z']:.1f}] m, "
-        f"path error {last['path_error']:.2f} m, "
-        f"{'reached the last waypoint' if traj.meta['terminated'] else 'not complete'}"
+        f"path error {last['path_error']:.2f} m, {end}"
     )
     print(f"wrote {out / 'trajectory.csv'} and {out / 'waypoints.csv'}")
+    if bad is not None:
+        column, row = bad
+        print(
+            f"auvpf simulate: error: the simulation diverged: {column} is not finite from "
+            f"t = {float(traj['time'][row]):.1f} s (step {row + 1}); {DIVERGED_HINT}",
+            file=sys.stderr,
+        )
+        return 1
     return 0
+
+
+def first_non_finite(traj: Any) -> tuple[str, int] | None:
+    """(column, row) of the first non-finite value of a trajectory, or None."""
+    first: tuple[str, int] | None = None
+    for name, col in traj.columns.items():
+        bad = np.flatnonzero(~np.isfinite(np.asarray(col, dtype=float)))
+        if bad.size and (first is None or bad[0] < first[1]):
+            first = (name, int(bad[0]))
+    return first
