@@ -171,3 +171,31 @@ def test_import_auvpf_and_load_a_policy_without_jax(tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(3,)"
+
+
+# issue 10, defect 6: reset options outside physical ranges are refused, naming the range
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"u": -100.0}, "reset option u = -100.0 m/s is outside the physical range [-1, 3] m/s"),
+        ({"u_d": 10.0}, "reset option u_d = 10.0 m/s is outside the physical range [0, 3] m/s"),
+        ({"theta": 1.6}, "reset option theta = 1.6 rad is outside the physical range"),
+        ({"psi": 90.0}, "reset option psi = 90.0 rad is outside the physical range"),
+        ({"u": "fast"}, "reset option u = 'fast' must be a number"),
+    ],
+)
+def test_reset_options_outside_physical_ranges_are_refused(options, message):
+    env = gym.make("auvpf/PathFollowing-v0")
+    with pytest.raises(ValueError) as exc:
+        env.reset(seed=0, options=options)
+    assert str(exc.value) == message or str(exc.value).startswith(message)
+
+
+def test_a_current_outside_physical_ranges_is_refused():
+    from auvpf.tasks.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"vertical current of 1\.5 m/s is outside"):
+        gym.make("auvpf/PaperPath-v0", current=(0.0, 0.0, 1.5))
+    with pytest.raises(ConfigError, match=r"horizontal current of 10 m/s is outside"):
+        gym.make("auvpf/PathFollowing-v0", current=(10.0, 0.0, 0.0))
+    gym.make("auvpf/PathFollowing-v0", current=(1.0, -1.0, 0.05))  # fine

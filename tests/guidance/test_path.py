@@ -7,7 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from auvpf.guidance import PathFileError, load_waypoints, paper_path, path_length
+from auvpf.guidance import (
+    PathFileError,
+    load_waypoints,
+    paper_path,
+    path_length,
+    validate_waypoints,
+)
 
 
 def test_paper_path_is_table_3_start_then_table_4():
@@ -70,3 +76,38 @@ def test_bad_json_and_yaml_files(tmp_path):
         load_waypoints(p)
     with pytest.raises(FileNotFoundError, match="no such file"):
         load_waypoints(tmp_path / "missing.csv")
+
+
+# issue 10, defect 8: coordinates where the float32 state cannot move the vehicle
+def test_utm_scale_coordinates_are_refused_naming_row_axis_and_value(tmp_path):
+    from auvpf.guidance.path import MAX_COORDINATE
+
+    f = tmp_path / "utm.csv"
+    f.write_text("x,y,z\n5500000,300000,20\n5500100,300000,20\n")
+    with pytest.raises(PathFileError) as exc:
+        load_waypoints(f)
+    msg = str(exc.value)
+    assert msg.startswith(f"{f}: row 1 has x = 5500000 m, beyond ±{MAX_COORDINATE:g} m")
+    assert "local frame" in msg and "[5500000.0, 300000.0, 20.0]" in msg
+    with pytest.raises(PathFileError, match=r"row 2 has z = -20000 m"):
+        validate_waypoints([[0, 0, 10], [0, 0, -20_000]])
+
+
+def test_the_vehicle_moves_the_same_at_the_coordinate_limit_as_at_the_origin():
+    """What the limit protects: at 9 km from the origin a step of the float32 state is
+    resolved to within 1 % (at UTM scale the vehicle does not move at all)."""
+    import gymnasium as gym
+
+    import auvpf  # noqa: F401
+
+    def travelled(x0):
+        env = gym.make("auvpf/PathFollowing-v0", waypoints=[[x0, 0, 20], [x0 + 500, 0, 20]],
+                       max_episode_steps=300)  # fmt: skip
+        env.reset(seed=0, options={"psi": 0.0, "theta": 0.0, "u": 1.0, "u_d": 1.0})
+        for _ in range(300):
+            _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.0], np.float32))
+        return info["eta"][0] - x0
+
+    near, far = travelled(0.0), travelled(9_000.0)
+    assert near > 40.0  # about 48 m in 30 s at 5 N of thrust
+    assert abs(far - near) / near < 0.01

@@ -101,3 +101,52 @@ def test_direct_construction_is_validated():
         REMUS.replace(tau_u_min=10.0)
     assert math.isclose(REMUS.replace(buoyancy=306.0).buoyancy, 306.0)
     assert isinstance(REMUS, VehicleParams)
+
+
+# issue 10: a vehicle file outside physical ranges is refused, naming the right field
+@pytest.mark.parametrize(
+    ("section", "field", "value", "message"),
+    [
+        ("damping", "X_uu", 1.62, "damping.X_uu = 1.62 must be negative (damping opposes"),
+        ("damping", "Z_ww", 0.0, "damping.Z_ww = 0.0 must be negative"),
+        ("damping", "N_rr", 94.0, "damping.N_rr = 94.0 must be negative"),
+        ("lift", "Y_uv", 28.6, "lift.Y_uv = 28.6 must be negative"),
+        ("added_mass", "N_rdot", 4.88, "added_mass.N_rdot = 4.88 must be <= 0"),
+        ("added_mass", "Z_wdot", 1.0, "added_mass.Z_wdot = 1.0 must be <= 0"),
+    ],
+)
+def test_wrong_sign_coefficients_are_refused(tmp_path, section, field, value, message):
+    data = REMUS.to_dict()
+    data[section][field] = value
+    path = write_toml(tmp_path, data)
+    with pytest.raises(VehicleParamsError) as exc:
+        load_vehicle(path)
+    assert str(exc.value) == f"{path}: field {message}" or message in str(exc.value)
+    assert str(path) in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("pair", "other_block"),
+    [(("Y_rdot", "N_vdot"), ("Z_qdot", "M_wdot")), (("Z_qdot", "M_wdot"), ("Y_rdot", "N_vdot"))],
+)
+def test_a_non_positive_definite_mass_matrix_blames_the_coupling_terms(tmp_path, pair,
+                                                                        other_block):  # fmt: skip
+    data = REMUS.to_dict()
+    for name in pair:
+        data["added_mass"][name] = -60.0
+    path = write_toml(tmp_path, data)
+    with pytest.raises(VehicleParamsError) as exc:
+        load_vehicle(path)
+    msg = str(exc.value)
+    assert f"added_mass.{pair[0]} = -60.0" in msg and f"added_mass.{pair[1]} = -60.0" in msg
+    assert "not positive definite" in msg
+    # not blamed on a coefficient that is fine (the old message named Y_vdot / Z_wdot)
+    assert "Y_vdot" not in msg and "Z_wdot" not in msg
+    assert other_block[0] not in msg
+
+
+def test_a_non_utf8_vehicle_file_names_the_file(tmp_path):
+    path = tmp_path / "v.toml"
+    path.write_bytes(b'name = "caf\xe9"\n')
+    with pytest.raises(VehicleParamsError, match=r"v\.toml: not UTF-8 text \(byte 0xe9"):
+        load_vehicle(path)

@@ -122,7 +122,7 @@ class AUVEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         import jax
 
-        ov = overrides_from_options(options)
+        ov = overrides_from_options(options, self.core.config)
         key = jax.random.key(int(self.np_random.integers(0, 2**31 - 1)))
         self._flat, out = self._fns["reset"](key, ov)
         out = np.asarray(out)

@@ -196,16 +196,34 @@ def check_action(action: Any) -> np.ndarray:
     raise ValueError(f"action {a.tolist()} lies outside [-1, 1]; refusing to step")
 
 
-def overrides_from_options(options: dict[str, Any] | None) -> np.ndarray:
-    """Reset options {psi, theta, u, u_d} as the core's overrides array (NaN = draw)."""
+def overrides_from_options(
+    options: dict[str, Any] | None, config: TaskConfig | None = None
+) -> np.ndarray:
+    """Reset options {psi, theta, u, u_d} as the core's overrides array (NaN = draw).
+
+    Each must be a finite number in its physical range (:func:`auvpf.tasks.core.reset_ranges`
+    of ``config``); anything else is a ``ValueError`` naming the option and the range.
+    """
+    from auvpf.tasks.core import reset_ranges
+
     ov = np.full(len(OVERRIDE_FIELDS), np.nan, dtype=np.float32)
     if not options:
         return ov
+    ranges = reset_ranges(config if config is not None else TaskConfig())
     for k, v in options.items():
         if k not in OVERRIDE_FIELDS:
             raise ValueError(f"unknown reset option {k!r} (known: {', '.join(OVERRIDE_FIELDS)})")
-        fv = float(v)
+        try:
+            fv = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"reset option {k} = {v!r} must be a number") from None
         if not np.isfinite(fv):
             raise ValueError(f"reset option {k} = {v!r} must be finite")
+        lo, hi, unit = ranges[k]
+        if not lo <= fv <= hi:
+            raise ValueError(
+                f"reset option {k} = {v!r} {unit} is outside the physical range "
+                f"[{lo:.4g}, {hi:.4g}] {unit}"
+            )
         ov[OVERRIDE_FIELDS.index(k)] = fv
     return ov

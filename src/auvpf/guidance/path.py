@@ -53,6 +53,13 @@ PAPER_WAYPOINTS: tuple[tuple[float, float, float], ...] = (
 
 MIN_SEGMENT_LENGTH = 1e-6  # [m] shorter consecutive segments count as repeated points
 
+#: largest |coordinate| of a waypoint [m]. The simulator's state is float32, whose spacing
+#: at 10 km is 1 mm: a 0.1 s step of a vehicle at 1 m/s (0.1 m) is then resolved to
+#: 1 %. At UTM scale (x ~ 5.5e6 m, spacing 0.5 m) the vehicle cannot move at all, so
+#: such paths are refused: give positions in a local frame (relative to an origin near
+#: the path, e.g. P0), as NED is meant to be used.
+MAX_COORDINATE = 10_000.0
+
 
 def path_length(waypoints: Any) -> float:
     """Total length of the polyline [m]."""
@@ -80,6 +87,16 @@ def validate_waypoints(waypoints: Any, source: str = "waypoints") -> np.ndarray:
     for i, row in enumerate(wp):
         if not np.all(np.isfinite(row)):
             raise PathFileError(f"{source}: row {i + 1} has a non-finite value: {row.tolist()}")
+    for i, row in enumerate(wp):
+        far = np.flatnonzero(np.abs(row) > MAX_COORDINATE)
+        if far.size:
+            axis = "xyz"[int(far[0])]
+            raise PathFileError(
+                f"{source}: row {i + 1} has {axis} = {row[far[0]]:.10g} m, beyond "
+                f"±{MAX_COORDINATE:g} m, where the float32 simulation cannot resolve the "
+                f"vehicle's motion; give the path in a local frame (subtract an origin such "
+                f"as P0 = {wp[0].tolist()} from every row)"
+            )
     seg = np.linalg.norm(np.diff(wp, axis=0), axis=1)
     for i, length in enumerate(seg):
         if length < MIN_SEGMENT_LENGTH:
@@ -146,6 +163,15 @@ def load_waypoints(path: str | Path) -> np.ndarray:
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"path file {p}: no such file")
+    try:
+        return _load_waypoints(p)
+    except UnicodeDecodeError as exc:
+        raise PathFileError(
+            f"{p}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from None
+
+
+def _load_waypoints(p: Path) -> np.ndarray:
     suffix = p.suffix.lower()
     if suffix == ".csv":
         rows = _rows_from_csv(p)

@@ -31,6 +31,18 @@ class ConfigError(ValueError):
     """An unknown key or an invalid value in a task configuration."""
 
 
+#: physical range of a start surge speed u [m/s] (the REMUS 100 cruises at 1.5 m/s and
+#: reaches about 2.5 m/s at full thrust; it cannot be pushed backwards faster than 1 m/s)
+START_SPEED_RANGE = (-1.0, 3.0)
+#: physical range of a desired surge speed u_d [m/s]
+DESIRED_SPEED_RANGE = (0.0, 3.0)
+#: largest horizontal current speed [m/s] (the fastest ocean currents, about the vehicle's
+#: top speed) and largest |vertical current| [m/s] (vertical ocean currents are below a
+#: few cm/s); a current beyond these is refused, not simulated
+MAX_CURRENT_HORIZONTAL = 3.0
+MAX_CURRENT_VERTICAL = 0.5
+
+
 @dataclass(frozen=True)
 class RewardWeights:
     """Weights of the reward terms, eqs. (14)-(15), Table 1."""
@@ -181,10 +193,19 @@ class TaskConfig:
             )
         if len(self.current) != 3 or not all(math.isfinite(c) for c in self.current):
             raise ConfigError(f"task config: current = {self.current!r} must be 3 finite numbers")
-        for name in ("speed_range", "desired_speed_range"):
+        check_current(self.current)
+        for name, (lo_ok, hi_ok) in (
+            ("speed_range", START_SPEED_RANGE),
+            ("desired_speed_range", DESIRED_SPEED_RANGE),
+        ):
             lo, hi = getattr(self, name)
-            if not lo <= hi:
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
                 raise ConfigError(f"task config: {name} = {(lo, hi)!r} must have min <= max")
+            if lo < lo_ok or hi > hi_ok:
+                raise ConfigError(
+                    f"task config: {name} = {(lo, hi)!r} m/s is outside the physical range "
+                    f"[{lo_ok:g}, {hi_ok:g}] m/s"
+                )
         for sub in (self.reward, self.obs_max):  # every weight and divisor is a plain number
             for f in fields(sub):
                 v = getattr(sub, f.name)
@@ -196,6 +217,11 @@ class TaskConfig:
         if not (math.isfinite(self.max_pitch) and 0 < self.max_pitch < math.pi / 2):
             raise ConfigError(
                 f"task config: max_pitch = {self.max_pitch!r} must be in (0, pi/2) rad"
+            )
+        if not (math.isfinite(self.pitch_range) and 0 <= self.pitch_range < self.max_pitch):
+            raise ConfigError(
+                f"task config: pitch_range = {self.pitch_range!r} rad must be in "
+                f"[0, max_pitch = {self.max_pitch:.4g}) rad"
             )
         if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0):
             raise ConfigError(
@@ -231,6 +257,22 @@ class TaskConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON-ready)."""
         return dataclasses.asdict(self)
+
+
+def check_current(current: Any, name: str = "task config: current") -> None:
+    """Refuse a current outside :data:`MAX_CURRENT_HORIZONTAL` / :data:`MAX_CURRENT_VERTICAL`."""
+    vx, vy, vz = (float(c) for c in current)
+    horizontal = math.hypot(vx, vy)
+    if horizontal > MAX_CURRENT_HORIZONTAL:
+        raise ConfigError(
+            f"{name} = {tuple(current)!r}: a horizontal current of {horizontal:g} m/s is outside "
+            f"the physical range (at most {MAX_CURRENT_HORIZONTAL:g} m/s)"
+        )
+    if abs(vz) > MAX_CURRENT_VERTICAL:
+        raise ConfigError(
+            f"{name} = {tuple(current)!r}: a vertical current of {vz:g} m/s is outside the "
+            f"physical range (|V_z| at most {MAX_CURRENT_VERTICAL:g} m/s)"
+        )
 
 
 _NESTED: dict[str, type] = {

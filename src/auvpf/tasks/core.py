@@ -58,6 +58,18 @@ OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
 ATTITUDE_START = (0.0, 0.0, 50.0)  # [m] Part I has no path; the position only moves
 
 
+def reset_ranges(config: TaskConfig) -> dict[str, tuple[float, float, str]]:
+    """Physical range (min, max, unit) of each reset override (:data:`OVERRIDE_FIELDS`)."""
+    from auvpf.tasks.config import DESIRED_SPEED_RANGE, START_SPEED_RANGE
+
+    return {
+        "psi": (-2 * np.pi, 2 * np.pi, "rad"),  # wrapped onto (-pi, pi]; refuses degrees
+        "theta": (-config.max_pitch, config.max_pitch, "rad"),
+        "u": (*START_SPEED_RANGE, "m/s"),
+        "u_d": (*DESIRED_SPEED_RANGE, "m/s"),
+    }
+
+
 class EnvState(NamedTuple):
     """The whole state of one episode (a pytree of arrays)."""
 

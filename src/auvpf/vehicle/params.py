@@ -40,6 +40,12 @@ SECTIONS: dict[str, tuple[str, ...]] = {
 }  # fmt: skip
 
 
+#: added-mass derivatives of each axis on itself: <= 0 (the fluid adds mass)
+DIAGONAL_ADDED_MASS = ("X_udot", "Y_vdot", "Z_wdot", "M_qdot", "N_rdot")
+#: quadratic damping of each axis on itself and the cross-flow lift on sway and heave: < 0
+DISSIPATIVE = ("X_uu", "Y_vv", "Z_ww", "M_qq", "N_rr", "Y_uv", "Z_uw")
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Coefficients of the 5-DOF model M nu' + C(nu) nu + D(nu) nu + g(eta) = tau.
@@ -210,18 +216,38 @@ def _validate(p: VehicleParams, source: str) -> None:
                 f"{source}: limits.{lo} = {getattr(p, lo)!r} must be below "
                 f"limits.{hi} = {getattr(p, hi)!r}"
             )
+    # physical signs (Fossen 2021; Prestero 2001): the added mass of each axis is positive
+    # (its derivative X_udot, ... is <= 0) and quadratic damping and cross-flow lift
+    # oppose the motion (< 0); a wrong sign feeds energy in and the state diverges
+    for n in DIAGONAL_ADDED_MASS:
+        if getattr(p, n) > 0:
+            raise bad(n, "must be <= 0 (an added-mass derivative: the fluid adds mass)")
+    for n in DISSIPATIVE:
+        if getattr(p, n) >= 0:
+            raise bad(n, "must be negative (damping opposes the motion)")
     m = p.weight / p.gravity
     # the mass matrix M = M_RB + M_A must be positive definite (block by block)
     if m - p.X_udot <= 0:
         raise bad("X_udot", f"makes the surge mass m - X_udot = {m - p.X_udot:.4g} non-positive")
     blocks = (
-        ("Y_vdot", m - p.Y_vdot, p.I_z - p.N_rdot, -p.Y_rdot, -p.N_vdot),
-        ("Z_wdot", m - p.Z_wdot, p.I_y - p.M_qdot, -p.Z_qdot, -p.M_wdot),
-    )
-    for name, a, d, b, c in blocks:
+        ("Y_vdot", "N_rdot", "I_z", m - p.Y_vdot, p.I_z - p.N_rdot, -p.Y_rdot, -p.N_vdot,
+         ("Y_rdot", "N_vdot")),
+        ("Z_wdot", "M_qdot", "I_y", m - p.Z_wdot, p.I_y - p.M_qdot, -p.Z_qdot, -p.M_wdot,
+         ("Z_qdot", "M_wdot")),
+    )  # fmt: skip
+    for lin, rot, inertia, a, d, b, c, cross in blocks:
+        if a <= 0:
+            raise bad(lin, f"makes the mass m - {lin} = {a:.4g} non-positive")
+        if d <= 0:
+            raise bad(rot, f"makes the inertia {inertia} - {rot} = {d:.4g} non-positive")
         sym = 0.5 * (b + c)
-        if a <= 0 or d <= 0 or a * d - sym * sym <= 0:
-            raise bad(name, "makes the mass matrix M = M_RB + M_A not positive definite")
+        if a * d - sym * sym <= 0:
+            raise VehicleParamsError(
+                f"{source}: fields added_mass.{cross[0]} = {getattr(p, cross[0])!r} and "
+                f"added_mass.{cross[1]} = {getattr(p, cross[1])!r} couple the axes so strongly "
+                f"that the mass matrix M = M_RB + M_A is not positive definite "
+                f"(({a:.4g})({d:.4g}) - ({sym:.4g})^2 <= 0)"
+            )
 
 
 def available_vehicles() -> list[str]:
@@ -259,7 +285,13 @@ def load_vehicle(spec: str | Path | VehicleParams = "remus100") -> VehicleParams
             f"vehicle {text_spec!r}: no such file, and not a shipped vehicle "
             f"(shipped: {', '.join(available_vehicles())})"
         )
-    return _parse_toml(path.read_text(encoding="utf-8"), source=str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise VehicleParamsError(
+            f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from None
+    return _parse_toml(text, source=str(path))
 
 
 def _parse_toml(text: str, source: str) -> VehicleParams:
