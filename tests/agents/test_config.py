@@ -87,3 +87,67 @@ def test_every_config_field_has_a_docstring():
         for f in dataclasses.fields(cls):
             after = src.split(f"    {f.name}:", 1)[1].split("\n", 2)[1].strip()
             assert after.startswith('"""'), f"{cls.__name__}.{f.name} has no docstring"
+
+
+# issue 10, defect 7: every field has a range, checked at resolution; the error names the
+# field, the value and the range (not the whole dataclass)
+@pytest.mark.parametrize(
+    ("section", "key", "value", "message"),
+    [
+        ("agent", "actor_lr", float("nan"), "actor_lr = nan is out of range: must be in (0, 1]"),
+        ("agent", "critic_lr", -1e-3, "critic_lr = -0.001 is out of range: must be in (0, 1]"),
+        ("agent", "gamma", 5, "agent.gamma = 5.0 is out of range: must be in [0, 1]"),
+        ("agent", "tau", 2, "agent.tau = 2.0 is out of range: must be in (0, 1]"),
+        ("agent", "actor_hidden", [], "agent.actor_hidden = []: needs at least one hidden layer"),
+        ("agent", "actor_hidden", [0], "actor_hidden = [0]: every width must be in [1, 65536]"),
+        ("agent", "critic_hidden", [64, -1], "agent.critic_hidden = [64, -1]: every width"),
+        ("agent", "n_critics", 0, "agent.n_critics = 0 is out of range: must be in [1, 16]"),
+        ("agent", "policy_delay", 0, "agent.policy_delay = 0 is out of range"),
+        ("agent", "batch_size", 0, "agent.batch_size = 0 is out of range"),
+        ("agent", "target_noise", -0.1, "agent.target_noise = -0.1 is out of range: must be >= 0"),
+        ("agent", "exploration_noise", float("inf"), "agent.exploration_noise = inf"),
+        ("agent", "caps_sigma", -1, "agent.caps_sigma = -1.0 is out of range: must be >= 0"),
+        ("agent", "algo", "sac", "agent.algo = 'sac': expected 'td3' or 'ddpg'"),
+        ("agent", "weight_init", "xavier", "agent.weight_init = 'xavier': expected 'pytorch'"),
+        ("train", "learning_starts", -1, "learning_starts = -1 is out of range: must be in [0, "),
+        ("train", "train_freq", 0, "train.train_freq = 0 is out of range"),
+        ("train", "gradient_steps", -1, "train.gradient_steps = -1 is out of range"),
+        ("train", "chunk_steps", 0, "train.chunk_steps = 0 is out of range"),
+        ("train", "checkpoint_every", 0, "train.checkpoint_every = 0 is out of range"),
+        ("train", "snapshot_every", -5, "train.snapshot_every = -5 is out of range"),
+        ("part1", "episodes", 0, "part1.episodes = 0 is out of range"),
+        ("part2", "total_steps", -1, "part2.total_steps = -1 is out of range"),
+        ("part2", "max_steps", 2**31, "part2.max_steps = 2147483648 is out of range"),
+        ("part1", "task", "fixed", "part1.task = 'fixed': expected 'attitude' or 'path'"),
+    ],
+)  # fmt: skip
+def test_out_of_range_values_name_field_value_and_range(section, key, value, message):
+    with pytest.raises(ConfigError) as exc:
+        load_config("td3", overrides={section: {key: value}})
+    assert str(exc.value).startswith(f"command line: {section}.{key} = ")
+    assert message in str(exc.value)
+    assert "AgentConfig(" not in str(exc.value) and "TrainConfig(" not in str(exc.value)
+
+
+def test_range_errors_in_a_file_name_the_file(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[agent]\ngamma = 1.5\n")
+    with pytest.raises(ConfigError, match=r"c\.toml: agent\.gamma = 1\.5 is out of range"):
+        load_config("td3", f)
+
+
+def test_dependent_fields_and_non_integers_are_refused():
+    with pytest.raises(ConfigError, match=r"agent\.buffer_size = 64 must be >= agent\.batch_size"):
+        load_config("td3", overrides={"agent": {"buffer_size": 64}})
+    with pytest.raises(ConfigError, match=r"'actor_hidden' must be a list of integers"):
+        load_config("td3", overrides={"agent": {"actor_hidden": [0.5]}})
+    with pytest.raises(ConfigError, match=r"'chunk_steps' must be an integer, got nan"):
+        load_config("td3", overrides={"train": {"chunk_steps": float("nan")}})
+
+
+def test_every_field_has_a_range():
+    for section, cls in (("agent", AgentConfig), ("train", config_mod.TrainConfig),
+                         ("part1", config_mod.PartConfig)):  # fmt: skip
+        assert set(config_mod.FIELD_RANGES[section]) == {f.name for f in dataclasses.fields(cls)}
+    for algo in ("td3", "ddpg"):  # the defaults and presets are inside them
+        load_config(algo)

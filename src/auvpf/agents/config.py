@@ -168,16 +168,22 @@ _ALL_SECTIONS = [*_SECTIONS, "task"]
 def _coerce(cls: type, name: str, value: Any, where: str) -> Any:
     fld = next(f for f in dataclasses.fields(cls) if f.name == name)
     default = getattr(cls(), name)
+
+    def is_int(v: Any) -> bool:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return False
+        return isinstance(v, int) or (math.isfinite(v) and int(v) == v)
+
     if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where}: '{name}' must be a list, got {value!r}")
+        if not isinstance(value, (list, tuple)) or not all(is_int(v) for v in value):
+            raise ConfigError(f"{where}: '{name}' must be a list of integers, got {value!r}")
         return tuple(int(v) for v in value)
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: '{name}' must be true or false, got {value!r}")
         return value
     if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        if not is_int(value):
             raise ConfigError(f"{where}: '{name}' must be an integer, got {value!r}")
         return int(value)
     if isinstance(default, float):
@@ -187,6 +193,101 @@ def _coerce(cls: type, name: str, value: Any, where: str) -> Any:
     if not isinstance(value, str):
         raise ConfigError(f"{where}: '{name}' must be a string, got {value!r} ({fld.type})")
     return value
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of a number: ``lo <= v <= hi`` (``<`` at an open end), finite."""
+
+    lo: float
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def __contains__(self, v: float) -> bool:
+        if not math.isfinite(v):
+            return False
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        def num(x: float) -> str:
+            return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+        lo = num(self.lo)
+        if self.hi == math.inf:
+            return f"{'>' if self.lo_open else '>='} {lo}"
+        left, right = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
+        return f"in {left}{lo}, {num(self.hi)}{right}"
+
+
+_INT_MAX = 2**31 - 1  # step counters are int32
+_WIDTH = Range(1, 65_536)
+_PART_RANGES = {
+    "episodes": Range(1, _INT_MAX),
+    "total_steps": Range(0, _INT_MAX),
+    "max_steps": Range(0, _INT_MAX),
+}
+#: section -> field -> allowed values (a Range, or a tuple of choices); every field has one
+FIELD_RANGES: dict[str, dict[str, Any]] = {
+    "agent": {
+        "algo": ("td3", "ddpg"),
+        "actor_hidden": _WIDTH,
+        "critic_hidden": _WIDTH,
+        "n_critics": Range(1, 16),
+        "actor_lr": Range(0, 1, lo_open=True),
+        "critic_lr": Range(0, 1, lo_open=True),
+        "gamma": Range(0, 1),
+        "tau": Range(0, 1, lo_open=True),
+        "policy_delay": Range(1, _INT_MAX),
+        "target_noise": Range(0),
+        "target_noise_clip": Range(0),
+        "exploration_noise": Range(0),
+        "batch_size": Range(1, _INT_MAX),
+        "buffer_size": Range(1, _INT_MAX),
+        "weight_init": ("pytorch", "flax"),
+        "caps_temporal": Range(0),
+        "caps_spatial": Range(0),
+        "caps_sigma": Range(0),
+        "caps_q_scale": (True, False),
+    },
+    "train": {
+        "learning_starts": Range(0, _INT_MAX),
+        "train_freq": Range(1, _INT_MAX),
+        "gradient_steps": Range(0, 10_000),
+        "chunk_steps": Range(1, _INT_MAX),
+        "checkpoint_every": Range(1, _INT_MAX),
+        "keep_buffer": (True, False),
+        "tensorboard": (True, False),
+        "progress": (True, False),
+        "snapshot_every": Range(0, _INT_MAX),
+    },
+    "part1": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
+    "part2": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
+}
+
+
+def _check_field(section: str, name: str, value: Any, where: str | None = None) -> None:
+    """Raise ConfigError naming ``section.name``, its value and its range if it is out."""
+    allowed = FIELD_RANGES[section][name]
+    at = f"{where}: " if where else ""
+    if isinstance(allowed, tuple):
+        if value not in allowed or (isinstance(value, bool) != isinstance(allowed[0], bool)):
+            choices = " or ".join(repr(c) for c in allowed)
+            raise ConfigError(f"{at}{section}.{name} = {value!r}: expected {choices}")
+        return
+    if isinstance(value, tuple):  # layer widths
+        if not value:
+            raise ConfigError(f"{at}{section}.{name} = []: needs at least one hidden layer")
+        for v in value:
+            if v not in allowed:
+                raise ConfigError(
+                    f"{at}{section}.{name} = {list(value)!r}: every width must be {allowed}"
+                )
+        return
+    if value not in allowed:
+        raise ConfigError(f"{at}{section}.{name} = {value!r} is out of range: must be {allowed}")
 
 
 def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
@@ -216,6 +317,8 @@ def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
                 )
         current = getattr(cfg, section)
         changes = {k: _coerce(cls, k, v, where) for k, v in values.items()}
+        for k, v in changes.items():
+            _check_field(section, k, v, where)
         cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(current, **changes)})
     return cfg
 
@@ -292,23 +395,17 @@ def load_config(
 
 
 def _validate(cfg: RunConfig) -> None:
-    a, t = cfg.agent, cfg.train
-    if a.weight_init not in ("pytorch", "flax"):
-        raise ConfigError(f"agent.weight_init = '{a.weight_init}': expected 'pytorch' or 'flax'")
-    if a.n_critics < 1 or a.policy_delay < 1 or a.batch_size < 1 or a.buffer_size < a.batch_size:
-        raise ConfigError(f"invalid agent config: {a}")
-    if t.chunk_steps < 1 or t.train_freq < 1 or t.gradient_steps < 0 or t.checkpoint_every < 1:
-        raise ConfigError(f"invalid train config: {t}")
-    if t.snapshot_every < 0:
-        raise ConfigError(f"train.snapshot_every = {t.snapshot_every}: must be >= 0")
-    for name in ("caps_temporal", "caps_spatial", "caps_sigma"):
-        v = getattr(a, name)
-        if not (math.isfinite(v) and v >= 0):
-            raise ConfigError(f"agent.{name} = {v!r}: must be a finite number >= 0")
-    for name in ("part1", "part2"):
-        p = getattr(cfg, name)
-        if p.episodes < 1 or p.total_steps < 0 or p.max_steps < 0:
-            raise ConfigError(f"invalid {name} config: {p}")
+    """Every field in its range (:data:`FIELD_RANGES`), and the fields that depend on each
+    other consistent; the error names the field, its value and what is allowed."""
+    for section, fields in FIELD_RANGES.items():
+        sub = getattr(cfg, section)
+        for name in fields:
+            _check_field(section, name, getattr(sub, name))
+    a = cfg.agent
+    if a.buffer_size < a.batch_size:
+        raise ConfigError(
+            f"agent.buffer_size = {a.buffer_size} must be >= agent.batch_size = {a.batch_size}"
+        )
 
 
 def config_to_dict(cfg: RunConfig) -> dict[str, Any]:
