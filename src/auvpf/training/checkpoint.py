@@ -5,11 +5,22 @@ A checkpoint of one seed is two files in its folder::
     checkpoint-<global_step>.npz   every leaf of the Carry, named by its pytree path
     checkpoint.json                metadata; names the .npz and holds its SHA-256
 
-Both are written to a temporary name and moved into place with ``os.replace``;
-the JSON goes last, so it always names a complete ``.npz`` (the commit point),
-and the previous ``.npz`` is deleted only afterwards. Loading needs a template
-carry of the right structure (built from the same config and task); every leaf
-is checked for presence, shape and dtype.
+and the one before it is kept as the fallback::
+
+    checkpoint.prev.json           the previous checkpoint.json (names its own .npz)
+
+Every file is written to a temporary name, ``fsync``'ed and moved into place with
+``os.replace`` (:func:`auvpf.storage.atomic_write`). The order makes a kill at any
+moment harmless: the new ``.npz`` first, then the new ``checkpoint.json`` (the
+commit point), then the replaced ``checkpoint.json`` (if it was intact) becomes
+``checkpoint.prev.json``; only then are ``.npz`` files that neither JSON names
+deleted. So two distinct intact checkpoints exist at every moment (after the
+second one), and a ``.npz`` that a JSON names is never overwritten.
+
+Loading takes the newest checkpoint that is intact (metadata readable, arrays
+present, SHA-256 matching) and falls back to the previous one otherwise. It needs
+a template carry of the right structure (built from the same config and task);
+every leaf is checked for presence, shape and dtype.
 """
 
 from __future__ import annotations
@@ -17,7 +28,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,22 +36,41 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from auvpf.storage import atomic_write
+
 __all__ = [
     "CHECKPOINT_FORMAT",
     "CheckpointError",
+    "StoredCheckpoint",
+    "find_checkpoints",
     "flatten_named",
     "load_checkpoint",
     "read_checkpoint_meta",
+    "restore_checkpoint",
     "save_checkpoint",
 ]
 
 CHECKPOINT_FORMAT = "auvpf-trainer-checkpoint"
 CHECKPOINT_VERSION = 1
 META_NAME = "checkpoint.json"
+PREV_NAME = "checkpoint.prev.json"
 
 
 class CheckpointError(ValueError):
     """A checkpoint that is missing, truncated, corrupt or does not match the run."""
+
+
+@dataclass(frozen=True)
+class StoredCheckpoint:
+    """One intact checkpoint on disk: its JSON file, metadata and verified arrays."""
+
+    path: Path
+    meta: dict[str, Any]
+    blob: bytes
+
+    @property
+    def global_step(self) -> int:
+        return int(self.meta["global_step"])
 
 
 def flatten_named(tree: Any) -> dict[str, np.ndarray]:
@@ -49,33 +79,97 @@ def flatten_named(tree: Any) -> dict[str, np.ndarray]:
     return {jax.tree_util.keystr(path): np.asarray(leaf) for path, leaf in leaves}
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+def _parse_meta(path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: corrupt checkpoint metadata ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path}: not an auvpf trainer checkpoint")
+    if meta.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint version {meta.get('version')} is not "
+            f"supported (expected {CHECKPOINT_VERSION})"
+        )
+    for key in ("arrays", "sha256", "global_step", "part"):
+        if key not in meta:
+            raise CheckpointError(f"{path}: corrupt checkpoint metadata (no '{key}')")
+    return meta
+
+
+def _intact(path: Path) -> StoredCheckpoint:
+    """The checkpoint whose metadata is ``path``, verified; raises CheckpointError."""
+    meta = _parse_meta(path)
+    npz = path.parent / str(meta["arrays"])
+    if not npz.is_file():
+        raise CheckpointError(f"{npz}: checkpoint arrays are missing")
+    blob = npz.read_bytes()
+    if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
+        raise CheckpointError(f"{npz}: truncated or corrupt (SHA-256 does not match)")
+    return StoredCheckpoint(path, meta, blob)
+
+
+def find_checkpoints(folder: str | Path) -> tuple[list[StoredCheckpoint], list[str]]:
+    """The intact checkpoints of ``folder``, newest first, and what is wrong with the others."""
+    folder = Path(folder)
+    good: list[StoredCheckpoint] = []
+    problems: list[str] = []
+    for name in (META_NAME, PREV_NAME):
+        path = folder / name
+        if not path.is_file():
+            continue
+        try:
+            good.append(_intact(path))
+        except (CheckpointError, OSError) as exc:
+            problems.append(str(exc))
+    return good, problems
+
+
+def _newest(folder: Path, step: int | None = None) -> StoredCheckpoint:
+    good, problems = find_checkpoints(folder)
+    if step is not None:
+        good = [c for c in good if c.global_step == step]
+    if good:
+        return good[0]
+    if not problems and step is None:
+        raise CheckpointError(f"no checkpoint in {folder} ({META_NAME} is missing)")
+    where = f" at global step {step}" if step is not None else ""
+    raise CheckpointError(
+        f"no intact checkpoint{where} in {folder}: " + ("; ".join(problems) or "none found")
+    )
+
+
+def _next_name(folder: Path, step: int, taken: set[str]) -> str:
+    name, k = f"checkpoint-{step}.npz", 1
+    while name in taken:
+        name, k = f"checkpoint-{step}-{k}.npz", k + 1
+    return name
 
 
 def save_checkpoint(folder: str | Path, tree: Any, meta: dict[str, Any]) -> Path:
     """Write ``tree`` (a Carry of one seed) and ``meta`` atomically into ``folder``.
 
-    Returns the path of the JSON file.
+    The checkpoint it replaces becomes the fallback (``checkpoint.prev.json``) if it
+    is intact. Returns the path of the JSON file.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     np.savez(buf, **flatten_named(tree))
     blob = buf.getvalue()
-    name = f"checkpoint-{int(meta['global_step'])}.npz"
-    _atomic_write(folder / name, blob)
-    old = None
-    if (folder / META_NAME).is_file():
+    try:
+        current: StoredCheckpoint | None = _intact(folder / META_NAME)
+    except (CheckpointError, OSError):
+        current = None
+    named: dict[str, str | None] = {}
+    for json_name in (META_NAME, PREV_NAME):
         try:
-            old = json.loads((folder / META_NAME).read_text()).get("arrays")
-        except (OSError, ValueError):
-            old = None
+            named[json_name] = str(_parse_meta(folder / json_name)["arrays"])
+        except (CheckpointError, OSError):
+            named[json_name] = None
+    prev_arrays = named[PREV_NAME]
+    name = _next_name(folder, int(meta["global_step"]), set(named.values()) - {None})
+    atomic_write(folder / name, blob, fault="checkpoint-npz")
     full = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
@@ -83,45 +177,27 @@ def save_checkpoint(folder: str | Path, tree: Any, meta: dict[str, Any]) -> Path
         "arrays": name,
         "sha256": hashlib.sha256(blob).hexdigest(),
     }
-    _atomic_write(folder / META_NAME, (json.dumps(full, indent=1) + "\n").encode())
-    if old and old != name and (folder / old).is_file():
-        (folder / old).unlink()
+    old_meta = current.path.read_bytes() if current is not None else None
+    atomic_write(folder / META_NAME, json.dumps(full, indent=1) + "\n", fault="checkpoint-json")
+    if old_meta is not None and current is not None:  # the replaced one is the fallback now
+        atomic_write(folder / PREV_NAME, old_meta, fault="checkpoint-prev")
+        prev_arrays = str(current.meta["arrays"])
+    keep = {name, prev_arrays}
+    for old in folder.glob("checkpoint-*.npz"):
+        if old.name not in keep:
+            old.unlink(missing_ok=True)
     return folder / META_NAME
 
 
 def read_checkpoint_meta(folder: str | Path) -> dict[str, Any]:
-    """The metadata of the checkpoint in ``folder`` (raises CheckpointError if none)."""
-    path = Path(folder) / META_NAME
-    if not path.is_file():
-        raise CheckpointError(f"no checkpoint in {folder} ({META_NAME} is missing)")
-    try:
-        meta = json.loads(path.read_text())
-    except ValueError as exc:
-        raise CheckpointError(f"{path}: corrupt checkpoint metadata ({exc})") from exc
-    if meta.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path}: not an auvpf trainer checkpoint")
-    if meta.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(
-            f"{path}: checkpoint version {meta.get('version')} is not "
-            f"supported (expected {CHECKPOINT_VERSION})"
-        )
-    return meta
+    """The metadata of the newest intact checkpoint in ``folder`` (CheckpointError if none)."""
+    return _newest(Path(folder)).meta
 
 
-def load_checkpoint(folder: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
-    """Load the checkpoint in ``folder`` into the structure of ``template``.
-
-    Returns ``(tree, meta)``; raises :class:`CheckpointError` naming what is wrong.
-    """
-    folder = Path(folder)
-    meta = read_checkpoint_meta(folder)
-    npz = folder / meta["arrays"]
-    if not npz.is_file():
-        raise CheckpointError(f"{npz}: checkpoint arrays are missing")
-    blob = npz.read_bytes()
-    if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
-        raise CheckpointError(f"{npz}: truncated or corrupt (SHA-256 does not match)")
-    with np.load(io.BytesIO(blob), allow_pickle=False) as data:
+def restore_checkpoint(ckpt: StoredCheckpoint, template: Any) -> Any:
+    """The arrays of ``ckpt`` in the structure of ``template`` (checked leaf by leaf)."""
+    npz = ckpt.path.parent / str(ckpt.meta["arrays"])
+    with np.load(io.BytesIO(ckpt.blob), allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
     paths, treedef = jax.tree_util.tree_flatten_with_path(template)
     leaves = []
@@ -137,4 +213,15 @@ def load_checkpoint(folder: str | Path, template: Any) -> tuple[Any, dict[str, A
                 f"{ref.shape} {ref.dtype} (different config?)"
             )
         leaves.append(jnp.array(arr))
-    return jax.tree_util.tree_unflatten(treedef, leaves), meta
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
+def load_checkpoint(
+    folder: str | Path, template: Any, step: int | None = None
+) -> tuple[Any, dict[str, Any]]:
+    """Load the newest intact checkpoint in ``folder`` (or the one at ``step``).
+
+    Returns ``(tree, meta)``; raises :class:`CheckpointError` naming what is wrong.
+    """
+    ckpt = _newest(Path(folder), step)
+    return restore_checkpoint(ckpt, template), ckpt.meta

@@ -10,7 +10,13 @@
 
 A run folder holds ``config.json`` (resolved config), ``command.txt`` (each
 command line that worked on it), ``run.json`` (the plan: algorithm, seeds,
-parts, backend) and, per seed, the layout of :mod:`auvpf.training.run`.
+parts, backend; written last, so a folder with it is a run) and, per seed, the
+layout of :mod:`auvpf.training.run`.
+
+An existing run folder is refused by ``--out`` (continue it with ``--resume``);
+another existing non-empty folder needs ``--overwrite`` and must not hold a file
+the run would write. One process at a time writes a run folder (a lock file,
+``.auvpf.lock``, names it).
 """
 
 from __future__ import annotations
@@ -46,6 +52,9 @@ def register(subparsers: Any) -> None:
         help="several seeds: one pinned process per core (default) or vmap in one",
     )
     p.add_argument("--out", type=Path, help="run folder (created)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="train into an existing non-empty folder that is not a run folder "
+                        "(it must hold none of the files a run writes)")  # fmt: skip
     p.add_argument("--part", type=int, choices=[1, 2], help="run only this part")
     p.add_argument("--init", type=Path, help="run folder whose Part I state Part II starts from")
     p.add_argument("--episodes", type=int, help="episodes of each part run")
@@ -118,12 +127,148 @@ def _seed_dirs(out: Path, seeds: list[int]) -> list[Path]:
     return [out] if len(seeds) == 1 else [out / f"seed_{s}" for s in seeds]
 
 
+#: what a run folder holds (besides checkpoint-<step>.npz and seed_<n>/)
+RUN_NAMES = (
+    "config.json", "run.json", "command.txt", "episodes.csv", "checkpoint.json",
+    "checkpoint.prev.json", "policy.npz", "policy.json", "part1", "part2", "tb", "latest",
+)  # fmt: skip
+#: what an interrupted start leaves (no run.json yet): replaced by the next start
+START_NAMES = {"config.json", "command.txt"}
+
+
+def _read_json(path: Path) -> Any:
+    from auvpf.agents.config import ConfigError
+
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: missing (is {path.parent} a run folder?)") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: corrupt, not valid JSON ({exc})") from None
+
+
+def _read_plan(out: Path) -> dict[str, Any]:
+    from auvpf.agents.config import ConfigError
+
+    plan = _read_json(out / "run.json")
+    ok = (
+        isinstance(plan, dict)
+        and isinstance(plan.get("seeds"), list)
+        and plan["seeds"]
+        and all(isinstance(x, int) and not isinstance(x, bool) for x in plan["seeds"])
+        and isinstance(plan.get("parts"), list)
+        and plan["parts"]
+        and all(x in (1, 2) for x in plan["parts"])
+    )
+    if not ok:
+        raise ConfigError(f"{out / 'run.json'}: corrupt plan (expected seeds and parts lists)")
+    return plan
+
+
+def _run_marker(folder: Path) -> str | None:
+    """What makes ``folder`` a run folder (``run.json`` or a checkpoint), or None."""
+    for name in ("run.json", "checkpoint.json", "episodes.csv"):
+        if (folder / name).is_file():
+            return name
+    for sub in sorted(folder.glob("seed_*")):
+        if (sub / "run.json").is_file() or (sub / "checkpoint.json").is_file():
+            return f"{sub.name}/"
+    return None
+
+
+def _interrupted_start(out: Path, entries: set[str]) -> bool:
+    """Whether ``out`` holds only what a killed ``auvpf train --out`` wrote before its
+    ``run.json``: its lock file, ``command.txt`` and an auvpf ``config.json``."""
+    from auvpf.storage import LOCK_NAME
+
+    if not (out / LOCK_NAME).is_file() or not entries <= START_NAMES:
+        return False
+    if "config.json" not in entries:
+        return True
+    try:
+        data = json.loads((out / "config.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and set(data) == {"agent", "train", "part1", "part2", "task"}
+
+
+def _open_new_run(out: Path, overwrite: bool, command: str) -> Any:
+    """Check, create and lock a new run folder; returns the held lock.
+
+    Refused: a run folder (``--resume`` continues it), a non-empty folder without
+    ``overwrite``, and, with it, one holding a name the run writes.
+    """
+    from auvpf.storage import LOCK_NAME, TMP_SUFFIX, OutputError, RunLock, check_output
+
+    def refuse_run(marker: str) -> OutputError:
+        return OutputError(
+            f"{out}: is a training run folder (it holds {marker}); continue it with "
+            f"'auvpf train --resume {out}', or choose another --out"
+        )
+
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    if out.is_dir():
+        marker = _run_marker(out)
+        if marker:
+            raise refuse_run(marker)
+        entries = {e.name for e in os.scandir(out)} - {LOCK_NAME}
+        entries = {e for e in entries if not e.endswith(TMP_SUFFIX)}
+        if entries and not _interrupted_start(out, entries):
+            if not overwrite:
+                raise OutputError(
+                    f"{out}: the folder exists and is not empty (it holds "
+                    f"{sorted(entries)[0]!r}{' and more' if len(entries) > 1 else ''}); pass "
+                    "--overwrite to train into it anyway (nothing in it is replaced), or "
+                    "choose another --out"
+                )
+            check_output(out, True)
+            clash = sorted(
+                e for e in entries
+                if e in RUN_NAMES or e.startswith(("checkpoint-", "seed_"))
+            )  # fmt: skip
+            if clash:
+                raise OutputError(
+                    f"{out / clash[0]}: exists, and auvpf train writes a file of that name; "
+                    "move it away or choose another --out"
+                )
+    else:
+        check_output(out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            from auvpf.storage import describe_os_error
+
+            raise OutputError(f"{out}: {describe_os_error(exc)}") from None
+    lock = RunLock(out, command).acquire()
+    marker = _run_marker(out)  # a writer that finished while we waited
+    if marker:
+        lock.release()
+        raise refuse_run(marker)
+    if lock.took_over:
+        print(f"auvpf train: {lock.took_over}", file=sys.stderr)
+    return lock
+
+
+def _lock_run(out: Path, command: str) -> Any:
+    """Lock an existing run folder for ``--resume``."""
+    from auvpf.storage import RunLock
+
+    if not out.is_dir():
+        raise FileNotFoundError(f"{out}: no such run folder")
+    lock = RunLock(out, command).acquire()
+    if lock.took_over:
+        print(f"auvpf train: {lock.took_over}", file=sys.stderr)
+    return lock
+
+
 def _write_run(out: Path, cfg: Any, plan: dict[str, Any]) -> None:
     from auvpf.agents.config import config_to_dict
+    from auvpf.storage import atomic_write
 
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config_to_dict(cfg), indent=1) + "\n")
-    (out / "run.json").write_text(json.dumps(plan, indent=1) + "\n")
+    atomic_write(out / "config.json", json.dumps(config_to_dict(cfg), indent=1) + "\n")
+    atomic_write(out / "run.json", json.dumps(plan, indent=1) + "\n")  # last: a run now
 
 
 def _log_command(out: Path, args: argparse.Namespace) -> None:
@@ -162,33 +307,14 @@ def _spawn(commands: list[list[str]]) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``auvpf train``."""
-    from auvpf.agents.config import config_from_dict, load_config
+    from auvpf.agents.config import load_config
 
     if args.resume is not None:
-        out = args.resume
-        if not (out / "run.json").is_file():
-            raise FileNotFoundError(f"{out}: not a run folder (run.json is missing)")
-        plan = json.loads((out / "run.json").read_text())
-        cfg = config_from_dict(json.loads((out / "config.json").read_text()), str(out))
-        _log_command(out, args)
-        if plan.get("backend", "jax") == "sb3":
-            raise ValueError("--resume is supported by the jax backend only")
-        seeds = list(plan["seeds"])
-        if len(seeds) > 1 and plan.get("parallel") == "processes":
-            base = [sys.executable, "-m", "auvpf.cli", "train", "--quiet", "--resume"]
-            return _spawn([[*base, str(out / f"seed_{s}")] for s in seeds])
-        from auvpf.training.run import train_seeds
-
-        train_seeds(
-            cfg,
-            _seed_dirs(out, seeds),
-            seeds,
-            plan["parts"],
-            init=None,
-            resume=True,
-            quiet=args.quiet,
-        )
-        return 0
+        lock = _lock_run(args.resume, command_line(args))
+        try:
+            return _resume(args)
+        finally:
+            lock.release()
 
     if args.out is None:
         raise ValueError("--out DIR is required (or --resume DIR)")
@@ -197,6 +323,7 @@ def run(args: argparse.Namespace) -> int:
     parts = [args.part] if args.part else [1, 2]
     if args.init is not None and parts[0] != 2:
         raise ValueError("--init starts Part II from a Part I run: use it with --part 2")
+    inits = _init_dirs(args.init, seeds)
     out: Path = args.out
     plan = {
         "algo": args.algo,
@@ -206,38 +333,73 @@ def run(args: argparse.Namespace) -> int:
         "parallel": args.parallel if len(seeds) > 1 else None,
         "init": str(args.init) if args.init else None,
     }
-    _write_run(out, cfg, plan)
-    _log_command(out, args)
-    if args.backend == "sb3":
-        from auvpf.agents.sb3 import train_sb3
+    lock = _open_new_run(out, args.overwrite, command_line(args))
+    try:
+        _log_command(out, args)
+        _write_run(out, cfg, plan)
+        if args.backend == "sb3":
+            from auvpf.agents.sb3 import train_sb3
 
-        inits = _init_dirs(args.init, seeds)
-        for i, (s, d) in enumerate(zip(seeds, _seed_dirs(out, seeds), strict=True)):
-            train_sb3(cfg, d, s, parts, init=inits[i] if inits else None, quiet=args.quiet)
+            for i, (s, d) in enumerate(zip(seeds, _seed_dirs(out, seeds), strict=True)):
+                train_sb3(cfg, d, s, parts, init=inits[i] if inits else None, quiet=args.quiet)
+            return 0
+        if len(seeds) > 1 and args.parallel == "processes":
+            return _spawn([_child_command(args, out, s) for s in seeds])
+        from auvpf.training.run import train_seeds
+
+        train_seeds(cfg, _seed_dirs(out, seeds), seeds, parts, init=inits, quiet=args.quiet)
         return 0
-    if len(seeds) > 1 and args.parallel == "processes":
+    finally:
+        lock.release()
+
+
+def _child_command(args: argparse.Namespace, out: Path, seed: int) -> list[str]:
+    """The command of one seed's own process (a run folder ``out/seed_<n>`` of its own)."""
+    cmd = [
+        sys.executable, "-m", "auvpf.cli", "train", "--quiet", "--algo", args.algo,
+        "--config", str(out / "config.json"), "--seed", str(seed),
+        "--out", str(out / f"seed_{seed}"),
+    ]  # fmt: skip
+    if args.part:
+        cmd += ["--part", str(args.part)]
+    if args.init:
+        cmd += ["--init", str(_init_dirs(args.init, [seed])[0].parent)]
+    return cmd
+
+
+def _resume(args: argparse.Namespace) -> int:
+    from auvpf.agents.config import config_from_dict
+    from auvpf.storage import remove_stale_temporaries
+
+    out = args.resume
+    if not (out / "run.json").is_file():
+        hint = (" (its start was interrupted: run the original command again)"
+                if (out / "config.json").is_file() else "")  # fmt: skip
+        raise FileNotFoundError(f"{out}: not a run folder (run.json is missing){hint}")
+    plan = _read_plan(out)
+    cfg = config_from_dict(_read_json(out / "config.json"), str(out / "config.json"))
+    if plan.get("backend", "jax") == "sb3":
+        raise ValueError("--resume is supported by the jax backend only")
+    seeds = list(plan["seeds"])
+    parallel = len(seeds) > 1 and plan.get("parallel") == "processes"
+    if not parallel:
+        for gone in remove_stale_temporaries(out):
+            print(f"auvpf train: removed {gone}, left by an interrupted write", file=sys.stderr)
+    _log_command(out, args)
+    if parallel:
+        base = [sys.executable, "-m", "auvpf.cli", "train", "--quiet", "--resume"]
         cmds = []
         for s in seeds:
-            cmd = [
-                sys.executable,
-                "-m",
-                "auvpf.cli",
-                "train",
-                "--quiet",
-                "--algo",
-                args.algo,
-                "--config",
-                str(out / "config.json"),
-                "--seed",
-                str(s),
-                "--out",
-                str(out / f"seed_{s}"),
-            ]
-            if args.part:
-                cmd += ["--part", str(args.part)]
-            if args.init:
-                cmd += ["--init", str(_init_dirs(args.init, [s])[0].parent)]
-            cmds.append(cmd)
+            d = out / f"seed_{s}"
+            if (d / "run.json").is_file():
+                cmds.append([*base, str(d)])
+            else:  # never started (or interrupted before its run.json): start it now
+                ns = argparse.Namespace(**{**vars(args), "algo": plan.get("algo", "td3"),
+                                           "part": None if len(plan["parts"]) > 1
+                                           else plan["parts"][0],
+                                           "init": Path(plan["init"]) if plan.get("init")
+                                           else None})  # fmt: skip
+                cmds.append(_child_command(ns, out, s))
         return _spawn(cmds)
     from auvpf.training.run import train_seeds
 
@@ -245,8 +407,9 @@ def run(args: argparse.Namespace) -> int:
         cfg,
         _seed_dirs(out, seeds),
         seeds,
-        parts,
-        init=_init_dirs(args.init, seeds),
+        plan["parts"],
+        init=None,
+        resume=True,
         quiet=args.quiet,
     )
     return 0

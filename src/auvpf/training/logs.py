@@ -3,13 +3,26 @@
 from __future__ import annotations
 
 import csv
+import io
+import os
+import shutil
 from collections import deque
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["CSV_COLUMNS", "EpisodeLog", "actor_layers", "policy_metadata"]
+from auvpf.storage import atomic_write, crash, fault_point
+
+__all__ = [
+    "CSV_COLUMNS",
+    "EpisodeLog",
+    "LogError",
+    "actor_layers",
+    "export_policy",
+    "policy_metadata",
+    "read_episode_rows",
+]
 
 #: columns of episodes.csv, in order (the evaluation code reads this file for Fig. 6)
 CSV_COLUMNS = (
@@ -29,11 +42,69 @@ CSV_COLUMNS = (
 AVG_WINDOW = 10
 
 
+class LogError(ValueError):
+    """An ``episodes.csv`` that cannot be continued (foreign header, a corrupt row)."""
+
+
+def _parse_row(fields: list[str]) -> dict[str, str] | None:
+    """The row as ``{column: text}`` if it is complete and every value parses, else None."""
+    if len(fields) != len(CSV_COLUMNS):
+        return None
+    row = dict(zip(CSV_COLUMNS, fields, strict=True))
+    try:
+        for c in ("part", "episode", "global_step", "length", "success"):
+            int(row[c])
+        for c in CSV_COLUMNS[3:]:
+            float(row[c])
+    except ValueError:
+        return None
+    return row
+
+
+def read_episode_rows(path: Path) -> tuple[list[dict[str, str]], str | None]:
+    """The rows of an ``episodes.csv``, and a note if a partial last row was dropped.
+
+    A last row that is incomplete (a kill in the middle of writing it: no line end,
+    too few fields or a cut number) is dropped; it lies after the last checkpoint,
+    so the resumed run writes it again. Any other bad row is a :class:`LogError`
+    naming the file and the line.
+    """
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    lines = text.splitlines(keepends=True)
+    if not lines:
+        return [], None
+    header = next(csv.reader([lines[0]]))
+    if tuple(header) != CSV_COLUMNS:
+        raise LogError(f"{path}: line 1 is not the header {','.join(CSV_COLUMNS)!r}")
+    rows: list[dict[str, str]] = []
+    note = None
+    for i, line in enumerate(lines[1:], start=2):
+        last = i == len(lines)
+        fields = next(csv.reader([line]), [])
+        row = _parse_row(fields) if line.endswith("\n") else None
+        if row is None:
+            if last:
+                note = f"{path}: dropped the partial last row (line {i}) of an interrupted write"
+                break
+            raise LogError(f"{path}: line {i} is not a complete row: {line.strip()!r}")
+        rows.append(row)
+    return rows, note
+
+
+def _row_text(values: list[Any]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf).writerow(values)
+    return buf.getvalue()
+
+
 class EpisodeLog:
     """Appends episode rows to ``episodes.csv`` (and TensorBoard) for one seed.
 
-    On resume, rows written after the checkpoint (``global_step`` beyond it) are
-    dropped and the moving-average window is rebuilt from the rows kept.
+    On resume, rows written after the checkpoint (``global_step`` beyond it) and a
+    partial last row are dropped, and the moving-average window is rebuilt from the
+    rows kept. The file is rewritten atomically; :meth:`sync` makes every row
+    written so far durable (the trainer calls it before each checkpoint, so the
+    rows up to a checkpoint are never lost).
     """
 
     def __init__(
@@ -43,6 +114,8 @@ class EpisodeLog:
         resume_step: int | None = None,
         tensorboard: bool = True,
         window: list[float] | None = None,
+        episodes: int | None = None,
+        note: Any = None,
     ):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
@@ -50,24 +123,30 @@ class EpisodeLog:
         self.part = part
         self.window: deque[float] = deque(maxlen=AVG_WINDOW)
         self.episode = 0
-        rows = self._read() if self.path.is_file() else []
+        rows, dropped = read_episode_rows(self.path) if self.path.is_file() else ([], None)
+        if dropped and note is not None:
+            note(dropped)
         if resume_step is not None:
             rows = [r for r in rows if int(r["global_step"]) <= resume_step]
         elif rows:
             rows = [r for r in rows if int(r["part"]) < part]
-        with open(self.path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_COLUMNS)
-            for r in rows:
-                w.writerow([r[c] for c in CSV_COLUMNS])
-        for r in rows:
-            if int(r["part"]) == part:
-                self.window.append(float(r["reward"]))
-                self.episode = int(r["episode"])
+        mine = [r for r in rows if int(r["part"]) == part]
+        if episodes is not None and len(mine) != episodes:
+            raise LogError(
+                f"{self.path}: holds {len(mine)} episodes of part {part} up to global step "
+                f"{resume_step}, but the checkpoint counts {episodes}; the log lost rows "
+                "(it is made durable before every checkpoint, so it was edited or damaged)"
+            )
+        text = _row_text(list(CSV_COLUMNS)) + "".join(
+            _row_text([r[c] for c in CSV_COLUMNS]) for r in rows
+        )
+        atomic_write(self.path, text)
+        for r in mine:
+            self.window.append(float(r["reward"]))
+            self.episode = int(r["episode"])
         if window is not None:  # full precision, from the checkpoint
             self.window = deque(window, maxlen=AVG_WINDOW)
         self._fh = open(self.path, "a", newline="")
-        self._csv = csv.writer(self._fh)
         self._tb = None
         if tensorboard:
             try:
@@ -76,10 +155,6 @@ class EpisodeLog:
                 self._tb = None
             else:
                 self._tb = SummaryWriter(str(self.folder / "tb"), purge_step=resume_step)
-
-    def _read(self) -> list[dict[str, str]]:
-        with open(self.path, newline="") as fh:
-            return list(csv.DictReader(fh))
 
     @property
     def reward_avg(self) -> float:
@@ -112,7 +187,12 @@ class EpisodeLog:
             f"{steps_per_s:.1f}",
             f"{wall:.2f}",
         ]
-        self._csv.writerow(row)
+        text = _row_text(row)
+        if fault_point("log-row"):  # a kill in the middle of the row
+            self._fh.write(text[: len(text) // 2])
+            self._fh.flush()
+            crash()
+        self._fh.write(text)
         if self._tb is not None:
             for name, value in (
                 ("reward", reward),
@@ -131,6 +211,11 @@ class EpisodeLog:
         self._fh.flush()
         if self._tb is not None:
             self._tb.flush()
+
+    def sync(self) -> None:
+        """Flush and ``fsync``: every row written so far survives a crash."""
+        self.flush()
+        os.fsync(self._fh.fileno())
 
     def close(self) -> None:
         self._fh.close()
@@ -170,3 +255,31 @@ def policy_metadata(
         "task": {"kind": task_kind, "config": cfg.to_dict()},
         **(extra or {}),
     }
+
+
+def export_policy(stem: str | Path, layers: Any, meta: dict[str, Any]) -> Path:
+    """:func:`auvpf.control.policy.save_policy`, made durable; returns the ``.json`` path.
+
+    Both files are written in a staging folder beside ``stem``, ``fsync``'ed, and
+    renamed into place, weights first; the folder is ``fsync``'ed last. A kill in
+    between leaves a ``.json`` whose checksum does not match the new weights, which
+    :func:`~auvpf.control.policy.load_policy` refuses and ``--resume`` rewrites.
+    """
+    from auvpf.control.policy import save_policy
+    from auvpf.storage import fsync_dir, fsync_file, make_staging
+
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    stage = make_staging(stem.parent, stem.name)
+    try:
+        save_policy(stage / stem.name, layers, meta)
+        for ext in (".npz", ".json"):
+            staged = stage / (stem.name + ext)
+            fsync_file(staged)
+            if fault_point(f"policy{ext.replace('.', '-')}-commit"):
+                crash()
+            os.replace(staged, stem.parent / (stem.name + ext))
+        fsync_dir(stem.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return stem.parent / (stem.name + ".json")

@@ -34,7 +34,15 @@ from auvpf.agents.config import TrainConfig
 from auvpf.agents.replay import Batch, ReplayBuffer, buffer_add, buffer_init, buffer_sample
 from auvpf.agents.td3 import TD3, AgentState
 
-__all__ = ["Carry", "StepOut", "init_carry", "make_chunk", "make_step", "next_part_carry"]
+__all__ = [
+    "NONFINITE",
+    "Carry",
+    "StepOut",
+    "init_carry",
+    "make_chunk",
+    "make_step",
+    "next_part_carry",
+]
 
 _NO_LIMIT = 2**31 - 1
 
@@ -73,6 +81,28 @@ class StepOut(NamedTuple):
     critic_loss: Array
     actor_loss: Array
     global_step: Array
+    nonfinite: Array
+    """0, or which value of this step was not finite (bits of :data:`NONFINITE`)."""
+
+
+#: bits of ``StepOut.nonfinite``, in the order they arise within a step
+NONFINITE: dict[int, str] = {
+    1: "the actor's output (its parameters)",
+    2: "the reward",
+    4: "the observation",
+    8: "the critic loss",
+}
+
+
+def nonfinite_code(a_pol: Array, reward: Array, obs: Array, critic_loss: Array) -> Array:
+    """The :data:`NONFINITE` bits of one step (int32)."""
+    bits = (
+        jnp.where(jnp.all(jnp.isfinite(a_pol)), 0, 1)
+        | jnp.where(jnp.isfinite(reward), 0, 2)
+        | jnp.where(jnp.all(jnp.isfinite(obs)), 0, 4)
+        | jnp.where(jnp.isfinite(critic_loss), 0, 8)
+    )
+    return bits.astype(jnp.int32)
 
 
 def init_carry(agent: TD3, core: Any, key: Array, buffer_size: int | None = None) -> Carry:
@@ -186,6 +216,7 @@ def make_step(
         ep_cl, ep_al = c.ep_critic_loss + cl, c.ep_actor_loss + al
         ep_nc, ep_na = c.ep_n_critic + nc, c.ep_n_actor + na
         nan = jnp.float32(jnp.nan)
+        bad = nonfinite_code(a_pol, reward, next_obs, cl)
         out = StepOut(
             done=done,
             ep_return=ep_return,
@@ -194,6 +225,7 @@ def make_step(
             critic_loss=jnp.where(ep_nc > 0, ep_cl / jnp.maximum(ep_nc, 1), nan),
             actor_loss=jnp.where(ep_na > 0, ep_al / jnp.maximum(ep_na, 1), nan),
             global_step=c.global_step + 1,
+            nonfinite=bad if gate is None else jnp.where(gate, bad, 0),
         )
         keep = lambda x: jnp.where(done, jnp.zeros_like(x), x)  # noqa: E731
         nxt = Carry(
@@ -224,6 +256,7 @@ def make_step(
             critic_loss=zf,
             actor_loss=zf,
             global_step=c.global_step,
+            nonfinite=jnp.int32(0),
         )
 
     def step(c: Carry) -> tuple[Carry, StepOut]:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,17 +29,39 @@ import numpy as np
 
 from auvpf.agents.config import RunConfig, config_to_dict, task_config
 from auvpf.agents.td3 import TD3
-from auvpf.control.policy import save_policy
+from auvpf.storage import crash, describe_os_error, fault_point
 from auvpf.training.checkpoint import (
+    META_NAME,
     CheckpointError,
+    StoredCheckpoint,
+    find_checkpoints,
     load_checkpoint,
-    read_checkpoint_meta,
+    restore_checkpoint,
     save_checkpoint,
 )
-from auvpf.training.logs import EpisodeLog, actor_layers, policy_metadata
-from auvpf.training.loop import Carry, init_carry, make_chunk, next_part_carry, part_finished
+from auvpf.training.logs import EpisodeLog, actor_layers, export_policy, policy_metadata
+from auvpf.training.loop import (
+    NONFINITE,
+    Carry,
+    init_carry,
+    make_chunk,
+    next_part_carry,
+    part_finished,
+)
 
-__all__ = ["make_agent", "make_part_core", "train_seeds"]
+__all__ = ["TrainingError", "make_agent", "make_part_core", "train_seeds"]
+
+
+class TrainingError(ValueError):
+    """Training stopped: a value became non-finite, or a write failed.
+
+    The message names what happened and where the last complete checkpoint is;
+    nothing written before it is lost.
+    """
+
+
+def _say(msg: str) -> None:
+    print(f"auvpf train: {msg}", file=sys.stderr)
 
 
 def make_part_core(cfg: RunConfig, part: int) -> Any:
@@ -70,9 +92,12 @@ def _template(agent: TD3, core: Any) -> Carry:
     return jax.eval_shape(lambda k: init_carry(agent, core, k), jax.random.PRNGKey(0))
 
 
+def _zeros(agent: TD3, core: Any) -> Carry:
+    return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), _template(agent, core))
+
+
 def _load(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
-    tmpl = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), _template(agent, core))
-    return load_checkpoint(folder, tmpl)
+    return load_checkpoint(folder, _zeros(agent, core))
 
 
 def _export(
@@ -91,7 +116,52 @@ def _export(
             "hyperparameters": config_to_dict(cfg)["agent"],
         },
     )
-    save_policy(folder / stem, actor_layers(jax.device_get(carry.agent.actor)), meta)
+    export_policy(folder / stem, actor_layers(jax.device_get(carry.agent.actor)), meta)
+
+
+def _policy_matches(folder: Path, part: int, seed: int, global_step: int) -> bool:
+    """Whether ``folder/policy.json`` is an intact policy of this part, seed and step."""
+    from auvpf.control.policy import load_policy
+
+    try:
+        meta = load_policy(folder / "policy.json").meta
+    except Exception:  # missing, truncated, corrupt: all mean "write it again"
+        return False
+    return (meta.get("part"), meta.get("seed"), meta.get("global_step")) == (
+        part, seed, global_step,
+    )  # fmt: skip
+
+
+def _choose_checkpoints(seed_dirs: list[Path]) -> list[StoredCheckpoint] | None:
+    """The checkpoint to resume each seed from (None: no seed has one yet).
+
+    The newest intact checkpoint, falling back to the previous one when the newest
+    fails its checks; with several seeds in one process, the newest step that every
+    seed has intact.
+    """
+    found = [find_checkpoints(d) for d in seed_dirs]
+    for good, problems in found:
+        if good and problems and good[0].path.name != META_NAME:
+            _say(f"{problems[0]}; falling back to the previous checkpoint (global step "
+                 f"{good[0].global_step}, {good[0].path})")  # fmt: skip
+    if all(not good and not problems for good, problems in found):
+        return None
+    for d, (good, problems) in zip(seed_dirs, found, strict=True):
+        if not good:
+            why = "; ".join(problems) or "checkpoint.json is missing"
+            raise CheckpointError(f"no intact checkpoint in {d}: {why}")
+    common = set.intersection(*({c.global_step for c in good} for good, _ in found))
+    if not common:
+        raise CheckpointError(
+            "the seeds' checkpoints are at different global steps: "
+            + ", ".join(f"{d}: {[c.global_step for c in g]}" for d, (g, _) in
+                        zip(seed_dirs, found, strict=True))
+        )  # fmt: skip
+    step = max(common)
+    for d, (good, _) in zip(seed_dirs, found, strict=True):
+        if good[0].global_step != step:
+            _say(f"{d}: resuming from global step {step}, the newest every seed has")
+    return [next(c for c in good if c.global_step == step) for good, _ in found]
 
 
 def train_seeds(
@@ -119,28 +189,45 @@ def train_seeds(
         Per seed, a folder holding a trainer checkpoint whose agent (and buffer, if
         ``train.keep_buffer``) the first part starts from (Part I's ``part1/``).
     resume : bool
-        Continue from each seed folder's ``checkpoint.json``.
+        Continue from each seed folder's newest intact checkpoint (or its previous
+        one), completing whatever an interruption left undone: the rows of
+        ``episodes.csv`` after the checkpoint are dropped and written again, and the
+        end of a finished part (its checkpoint copy and policy exports) is redone if
+        it is missing. A run interrupted before its first checkpoint starts again.
     quiet : bool
         No progress bar.
+
+    Raises
+    ------
+    TrainingError
+        A value became non-finite, or a write failed; the last checkpoint is kept.
     """
     agent = make_agent(cfg)
     seed_dirs = [Path(d) for d in seed_dirs]
     carries: list[Carry] | None = None
     start_part, done_flag, wall0 = parts[0], False, 0.0
-    if resume:
-        metas = [read_checkpoint_meta(d) for d in seed_dirs]
+    metas: list[dict[str, Any]] | None = None
+    chosen = _choose_checkpoints(seed_dirs) if resume else None
+    if resume and chosen is None:
+        _say("no checkpoint yet: training again from the start")
+        resume = False
+    if chosen is not None:
+        metas = [c.meta for c in chosen]
         start_part, done_flag = int(metas[0]["part"]), bool(metas[0]["part_done"])
         if any(int(m["part"]) != start_part or m["part_done"] != done_flag for m in metas):
             raise CheckpointError("the seeds' checkpoints are from different parts")
+        if start_part not in parts:
+            raise CheckpointError(
+                f"the checkpoint is from part {start_part}, the run's plan has parts {list(parts)}"
+            )
         core = make_part_core(cfg, start_part)
-        loaded = [_load(d, agent, core) for d in seed_dirs]
-        carries = [c for c, _ in loaded]
+        zeros = _zeros(agent, core)
+        carries = [restore_checkpoint(c, zeros) for c in chosen]
         wall0 = float(metas[0].get("wall_time_s", 0.0))
         for d, m in zip(seed_dirs, metas, strict=True):
-            print(
-                f"auvpf train: resuming from global step {m['global_step']} (part "
-                f"{m['part']}{', done' if m['part_done'] else ''}) in {d}",
-                file=sys.stderr,
+            _say(
+                f"resuming from global step {m['global_step']} (part "
+                f"{m['part']}{', done' if m['part_done'] else ''}) in {d}"
             )
     for part in parts:
         if resume and part < start_part:
@@ -150,6 +237,9 @@ def train_seeds(
         resume_step = None
         if resume and part == start_part:
             if done_flag:
+                assert carries is not None and metas is not None
+                _complete_part(cfg, core, part, carries, metas, seed_dirs, seeds,
+                               last=part == parts[-1])  # fmt: skip
                 continue
             resume_step = metas
         elif carries is not None:
@@ -179,6 +269,65 @@ def train_seeds(
     return carries or []
 
 
+def _complete_part(
+    cfg: RunConfig,
+    core: Any,
+    part: int,
+    carries: list[Carry],
+    metas: list[dict[str, Any]],
+    seed_dirs: list[Path],
+    seeds: Sequence[int],
+    last: bool,
+) -> None:
+    """Redo what the end of a finished part left undone (a kill after its checkpoint)."""
+    for d, c, m, s in zip(seed_dirs, carries, metas, seeds, strict=True):
+        step = int(m["global_step"])
+        done: list[str] = []
+        try:
+            pmeta = find_checkpoints(d / f"part{part}")[0]
+        except OSError:
+            pmeta = []
+        if not any(k.global_step == step and k.meta.get("part_done") for k in pmeta):
+            save_checkpoint(d / f"part{part}", jax.device_get(c), m)
+            done.append(f"part{part}/checkpoint.json")
+        if not _policy_matches(d / f"part{part}", part, int(s), step):
+            _export(d / f"part{part}", c, cfg, core, part, int(s))
+            done.append(f"part{part}/policy.json")
+        if last and not _policy_matches(d, part, int(s), step):
+            _export(d, c, cfg, core, part, int(s))
+            done.append("policy.json")
+        if done:
+            _say(f"completed the interrupted end of part {part} in {d}: wrote {', '.join(done)}")
+        elif last:
+            _say(f"{d}: the run is complete (part {part} finished at global step {step})")
+
+
+def _first_nonfinite(out: Any, n: int) -> tuple[int, int, int] | None:
+    """(seed index, step index, code) of the first non-finite step of a chunk."""
+    codes = np.asarray(out.nonfinite).reshape(n, -1)
+    first = None
+    for i in range(n):
+        hits = np.flatnonzero(codes[i])
+        if hits.size and (first is None or hits[0] < first[1]):
+            first = (i, int(hits[0]), int(codes[i, hits[0]]))
+    return first
+
+
+@jax.jit
+def _finite_leaves(tree: Any) -> Any:
+    return jax.tree.map(lambda x: jnp.all(jnp.isfinite(x)), tree)
+
+
+def _nonfinite_parameter(agent_state: Any) -> str | None:
+    """The pytree path of the first agent array (networks, targets, optimizers) with a
+    non-finite entry, or None."""
+    flags = jax.device_get(_finite_leaves(agent_state))
+    for path, ok in jax.tree_util.tree_flatten_with_path(flags)[0]:
+        if not bool(ok):
+            return "agent" + jax.tree_util.keystr(path)
+    return None
+
+
 def _run_part(
     agent: TD3,
     core: Any,
@@ -198,7 +347,7 @@ def _run_part(
     n = len(carries)
     tcfg = cfg.train
     logs = [
-        EpisodeLog(d, part, tensorboard=tcfg.tensorboard)
+        EpisodeLog(d, part, tensorboard=tcfg.tensorboard, note=_say)
         if resume_step is None
         else EpisodeLog(
             d,
@@ -206,6 +355,8 @@ def _run_part(
             int(resume_step[i]["global_step"]),
             tcfg.tensorboard,
             resume_step[i].get("reward_window"),
+            episodes=int(resume_step[i]["episode"]),
+            note=_say,
         )
         for i, d in enumerate(seed_dirs)
     ]
@@ -225,6 +376,7 @@ def _run_part(
     last_ckpt = int(np.max(jax.device_get(carry.global_step))) // tcfg.checkpoint_every
     snap_every = tcfg.snapshot_every
     last_snap = int(np.max(jax.device_get(carry.global_step))) // snap_every if snap_every else 0
+    ckpt_step = [int(r["global_step"]) for r in resume_step] if resume_step else None
 
     def meta(i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
         return {
@@ -240,64 +392,115 @@ def _run_part(
         }
 
     def checkpoint(c_all: Carry, done: bool, wall: float, where: str | None = None) -> None:
+        nonlocal ckpt_step
         host = jax.device_get(c_all)
+        for lg in logs:
+            lg.sync()  # every row up to this checkpoint is durable before it commits
         for i, d in enumerate(seed_dirs):
             ci = _slice(host, i if n > 1 else None)
             save_checkpoint(d / where if where else d, ci, meta(i, ci, done, wall))
+        if where is None:
+            ckpt_step = [int(s) for s in np.asarray(host.global_step).reshape(n)]
 
-    while True:
-        if bool(np.all(jax.device_get(part_finished(carry, episodes, total_steps)))):
-            break
-        steps_before = np.asarray(jax.device_get(carry.global_step)).reshape(n)
-        t0 = time.perf_counter()
-        carry, out = chunk(carry)
-        out = jax.device_get(out)
-        dt = time.perf_counter() - t0
+    def stopped(why: str) -> TrainingError:
+        if ckpt_step is None:
+            kept = "no checkpoint was written yet"
+        else:
+            kept = (f"the last complete checkpoint (global step {max(ckpt_step)}) is kept; "
+                    f"'auvpf train --resume' continues from it")  # fmt: skip
+        return TrainingError(f"part {part}: {why}; training stopped, {kept}")
+
+    def guarded(fn: Callable[[], None]) -> None:
+        try:
+            fn()
+        except OSError as exc:
+            raise stopped(describe_os_error(exc)) from None
+
+    try:
+        while True:
+            if bool(np.all(jax.device_get(part_finished(carry, episodes, total_steps)))):
+                break
+            steps_before = np.asarray(jax.device_get(carry.global_step)).reshape(n)
+            t0 = time.perf_counter()
+            carry, out = chunk(carry)
+            out = jax.device_get(out)
+            dt = time.perf_counter() - t0
+            wall = wall0 + time.perf_counter() - t_start
+            steps_after = np.asarray(jax.device_get(carry.global_step)).reshape(n)
+            bad = _first_nonfinite(out, n)
+            if bad is not None:
+                i, j, code = bad
+                what = next(name for bit, name in NONFINITE.items() if code & bit)
+                step = int(np.asarray(out.global_step).reshape(n, -1)[i, j])
+                raise stopped(f"seed {seeds[i]}: {what} became non-finite at global step {step}")
+            for i in range(n):
+                param = _nonfinite_parameter(_slice(carry.agent, i if n > 1 else None))
+                if param is not None:
+                    raise stopped(f"seed {seeds[i]}: the parameter {param} became non-finite "
+                                  f"by global step {int(steps_after[i])}")  # fmt: skip
+            rates = (steps_after - steps_before) / dt
+            per_seed = jax.tree.map(lambda x: np.asarray(x).reshape(n, -1), out)
+
+            def log_chunk(per_seed: Any = per_seed, rates: Any = rates, wall: float = wall) -> None:
+                for i in range(n):
+                    o = jax.tree.map(lambda x, i=i: x[i], per_seed)
+                    for j in np.nonzero(o.done)[0]:
+                        logs[i].add(
+                            int(o.global_step[j]),
+                            float(o.ep_return[j]),
+                            int(o.ep_length[j]),
+                            bool(o.success[j]),
+                            float(o.critic_loss[j]),
+                            float(o.actor_loss[j]),
+                            float(rates[i]),
+                            wall,
+                        )
+                    logs[i].flush()
+
+            guarded(log_chunk)
+            bar.n = sum(lg.episode for lg in logs)
+            bar.set_postfix(
+                steps_s=f"{rates.sum():.0f}",
+                ep=logs[0].episode,
+                avg=f"{logs[0].reward_avg:.1f}",
+                step=int(steps_after.max()),
+            )
+            if snap_every and int(steps_after.max()) // snap_every > last_snap:
+                last_snap = int(steps_after.max()) // snap_every
+                host = jax.device_get(carry)
+
+                def snapshots(host: Any = host) -> None:
+                    for i, d in enumerate(seed_dirs):
+                        ci = _slice(host, i if n > 1 else None)
+                        name = f"step_{int(ci.global_step):09d}"
+                        _export(d / f"part{part}" / "snapshots", ci, cfg, core, part,
+                                int(seeds[i]), name)  # fmt: skip
+
+                guarded(snapshots)
+            mark = int(steps_after.max()) // tcfg.checkpoint_every
+            if mark > last_ckpt:
+                last_ckpt = mark
+                guarded(lambda carry=carry, wall=wall: checkpoint(carry, False, wall))
+        bar.close()
         wall = wall0 + time.perf_counter() - t_start
-        steps_after = np.asarray(jax.device_get(carry.global_step)).reshape(n)
-        rates = (steps_after - steps_before) / dt
-        per_seed = jax.tree.map(lambda x: np.asarray(x).reshape(n, -1), out)
-        for i in range(n):
-            o = jax.tree.map(lambda x, i=i: x[i], per_seed)
-            for j in np.nonzero(o.done)[0]:
-                logs[i].add(
-                    int(o.global_step[j]),
-                    float(o.ep_return[j]),
-                    int(o.ep_length[j]),
-                    bool(o.success[j]),
-                    float(o.critic_loss[j]),
-                    float(o.actor_loss[j]),
-                    float(rates[i]),
-                    wall,
-                )
-            logs[i].flush()
-        bar.n = sum(lg.episode for lg in logs)
-        bar.set_postfix(
-            steps_s=f"{rates.sum():.0f}",
-            ep=logs[0].episode,
-            avg=f"{logs[0].reward_avg:.1f}",
-            step=int(steps_after.max()),
-        )
-        if snap_every and int(steps_after.max()) // snap_every > last_snap:
-            last_snap = int(steps_after.max()) // snap_every
-            host = jax.device_get(carry)
+        host = jax.device_get(carry)
+        # the end of a part: its own checkpoint copy, the checkpoint marked done (the
+        # commit point), then the policies; --resume redoes whatever a kill left out
+        guarded(lambda: checkpoint(host, True, wall, where=f"part{part}"))
+        guarded(lambda: checkpoint(host, True, wall))
+        if fault_point("export"):
+            crash()
+
+        def exports() -> None:
             for i, d in enumerate(seed_dirs):
                 ci = _slice(host, i if n > 1 else None)
-                name = f"step_{int(ci.global_step):09d}"
-                _export(d / f"part{part}" / "snapshots", ci, cfg, core, part, int(seeds[i]), name)
-        mark = int(steps_after.max()) // tcfg.checkpoint_every
-        if mark > last_ckpt:
-            last_ckpt = mark
-            checkpoint(carry, False, wall)
-    bar.close()
-    wall = wall0 + time.perf_counter() - t_start
-    host = jax.device_get(carry)
-    checkpoint(host, True, wall, where=f"part{part}")
-    checkpoint(host, True, wall)
-    for i, d in enumerate(seed_dirs):
-        ci = _slice(host, i if n > 1 else None)
-        _export(d / f"part{part}", ci, cfg, core, part, int(seeds[i]))
-        _export(d, ci, cfg, core, part, int(seeds[i]))
-        logs[i].close()
+                _export(d / f"part{part}", ci, cfg, core, part, int(seeds[i]))
+                _export(d, ci, cfg, core, part, int(seeds[i]))
+
+        guarded(exports)
+    finally:
+        bar.close()
+        for lg in logs:
+            lg.close()
     finals = [_slice(host, i if n > 1 else None) for i in range(n)]
     return [jax.tree.map(jnp.asarray, c) for c in finals], wall
