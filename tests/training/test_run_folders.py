@@ -247,3 +247,25 @@ def test_bad_hyperparameters_and_tasks_are_refused_before_any_folder_exists(
     (err,) = errors(capsys.readouterr().err)
     assert message in err
     assert not out.exists()
+
+
+def test_the_policy_export_is_fsynced_and_atomic(tmp_path, monkeypatch):
+    from auvpf.training.logs import export_policy
+
+    synced = []
+    real = os.fsync
+
+    def spy(fd):
+        synced.append(os.readlink(f"/proc/self/fd/{fd}") if os.path.exists("/proc") else fd)
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", spy)
+    layers = [(np.ones((10, 4), np.float32), np.zeros(4, np.float32)),
+              (np.ones((4, 3), np.float32), np.zeros(3, np.float32))]  # fmt: skip
+    export_policy(tmp_path / "policy", layers, {"algorithm": "td3"})
+    assert load_policy(tmp_path).meta["algorithm"] == "td3"
+    if os.path.exists("/proc"):
+        names = [os.path.basename(str(s)) for s in synced]
+        assert "policy.npz" in names and "policy.json" in names  # staged, synced, renamed
+        assert str(tmp_path) in [str(s) for s in synced]  # and the folder after the renames
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json", "policy.npz"]

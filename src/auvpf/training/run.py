@@ -146,6 +146,11 @@ def _choose_checkpoints(seed_dirs: list[Path]) -> list[StoredCheckpoint] | None:
                  f"{good[0].global_step}, {good[0].path})")  # fmt: skip
     if all(not good and not problems for good, problems in found):
         return None
+    never = [d for d, (good, problems) in zip(seed_dirs, found, strict=True)
+             if not good and not problems]  # fmt: skip
+    if never:  # killed during the first checkpoint of several seeds: all start again
+        _say(f"{never[0]} has no checkpoint yet, so every seed starts again")
+        return None
     for d, (good, problems) in zip(seed_dirs, found, strict=True):
         if not good:
             why = "; ".join(problems) or "checkpoint.json is missing"
