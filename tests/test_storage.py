@@ -159,3 +159,16 @@ def test_the_same_process_cannot_take_a_lock_twice(tmp_path):
     with RunLock(tmp_path):
         with pytest.raises(RunLockError):
             RunLock(tmp_path).acquire()
+
+
+def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    left = tmp_path / f".new.{dead.pid}.abcd1234.auvpf-staging"
+    left.mkdir()
+    (left / "half.csv").write_text("x")
+    mine = tmp_path / ".new.notes"  # not a staging folder: never touched
+    mine.write_text("keep")
+    with staged_output(tmp_path / "new") as stage:
+        (stage / "a.csv").write_text("1")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".new.notes", "new"]

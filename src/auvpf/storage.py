@@ -306,9 +306,15 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         stage = make_staging(out, "output")
     else:
         parent = out.absolute().parent
+        name = out.absolute().name
+        if parent.is_dir():  # what a killed earlier run of this output left
+            for e in os.scandir(parent):
+                if (e.name.startswith(f".{name}.") and e.name.endswith(STAGING_SUFFIX)
+                        and not _staging_owner_alive(e.name)):  # fmt: skip
+                    shutil.rmtree(e.path, ignore_errors=True)
         try:
             parent.mkdir(parents=True, exist_ok=True)
-            stage = make_staging(parent, out.absolute().name)
+            stage = make_staging(parent, name)
         except OSError as exc:
             raise OutputError(f"output {out}: {describe_os_error(exc)}") from None
     try:
