@@ -48,12 +48,21 @@ def caps_terms(act: Any, obs: Array, next_obs: Array, key: Array | None, sigma: 
     when ``key`` is None).
     """
     a = act(obs)
-    l_t = jnp.mean(jnp.linalg.norm(a - act(next_obs), axis=-1))
+    l_t = jnp.mean(_safe_norm(a - act(next_obs)))
     if key is None:
         return l_t, jnp.zeros((), a.dtype)
     noisy = obs + sigma * jax.random.normal(key, obs.shape, obs.dtype)
-    l_s = jnp.mean(jnp.linalg.norm(a - act(noisy), axis=-1))
+    l_s = jnp.mean(_safe_norm(a - act(noisy)))
     return l_t, l_s
+
+
+def _safe_norm(d: Array) -> Array:
+    """||d||_2 over the last axis with a finite gradient at d = 0.
+
+    The plain norm's gradient d / ||d|| is 0 / 0 where two actions are equal (two
+    saturated tanh outputs are exactly ±1), and one NaN gradient ruins the actor.
+    """
+    return jnp.sqrt(jnp.sum(d * d, axis=-1) + 1e-12)
 
 
 class AgentState(NamedTuple):
