@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -66,9 +67,9 @@ def test_invariant_tau_carries_the_applied_filtered_torques():
 
 
 def test_unknown_observation_or_generator_is_refused_by_name():
-    with pytest.raises(ConfigError, match="observation = 'nope'"):
+    with pytest.raises(ConfigError, match=re.escape("observation = 'nope'")):
         TaskConfig(observation="nope")
-    with pytest.raises(ConfigError, match="paths.generator = 'spiral'"):
+    with pytest.raises(ConfigError, match=re.escape("paths.generator = 'spiral'")):
         from_mapping({"paths": {"generator": "spiral"}})
     with pytest.raises(ConfigError, match="paths.legs"):
         PathConfig(legs=(0, 3))
