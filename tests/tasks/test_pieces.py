@@ -71,7 +71,7 @@ def test_unknown_observation_or_generator_is_refused_by_name():
         TaskConfig(observation="nope")
     with pytest.raises(ConfigError, match=re.escape("paths.generator = 'spiral'")):
         from_mapping({"paths": {"generator": "spiral"}})
-    with pytest.raises(ConfigError, match="paths.legs"):
+    with pytest.raises(ConfigError, match=r"paths\.legs"):
         PathConfig(legs=(0, 3))
 
 
