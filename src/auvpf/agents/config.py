@@ -83,9 +83,11 @@ class AgentConfig:
     s̃ ~ N(s, caps_sigma²) in the normalised observation; 0 = off."""
     caps_sigma: float = 0.05
     """Std of the CAPS spatial perturbation s̃ − s (normalised observation units)."""
-    caps_q_scale: bool = True
-    """Multiply the CAPS terms by the batch's mean |Q| (no gradient), so that λ_T and
-    λ_S are relative to the size of the policy-gradient term whatever the reward scale."""
+    caps_q_scale: bool = False
+    """Multiply the CAPS terms by the batch's mean |Q| (no gradient). Off by default: with
+    the paper's reward, mean |Q| ≈ 2,000-4,500 while ||∂Q/∂a|| ≈ 25-30 (measured on a
+    recipe run's buffer), so λ_T = 1 scaled by |Q| outweighs the policy gradient about
+    100 times and the actor collapses to a constant action (||μ(s) − μ(s')|| ≈ 1e-6)."""
 
 
 #: what each algorithm changes in AgentConfig: DDPG is TD3 with one critic, no smoothing, delay 1

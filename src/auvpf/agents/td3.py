@@ -14,8 +14,8 @@ the actor loss of step 3 is
 
     -mean Q_1(s, mu(s)) + k (λ_T mean ||mu(s) - mu(s')|| + λ_S mean ||mu(s) - mu(s~)||),
 
-with s' the stored next observation, s~ = s + N(0, caps_sigma^2) and k = mean |Q_1|
-(no gradient) when ``caps_q_scale``, else 1. λ_T = λ_S = 0 is the paper's objective.
+with s' the stored next observation, s~ = s + N(0, caps_sigma^2) and k = 1 (or mean |Q_1|,
+without gradient, when ``caps_q_scale``). λ_T = λ_S = 0 is the paper's objective.
 
 DDPG (``ALGO_PRESETS["ddpg"]``) is the same code with one critic, no smoothing noise and
 ``policy_delay = 1``. ``terminated`` is 1 only for a true terminal state: a time-limit
