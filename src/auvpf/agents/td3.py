@@ -14,8 +14,8 @@ the actor loss of step 3 is
 
     -mean Q_1(s, mu(s)) + k (λ_T mean ||mu(s) - mu(s')|| + λ_S mean ||mu(s) - mu(s~)||),
 
-with s' the stored next observation, s~ = s + N(0, caps_sigma^2) and k = mean |Q_1|
-(no gradient) when ``caps_q_scale``, else 1. λ_T = λ_S = 0 is the paper's objective.
+with s' the stored next observation, s~ = s + N(0, caps_sigma^2) and k = 1 (or mean |Q_1|,
+without gradient, when ``caps_q_scale``). λ_T = λ_S = 0 is the paper's objective.
 
 DDPG (``ALGO_PRESETS["ddpg"]``) is the same code with one critic, no smoothing noise and
 ``policy_delay = 1``. ``terminated`` is 1 only for a true terminal state: a time-limit
@@ -48,12 +48,21 @@ def caps_terms(act: Any, obs: Array, next_obs: Array, key: Array | None, sigma: 
     when ``key`` is None).
     """
     a = act(obs)
-    l_t = jnp.mean(jnp.linalg.norm(a - act(next_obs), axis=-1))
+    l_t = jnp.mean(_safe_norm(a - act(next_obs)))
     if key is None:
         return l_t, jnp.zeros((), a.dtype)
     noisy = obs + sigma * jax.random.normal(key, obs.shape, obs.dtype)
-    l_s = jnp.mean(jnp.linalg.norm(a - act(noisy), axis=-1))
+    l_s = jnp.mean(_safe_norm(a - act(noisy)))
     return l_t, l_s
+
+
+def _safe_norm(d: Array) -> Array:
+    """||d||_2 over the last axis with a finite gradient at d = 0.
+
+    The plain norm's gradient d / ||d|| is 0 / 0 where two actions are equal (two
+    saturated tanh outputs are exactly ±1), and one NaN gradient ruins the actor.
+    """
+    return jnp.sqrt(jnp.sum(d * d, axis=-1) + 1e-12)
 
 
 class AgentState(NamedTuple):
