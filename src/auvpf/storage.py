@@ -375,12 +375,12 @@ except ImportError:  # pragma: no cover
     fcntl = None  # type: ignore[assignment]
 
 
-def _describe_holder(info: dict[str, Any]) -> str:
+def _describe_holder(info: dict[str, Any], command: bool = True) -> str:
     pid, host = info.get("pid", "?"), info.get("host", "?")
     since = info.get("since")
     when = f", since {since}" if since else ""
-    cmd = info.get("command")
-    return f"pid {pid} on host {host}{when}" + (f" ({cmd})" if cmd else "")
+    cmd = info.get("command") if command else None
+    return f"pid {pid} on host {host}{when}" + (f": {cmd}" if cmd else "")
 
 
 class RunLock:
@@ -428,7 +428,7 @@ class RunLock:
                 )
             if old.get("pid") not in (None, os.getpid()):
                 self.took_over = (
-                    f"took over the lock of {self.folder} from {_describe_holder(old)}, "
+                    f"took over the lock of {self.folder} from {_describe_holder(old, False)}, "
                     "which is no longer running"
                 )
             me = {

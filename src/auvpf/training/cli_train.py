@@ -403,12 +403,18 @@ def _resume(args: argparse.Namespace) -> int:
         return _spawn(cmds)
     from auvpf.training.run import train_seeds
 
+    # --init matters only if no checkpoint was written yet (the run then starts again)
+    dirs = _seed_dirs(out, seeds)
+    started = any(
+        (d / n).is_file() for d in dirs for n in ("checkpoint.json", "checkpoint.prev.json")
+    )
+    init = _init_dirs(Path(plan["init"]), seeds) if plan.get("init") and not started else None
     train_seeds(
         cfg,
-        _seed_dirs(out, seeds),
+        dirs,
         seeds,
         plan["parts"],
-        init=None,
+        init=init,
         resume=True,
         quiet=args.quiet,
     )

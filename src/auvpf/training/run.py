@@ -381,7 +381,6 @@ def _run_part(
     last_ckpt = int(np.max(jax.device_get(carry.global_step))) // tcfg.checkpoint_every
     snap_every = tcfg.snapshot_every
     last_snap = int(np.max(jax.device_get(carry.global_step))) // snap_every if snap_every else 0
-    ckpt_step = [int(r["global_step"]) for r in resume_step] if resume_step else None
 
     def meta(i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
         return {
@@ -397,22 +396,23 @@ def _run_part(
         }
 
     def checkpoint(c_all: Carry, done: bool, wall: float, where: str | None = None) -> None:
-        nonlocal ckpt_step
         host = jax.device_get(c_all)
         for lg in logs:
             lg.sync()  # every row up to this checkpoint is durable before it commits
         for i, d in enumerate(seed_dirs):
             ci = _slice(host, i if n > 1 else None)
             save_checkpoint(d / where if where else d, ci, meta(i, ci, done, wall))
-        if where is None:
-            ckpt_step = [int(s) for s in np.asarray(host.global_step).reshape(n)]
 
     def stopped(why: str) -> TrainingError:
-        if ckpt_step is None:
+        try:
+            good = find_checkpoints(seed_dirs[0])[0]
+        except OSError:
+            good = []
+        if not good:
             kept = "no checkpoint was written yet"
         else:
-            kept = (f"the last complete checkpoint (global step {max(ckpt_step)}) is kept; "
-                    f"'auvpf train --resume' continues from it")  # fmt: skip
+            kept = (f"the last complete checkpoint (global step {good[0].global_step}) is "
+                    f"kept; 'auvpf train --resume' continues from it")  # fmt: skip
         return TrainingError(f"part {part}: {why}; training stopped, {kept}")
 
     def guarded(fn: Callable[[], None]) -> None:
