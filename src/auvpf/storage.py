@@ -174,14 +174,17 @@ def _pid_alive(pid: int) -> bool:
 
 
 def remove_stale_temporaries(
-    folder: str | Path, recursive: bool = True, tmp_files: bool = True
+    folder: str | Path, recursive: bool = True, tmp_files: tuple[str, ...] = ()
 ) -> list[Path]:
     """Remove what interrupted auvpf writes left in ``folder``; returns what was removed.
 
     That is: staging folders (``*.auvpf-staging``) of processes that are no longer
-    running and, with ``tmp_files``, the ``*.tmp`` files of :func:`atomic_write`.
-    Use ``tmp_files`` only on a folder this process owns (a locked run folder).
+    running, and the temporary files of :func:`atomic_write` (``<name>.tmp``) whose
+    ``<name>`` matches one of the ``tmp_files`` patterns (the files auvpf writes
+    there). Pass patterns only for a folder this process owns (a locked run folder).
     """
+    import fnmatch
+
     folder = Path(folder)
     removed: list[Path] = []
     if not folder.is_dir():
@@ -193,8 +196,9 @@ def remove_stale_temporaries(
                 if not _staging_owner_alive(d):
                     shutil.rmtree(Path(root) / d, ignore_errors=True)
                     removed.append(Path(root) / d)
-        for f in files if tmp_files else ():
-            if f.endswith(TMP_SUFFIX):
+        for f in files:
+            base = f[: -len(TMP_SUFFIX)]
+            if f.endswith(TMP_SUFFIX) and any(fnmatch.fnmatch(base, p) for p in tmp_files):
                 with contextlib.suppress(OSError):
                     (Path(root) / f).unlink()
                     removed.append(Path(root) / f)
@@ -302,7 +306,7 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     out = check_output(out, overwrite)
     existed = out.is_dir()
     if existed:
-        remove_stale_temporaries(out, recursive=False, tmp_files=False)
+        remove_stale_temporaries(out, recursive=False)
         stage = make_staging(out, "output")
     else:
         parent = out.absolute().parent

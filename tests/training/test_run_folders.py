@@ -269,3 +269,15 @@ def test_the_policy_export_is_fsynced_and_atomic(tmp_path, monkeypatch):
         assert "policy.npz" in names and "policy.json" in names  # staged, synced, renamed
         assert str(tmp_path) in [str(s) for s in synced]  # and the folder after the renames
     assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json", "policy.npz"]
+
+
+def test_resume_removes_only_its_own_temporary_files(run, capsys):
+    (run / "checkpoint-800.npz.tmp").write_bytes(b"half")
+    (run / "part1" / "checkpoint.json.tmp").write_text("{")
+    (run / "notes.tmp").write_text("the user's")
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "checkpoint-800.npz.tmp, left by an interrupted write" in err
+    assert not (run / "checkpoint-800.npz.tmp").exists()
+    assert not (run / "part1" / "checkpoint.json.tmp").exists()
+    assert (run / "notes.tmp").read_text() == "the user's"

@@ -132,6 +132,8 @@ RUN_NAMES = (
     "config.json", "run.json", "command.txt", "episodes.csv", "checkpoint.json",
     "checkpoint.prev.json", "policy.npz", "policy.json", "part1", "part2", "tb", "latest",
 )  # fmt: skip
+#: the files of a run folder that are written through a temporary ``<name>.tmp``
+OWN_FILES = ("checkpoint*.npz", "checkpoint*.json", "episodes.csv", "config.json", "run.json")
 #: what an interrupted start leaves (no run.json yet): replaced by the next start
 START_NAMES = {"config.json", "command.txt"}
 
@@ -213,7 +215,7 @@ def _open_new_run(out: Path, overwrite: bool, command: str) -> Any:
         if marker:
             raise refuse_run(marker)
         entries = {e.name for e in os.scandir(out)} - {LOCK_NAME}
-        entries = {e for e in entries if not e.endswith(TMP_SUFFIX)}
+        entries -= {f"{n}{TMP_SUFFIX}" for n in ("config.json", "run.json")}
         if entries and not _interrupted_start(out, entries):
             if not overwrite:
                 raise OutputError(
@@ -383,7 +385,7 @@ def _resume(args: argparse.Namespace) -> int:
     seeds = list(plan["seeds"])
     parallel = len(seeds) > 1 and plan.get("parallel") == "processes"
     if not parallel:
-        for gone in remove_stale_temporaries(out):
+        for gone in remove_stale_temporaries(out, tmp_files=OWN_FILES):
             print(f"auvpf train: removed {gone}, left by an interrupted write", file=sys.stderr)
     _log_command(out, args)
     if parallel:
