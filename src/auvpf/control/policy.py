@@ -9,7 +9,13 @@ A policy is two files with one stem::
 
 The actor is ``tanh(W_n relu(... relu(W_1 obs + b_1) ...) + b_n)``; its output in
 [-1, 1]^3 is the env's action (mapped onto [tau_min, tau_max] by the env).
-Nothing here imports JAX or pickle: a controller runs with NumPy only.
+:meth:`Policy.predict` evaluates it in float64 and returns float32: a float32
+evaluation depends on the BLAS kernel that the batch shape selects (for the
+shipped policies a batch and a single observation differ by up to 1e-4), while
+the float64 one rounds to the same float32 action whatever the batch, and the
+evaluation engine's JAX version of it (:mod:`auvpf.control.functional`) agrees
+with it to the last bit. Nothing here imports JAX or pickle: a controller runs
+with NumPy only.
 
 :func:`load_policy` takes the ``.npz``, the ``.json``, a run folder (its final
 ``policy.json``) or the name of a policy shipped in ``auvpf/data/policies/``.
@@ -60,6 +66,7 @@ class Policy:
 
     def __init__(self, layers: Sequence[tuple[np.ndarray, np.ndarray]], meta: dict[str, Any]):
         self.layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in layers]
+        self._layers64 = [(w.astype(np.float64), b.astype(np.float64)) for w, b in self.layers]
         self.meta = dict(meta)
         net = self.meta["network"]
         self.hidden_activation = _ACTIVATIONS[net.get("activation", "relu")]
@@ -100,7 +107,8 @@ class Policy:
         """Action for one observation (obs_size,) or a batch (N, obs_size).
 
         Returns ``(action, None)`` like Stable-Baselines3; the policy is deterministic,
-        so ``deterministic=False`` gives the same action.
+        so ``deterministic=False`` gives the same action. The observation is taken as
+        float32 and the network evaluated in float64 (module docstring).
         """
         x = np.asarray(obs, dtype=np.float32)
         if x.ndim not in (1, 2) or x.shape[-1] != self.obs_size:
@@ -108,7 +116,8 @@ class Policy:
                 f"observation has shape {x.shape}; the policy expects ({self.obs_size},) or "
                 f"(N, {self.obs_size})"
             )
-        for i, (w, b) in enumerate(self.layers):
+        x = x.astype(np.float64)
+        for i, (w, b) in enumerate(self._layers64):
             x = x @ w + b
             last = i == len(self.layers) - 1
             x = self.output_activation(x) if last else self.hidden_activation(x)

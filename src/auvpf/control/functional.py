@@ -1,0 +1,202 @@
+"""Controllers as pure JAX functions of (params, observation, controller state).
+
+The evaluation engine (:mod:`auvpf.evaluation.engine`) steps many runs at once
+inside one jitted ``lax.scan``; a controller takes part in it as a
+:class:`ControllerFn`, a frozen, hashable description of its structure
+(usable as a static argument of ``jax.jit``) with
+
+``init(params) -> state``
+    the controller state at an episode start (the PID's integrators; an
+    empty array for a memoryless MLP),
+``apply(params, obs, state) -> (action, state)``
+    one step: the action in [-1, 1]^3 for one observation,
+
+and a pytree of plain arrays ``params`` per controller instance. Instances
+with equal :class:`ControllerFn` stack their params along a leading axis and
+run side by side (``jax.vmap``).
+
+:func:`functional_controller` converts what it knows: an
+:class:`auvpf.control.policy.Policy` (the MLP of a plain-data policy file, its
+own ``predict`` not overridden) and a single-gain-set
+:class:`auvpf.control.pid.PidPolicy`. Anything else (an object with only
+``predict``) returns None and is run by the Gymnasium loop
+(:func:`auvpf.evaluation.rollout`), which stays the reference.
+
+Arithmetic: like the NumPy controllers they mirror (``Policy.predict`` and
+``PidPolicy.predict``), the functions compute in float64 and return a float32
+action, with the same operations in the same order; so an action is the
+reference's to the last float32 bit in all but the rarest rounding ties, and a
+closed loop, even a chattering one that amplifies every difference, follows
+the reference's run. JAX runs float32 by default: the float64 parts are traced
+inside ``jax.enable_x64(True)`` and the params and the controller state are
+float64 arrays (made by :func:`device_params` and ``init``). This module
+imports JAX; :mod:`auvpf.control.policy` does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = [
+    "ControllerFn",
+    "device_params",
+    "functional_controller",
+    "mlp_fn",
+    "pid_fn",
+    "pid_params",
+]
+
+_ACT = {"relu": jax.nn.relu, "tanh": jnp.tanh, "identity": lambda x: x}
+
+
+@dataclass(frozen=True)
+class ControllerFn:
+    """The structure of a functional controller (hashable; see the module docstring).
+
+    Attributes
+    ----------
+    kind : str
+        ``"mlp"`` or ``"pid"``.
+    obs_size : int
+        Length of the observation it reads.
+    static : tuple
+        Structure constants: the MLP's layer sizes and activations, or the
+        PID's actuator limits, observation maxima and step.
+    """
+
+    kind: str
+    obs_size: int
+    static: tuple
+
+    def init(self, params: Any) -> Any:
+        """Controller state at an episode start (float64)."""
+        with jax.enable_x64(True):
+            return jnp.zeros(3 if self.kind == "pid" else 0, jnp.float64)
+
+    def apply(self, params: Any, obs: Any, state: Any) -> tuple[Any, Any]:
+        """``(action, state)`` for one observation: a float32 action in [-1, 1]^3."""
+        with jax.enable_x64(True):
+            if self.kind == "mlp":
+                return _mlp_apply(self.static, params, obs).astype(jnp.float32), state
+            if self.kind == "pid":
+                action, state = _pid_apply(self.static, params, obs, state)
+                return action.astype(jnp.float32), state
+        raise ValueError(f"controller kind {self.kind!r} is not known (known: mlp, pid)")
+
+
+def device_params(params: Any) -> Any:
+    """Params (NumPy, any float type) as float64 JAX arrays, for :meth:`ControllerFn.apply`."""
+    with jax.enable_x64(True):
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x, np.float64)), params)
+
+
+# ---------------------------------------------------------------------- MLP
+def mlp_fn(sizes: tuple[int, ...], activation: str, output_activation: str) -> ControllerFn:
+    """The :class:`ControllerFn` of an MLP with these layer sizes and activations."""
+    for a in (activation, output_activation):
+        if a not in _ACT:
+            raise ValueError(f"activation {a!r} is not known (known: {', '.join(_ACT)})")
+    return ControllerFn("mlp", int(sizes[0]), (tuple(int(s) for s in sizes), activation,
+                                               output_activation))  # fmt: skip
+
+
+def _mlp_apply(static: tuple, params: Any, obs: Any) -> Any:
+    _, hidden, output = static
+    x = jnp.asarray(obs).astype(jnp.float64)
+    n = len(params)
+    for i, (w, b) in enumerate(params):
+        x = x @ w + b
+        x = _ACT[output](x) if i == n - 1 else _ACT[hidden](x)
+    return x
+
+
+# ---------------------------------------------------------------------- PID
+#: gain vectors in loop order [surge, pitch, heading]
+_PID_GAINS = (
+    ("surge_kp", "pitch_kp", "heading_kp"),
+    ("surge_ki", "pitch_ki", "heading_ki"),
+    (None, "pitch_kd", "heading_kd"),
+)
+_U, _Q, _R, _THETA_E, _PSI_E, _U_E = 0, 3, 4, 7, 8, 9
+
+
+def pid_fn(
+    tau_min: Any = (0.0, -5.0, -5.0),
+    tau_max: Any = (10.0, 5.0, 5.0),
+    obs_max: Any = None,
+    dt: float = 0.1,
+) -> ControllerFn:
+    """The :class:`ControllerFn` of the LOS + PID baseline (``PidPolicy``)."""
+    from auvpf.control.pid import DEFAULT_OBS_MAX
+
+    om = DEFAULT_OBS_MAX if obs_max is None else obs_max
+    static = (tuple(float(v) for v in tau_min), tuple(float(v) for v in tau_max),
+              tuple(float(v) for v in om), float(dt))  # fmt: skip
+    return ControllerFn("pid", 10, static)
+
+
+def pid_params(gains: Any) -> np.ndarray:
+    """The (10,) float64 parameter vector of one :class:`~auvpf.control.pid.PidGains`.
+
+    Layout: k_p (surge, pitch, heading), k_i (same), k_d (0, pitch, heading), k_ff.
+    """
+    row = [0.0 if k is None else float(getattr(gains, k)) for ks in _PID_GAINS for k in ks]
+    return np.asarray([*row, float(gains.surge_ff)], np.float64)
+
+
+def _pid_apply(static: tuple, params: Any, obs: Any, integral: Any) -> tuple[Any, Any]:
+    """One step of the three loops of :class:`~auvpf.control.pid.Pid`, element-wise."""
+    tau_min, tau_max, obs_max, dt = static
+    lo = jnp.asarray(tau_min, jnp.float64)
+    hi = jnp.asarray(tau_max, jnp.float64)
+    x = jnp.asarray(obs).astype(jnp.float64) * jnp.asarray(obs_max, jnp.float64)
+    kp, ki, kd, ff = params[0:3], params[3:6], params[6:9], params[9]
+    u, q, r = x[_U], x[_Q], x[_R]
+    u_e = x[_U_E]
+    u_d = u + u_e
+    e = jnp.stack([u_e, x[_THETA_E], x[_PSI_E]])
+    rate = jnp.stack([jnp.zeros_like(q), q, r])
+    bias = jnp.stack([ff * u_d * jnp.abs(u_d), jnp.zeros_like(q), jnp.zeros_like(q)])
+    base = kp * e - kd * rate + bias
+    raw = base + ki * integral
+    frozen = ((raw >= hi) & (e > 0)) | ((raw <= lo) & (e < 0))
+    new = jnp.where(frozen, integral, integral + e * dt)
+    span = (hi - lo) / jnp.where(ki > 0, ki, 1.0)
+    integral = jnp.where(ki > 0, jnp.clip(new, -span, span), 0.0)
+    tau = jnp.clip(base + ki * integral, lo, hi)
+    action = 2.0 * (tau - lo) / (hi - lo) - 1.0
+    return jnp.clip(action, -1.0, 1.0), integral
+
+
+# ---------------------------------------------------------------------- conversion
+def functional_controller(policy: Any) -> tuple[ControllerFn, Any] | None:
+    """``(ControllerFn, params)`` of a controller the engine can run, else None.
+
+    Known: :class:`~auvpf.control.policy.Policy` (plain-data MLP) and
+    :class:`~auvpf.control.pid.PidPolicy` with one gain set, each with its own
+    ``predict`` (a subclass that overrides it is run by its ``predict``).
+    """
+    from auvpf.control.pid import PidGains, PidPolicy
+    from auvpf.control.policy import Policy
+
+    if isinstance(policy, Policy) and type(policy).predict is Policy.predict:
+        net = policy.meta.get("network", {})
+        sizes = (policy.obs_size, *(int(w.shape[1]) for w, _ in policy.layers))
+        fn = mlp_fn(sizes, net.get("activation", "relu"), net.get("output_activation", "tanh"))
+        params = tuple((np.asarray(w, np.float64), np.asarray(b, np.float64))
+                       for w, b in policy.layers)  # fmt: skip
+        return fn, params
+    if (
+        isinstance(policy, PidPolicy)
+        and type(policy).predict is PidPolicy.predict
+        and type(policy).torques is PidPolicy.torques
+        and isinstance(policy.gains, PidGains)
+    ):
+        fn = pid_fn(policy.tau_min, policy.tau_max, policy.obs_max, policy.surge.dt)
+        return fn, pid_params(policy.gains)
+    return None
