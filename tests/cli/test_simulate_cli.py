@@ -23,8 +23,10 @@ def test_simulate_paper_with_constant_controller_writes_the_trajectory(tmp_path,
                "--action", "0,0,0", "--steps", "200", "--out", str(out)])  # fmt: skip
     assert rc == 0
     t = read_csv(out / "trajectory.csv")
-    expected = ("time x y z theta psi u v w q r tau_u tau_q tau_r path_error along_track_error "
-                "horizontal_cross_track_error vertical_track_error waypoint_index").split()
+    expected = (
+        "time x y z theta psi u v w q r tau_u tau_q tau_r path_error along_track_error "
+        "horizontal_cross_track_error vertical_track_error waypoint_index"
+    ).split()
     for col in expected:
         assert col in t
     assert len(t["time"]) == 200 and t["time"][-1] == pytest.approx(20.0, abs=1e-4)
