@@ -67,7 +67,7 @@ def test_compare_pools_a_comma_group_into_one_entry_across_members_and_runs(
     out = tmp_path / "cmp"
     rc = main(["compare", f"both=pid,pid:{gains}", "tuned=pid", f"soft=pid:{gains}",
                "--scenario", str(short_path_file), "--seeds", "2", "--no-figures",
-               "--out", str(out)])  # fmt: skip
+               "--save-trajectories", "--out", str(out)])  # fmt: skip
     assert rc == 0
     ctrl = json.loads((out / "metrics.json").read_text())["controllers"]
     both = ctrl["both"]
@@ -126,7 +126,8 @@ def test_non_empty_output_needs_overwrite(short_path_file, tmp_path, capsys):
     assert "--overwrite" in capsys.readouterr().err
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     assert main([*args, "--overwrite"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "report.md", "runs"]
+    # no figures and no --save-trajectories: no trajectory is written
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "report.md"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.csv"]  # no temp left
 
 
@@ -174,7 +175,8 @@ def test_compare_runs_a_saved_mlp_policy_beside_the_pid(short_path_file, tmp_pat
     saved = save_policy(tmp_path / "tiny" / "policy", layers, {"algorithm": "td3"})
     out = tmp_path / "cmp"
     rc = main(["compare", f"tiny={saved}", "pid=pid", "--scenario", str(short_path_file),
-               "--max-time", "20", "--no-figures", "--out", str(out)])  # fmt: skip
+               "--max-time", "20", "--no-figures", "--save-trajectories",
+               "--out", str(out)])  # fmt: skip
     assert rc == 0
     metrics = json.loads((out / "metrics.json").read_text())
     tiny = metrics["controllers"]["tiny"]

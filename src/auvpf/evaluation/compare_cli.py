@@ -10,7 +10,13 @@ from typing import Any
 from auvpf.evaluation.comparison import parse_named_policy, resolve_controller, run_comparison
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
-__all__ = ["add_scenario_arguments", "register", "run", "scenario_from_args"]
+__all__ = [
+    "add_scenario_arguments",
+    "add_trajectory_argument",
+    "register",
+    "run",
+    "scenario_from_args",
+]
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,9 +59,16 @@ def run(args: argparse.Namespace) -> int:
     controllers = {name: resolve_controller(spec) for name, spec in pairs}
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
-                             log=_log)  # fmt: skip
+                             log=_log, save_trajectories=args.save_trajectories)  # fmt: skip
     _print_summary(metrics, args.out)
     return 0
+
+
+def add_trajectory_argument(p: argparse.ArgumentParser) -> None:
+    """``--save-trajectories`` (shared by ``evaluate`` and ``compare``)."""
+    p.add_argument("--save-trajectories", action="store_true",
+                   help="write every run's trajectory.csv (default: only the runs the "
+                        "figures draw)")  # fmt: skip
 
 
 def invoked_command() -> str:
@@ -85,4 +98,5 @@ def register(subparsers: Any) -> None:
                         "PATH1,PATH2,... pools several policies (e.g. seeds) into one entry, "
                         "whose mean and interval are then across policies and runs")  # fmt: skip
     add_scenario_arguments(p)
+    add_trajectory_argument(p)
     p.set_defaults(func=run)

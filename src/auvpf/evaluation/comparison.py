@@ -9,6 +9,12 @@ computes the metrics and their aggregate, and writes into ``out``::
     report.md                         metrics table and figures
     figures/fig{7,8,9,10}_*.{png,pdf} Figs. 7-10 of the first run, all controllers
     runs/<controller>/<run>/trajectory.csv, waypoints.csv
+                                      the runs the figures draw; every run with
+                                      ``save_trajectories``
+
+The runs are made by the rollout engine (:mod:`auvpf.evaluation.engine`);
+a controller it cannot run goes through the Gymnasium loop
+(:func:`auvpf.evaluation.rollout`, the reference), with the same results.
 
 A controller may be a :class:`PolicyGroup`: several policies of one method
 (the seeds of a training configuration) whose runs are pooled into one entry,
@@ -22,7 +28,6 @@ place at the end, so a failure leaves nothing partial behind.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
 import math
 import os
@@ -32,9 +37,8 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from auvpf.evaluation.metrics import compute_metrics
 from auvpf.evaluation.report import render_report
-from auvpf.evaluation.rollout import Policy, rollout
+from auvpf.evaluation.rollout import Policy
 from auvpf.evaluation.scenarios import Scenario
 from auvpf.evaluation.stats import aggregate_runs
 from auvpf.evaluation.trajectory import Trajectory, save_run
@@ -163,11 +167,15 @@ def controller_task(policy: Any) -> dict[str, Any]:
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11).
 
+    ``env`` is an environment or its task core.
+
     A saved policy records the ``obs_max`` it was trained with; fed a
     differently normalised observation it would act on wrong numbers.
     """
+    from auvpf.tasks.core import TaskCore
+
     recorded = getattr(policy, "obs_max", None)
-    core = getattr(env.unwrapped, "core", None)
+    core = env if isinstance(env, TaskCore) else getattr(env.unwrapped, "core", None)
     size = getattr(policy, "obs_size", None)
     if core is not None and isinstance(size, int) and size != core.obs_size:
         raise ValueError(
@@ -231,8 +239,14 @@ def run_comparison(
     figures: bool = True,
     command: str | None = None,
     log: Any = None,
+    save_trajectories: bool = False,
 ) -> dict[str, Any]:
     """Run every controller on every run of ``scenario``; write results into ``out``.
+
+    The runs are made by the rollout engine (:mod:`auvpf.evaluation.engine`: one
+    jitted, vmapped scan for all the runs of all the controllers it can run,
+    each in its own observation and θ_d limit), and by the Gymnasium loop for
+    any other controller.
 
     Parameters
     ----------
@@ -251,6 +265,9 @@ def run_comparison(
         The command line, recorded in metrics.json and the report.
     log : callable, optional
         Called with a progress line per run.
+    save_trajectories : bool
+        Write every run's ``trajectory.csv``; otherwise only those of the runs
+        the figures draw (each controller's first run, with ``figures``).
 
     Returns
     -------
@@ -259,47 +276,42 @@ def run_comparison(
         ``controllers`` (name -> metrics; with several runs the means, plus
         ``runs`` and ``aggregate``).
     """
+    from auvpf.evaluation.engine import run_policies
+
     if not controllers:
         raise ValueError("no controllers to evaluate")
     say = log or (lambda _msg: None)
-    for name, policy in controllers.items():
-        for member in _members(policy).values():
-            probe = scenario.make_env(controller_task(member))
-            try:
-                check_compatible(name, member, probe)
-            finally:
-                probe.close()
-    trajs: dict[str, dict[str, Trajectory]] = {}
+    flat = [(name, label, member) for name, policy in controllers.items()
+            for label, member in _members(policy).items()]  # fmt: skip
+    for name, _, member in flat:
+        check_compatible(name, member, scenario.make_core(controller_task(member)))
+    all_runs = list(range(len(scenario.runs)))
+    keep: list[list[int]] = []
+    shown: set[str] = set()
+    for name, _, _ in flat:
+        if out is not None and save_trajectories:
+            keep.append(all_runs)
+        elif out is not None and figures and name not in shown:
+            keep.append([0])  # the figures draw each controller's first member's first run
+        else:
+            keep.append([])
+        shown.add(name)
+    results = run_policies(scenario, [m for _, _, m in flat], keep=keep)
+    trajs: dict[str, dict[str, Trajectory]] = {name: {} for name in controllers}
+    by_ctrl: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in controllers}
+    for (name, label, _), lanes in zip(flat, results, strict=True):
+        for (scen_run, _, _), lane in zip(scenario.runs, lanes, strict=True):
+            run_id = f"{label}-{scen_run}" if label else scen_run
+            m = lane.metrics
+            by_ctrl[name][run_id] = m
+            if lane.trajectory is not None:
+                lane.trajectory.meta.update(controller=name, scenario=scenario.name, run=run_id)
+                trajs[name][run_id] = lane.trajectory
+            say(f"{name} {run_id}: completed={m['completed']} "
+                f"RMS={m['path_error_rms_m']:.3f} m, t={m['duration_s']:.0f} s")  # fmt: skip
     per_ctrl: dict[str, Any] = {}
     for name, policy in controllers.items():
-        trajs[name] = {}
-        runs: dict[str, dict[str, Any]] = {}
-        envs: dict[Any, Any] = {}
-        try:
-            for (label, member), (scen_run, seed, options) in itertools.product(
-                _members(policy).items(), scenario.runs
-            ):
-                task = controller_task(member)
-                env_key = json.dumps(task, sort_keys=True)
-                if env_key not in envs:
-                    envs[env_key] = scenario.make_env(task)
-                env = envs[env_key]
-                run_id = f"{label}-{scen_run}" if label else scen_run
-                meta = {"controller": name, "scenario": scenario.name, "run": run_id}
-                tr = rollout(member, env, seed=seed, options=options, meta=meta)
-                m = compute_metrics(
-                    tr.columns, tr.waypoints,
-                    switch_radius=tr.meta.get("switch_radius", 5.0),
-                    tau_scale=tuple(tr.meta.get("tau_scale", (10.0, 5.0, 5.0))),
-                )  # fmt: skip
-                trajs[name][run_id] = tr
-                runs[run_id] = m
-                say(f"{name} {run_id}: completed={m['completed']} "
-                    f"RMS={m['path_error_rms_m']:.3f} m, t={m['duration_s']:.0f} s")  # fmt: skip
-        finally:
-            for env in envs.values():
-                env.close()
-        per_ctrl[name] = _summary(runs)
+        per_ctrl[name] = _summary(by_ctrl[name])
         if isinstance(policy, PolicyGroup):
             per_ctrl[name]["members"] = dict(
                 zip(policy.labels(), policy.specs or policy.labels(), strict=True)
@@ -322,9 +334,9 @@ def run_comparison(
             from auvpf.plotting.figures import draw_test_figures
 
             # a group shows its first member's run
-            shown = {n: t[first] if first in t else next(iter(t.values()))
-                     for n, t in trajs.items()}  # fmt: skip
-            drawn = draw_test_figures(shown, tmp / "figures")
+            drawn_runs = {n: t[first] if first in t else next(iter(t.values()))
+                          for n, t in trajs.items() if t}  # fmt: skip
+            drawn = draw_test_figures(drawn_runs, tmp / "figures")
             fig_paths = {stem: f"figures/{p[0].name}" for stem, p in drawn.items()}
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
         (tmp / "report.md").write_text(render_report(metrics, fig_paths, first) + "\n",

@@ -10,6 +10,7 @@ from auvpf.evaluation.compare_cli import (
     _log,
     _print_summary,
     add_scenario_arguments,
+    add_trajectory_argument,
     invoked_command,
     scenario_from_args,
 )
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
         name = Path(args.policy).stem or "policy"
     metrics = run_comparison({name: policy}, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
-                             log=_log)  # fmt: skip
+                             log=_log, save_trajectories=args.save_trajectories)  # fmt: skip
     _print_summary(metrics, args.out)
     return 0
 
@@ -46,4 +47,5 @@ def register(subparsers: Any) -> None:
                    help="a saved policy, 'pid' (tuned defaults) or 'pid:GAINS.json'")  # fmt: skip
     p.add_argument("--name", default=None, help="the controller's name in the outputs")
     add_scenario_arguments(p)
+    add_trajectory_argument(p)
     p.set_defaults(func=run)

@@ -9,14 +9,35 @@ The test suite checks them against the environment's own ``info`` values.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
-import jax.numpy as jnp
+import jax
 import numpy as np
 
 from auvpf.guidance.los import distance_to_path, track_errors
 
 __all__ = ["SwitchingReplay", "distance_to_polyline", "replay_switching", "segment_track_errors"]
+
+
+def _padded(rows: np.ndarray) -> np.ndarray:
+    """``rows`` (T, 3) as float32, zero-padded to a power of two (at least 256) of rows.
+
+    The guidance functions run jitted on whole trajectories; padding the length to
+    a few sizes compiles them a few times per process instead of once per length
+    (each row is computed on its own, so the padding changes no value).
+    """
+    r = np.asarray(rows, dtype=np.float32).reshape(-1, 3)
+    out = np.zeros((max(256, 1 << max(0, len(r) - 1).bit_length()), 3), np.float32)
+    out[: len(r)] = r
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _jitted() -> tuple[object, object]:
+    dist = jax.jit(distance_to_path)
+    track = jax.jit(lambda pos, a, b: track_errors(pos, a, b)[:3])
+    return dist, track
 
 
 def distance_to_polyline(positions: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
@@ -36,9 +57,10 @@ def distance_to_polyline(positions: np.ndarray, waypoints: np.ndarray) -> np.nda
     -------
     ndarray, shape (T,)
     """
-    wp = jnp.asarray(waypoints, dtype=jnp.float32)
-    d = distance_to_path(jnp.asarray(positions, dtype=jnp.float32), wp, jnp.asarray(len(wp)))
-    return np.asarray(d, dtype=float)
+    wp = np.asarray(waypoints, dtype=np.float32)
+    n = len(np.asarray(positions).reshape(-1, 3))
+    d = _jitted()[0](_padded(positions), wp, np.int32(len(wp)))  # type: ignore[operator]
+    return np.asarray(d, dtype=float)[:n]
 
 
 def segment_track_errors(
@@ -60,9 +82,11 @@ def segment_track_errors(
     -------
     s, e, h : ndarray, shape (T,)
     """
-    pos, a, b = (jnp.asarray(x, dtype=jnp.float32) for x in (positions, p0, p1))
-    s, e, h, _ = track_errors(pos, a, b)
-    return tuple(np.asarray(v, dtype=float) for v in (s, e, h))  # type: ignore[return-value]
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    n = len(pos)
+    a, b = (np.broadcast_to(np.asarray(x, dtype=float), pos.shape) for x in (p0, p1))
+    out = _jitted()[1](_padded(pos), _padded(a), _padded(b))  # type: ignore[operator]
+    return tuple(np.asarray(v, dtype=float)[:n] for v in out)  # type: ignore[return-value]
 
 
 class SwitchingReplay(NamedTuple):

@@ -47,6 +47,12 @@ def suite_config() -> Any:
 
 
 PART2_SEED_START = 1000  # evaluation seeds; tuning uses seeds below this
+#: registered env id -> task kind of its core (``auvpf.envs.auv_env``)
+ENV_KINDS: dict[str, str] = {
+    "auvpf/AttitudeTracking-v0": "attitude",
+    "auvpf/PathFollowing-v0": "path",
+    "auvpf/PaperPath-v0": "paper",
+}
 #: name -> (first reset seed, number of paths) of the multi-leg suites
 SUITES: dict[str, tuple[int, int]] = {"val": (2000, 50), "test": (3000, 100)}
 
@@ -68,18 +74,12 @@ class Scenario:
     current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Constant earth-frame current [m/s]."""
 
-    def make_env(self, task_overrides: dict[str, Any] | None = None) -> Any:
-        """A fresh environment for this scenario.
+    @property
+    def max_steps(self) -> int:
+        """Step limit of a run (the env's ``max_episode_steps``; Δt = 0.1 s, Table 1)."""
+        return round(self.max_time_s / 0.1)
 
-        ``task_overrides`` are a controller's own task settings (its observation
-        variant and θ_d limit: ``auvpf.tasks.config.CONTROLLER_FIELDS``).
-        """
-        import gymnasium as gym
-
-        from auvpf.envs import register_envs
-
-        register_envs()
-        steps = round(self.max_time_s / 0.1)  # Δt = 0.1 s (Table 1)
+    def _env_kwargs(self, task_overrides: dict[str, Any] | None) -> dict[str, Any]:
         kwargs = dict(self.env_kwargs)
         if task_overrides:
             from auvpf.tasks.config import CONTROLLER_FIELDS, TaskConfig
@@ -91,7 +91,36 @@ class Scenario:
                 )
             base = kwargs.get("config") or TaskConfig()
             kwargs["config"] = base.replace(**task_overrides)
-        return gym.make(self.env_id, max_episode_steps=steps, **kwargs)
+        return kwargs
+
+    def make_env(self, task_overrides: dict[str, Any] | None = None) -> Any:
+        """A fresh environment for this scenario.
+
+        ``task_overrides`` are a controller's own task settings (its observation
+        variant and θ_d limit: ``auvpf.tasks.config.CONTROLLER_FIELDS``).
+        """
+        import gymnasium as gym
+
+        from auvpf.envs import register_envs
+
+        register_envs()
+        kwargs = self._env_kwargs(task_overrides)
+        return gym.make(self.env_id, max_episode_steps=self.max_steps, **kwargs)
+
+    def make_core(self, task_overrides: dict[str, Any] | None = None) -> Any:
+        """The pure core of :meth:`make_env`'s environment (equal to ``env.unwrapped.core``),
+        built without the Gymnasium env; the evaluation engine steps it."""
+        from auvpf.envs.common import build_core
+
+        if self.env_id not in ENV_KINDS:
+            raise ValueError(f"scenario {self.name}: no task core for env id {self.env_id!r}")
+        return build_core(ENV_KINDS[self.env_id], **self._env_kwargs(task_overrides))
+
+    def reset_overrides(self) -> np.ndarray:
+        """(runs, 4) core overrides of the runs' reset options (NaN = drawn)."""
+        from auvpf.envs.common import overrides_from_options
+
+        return np.stack([overrides_from_options(opt) for _, _, opt in self.runs])
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (for metrics.json and reports)."""

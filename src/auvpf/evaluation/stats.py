@@ -29,10 +29,20 @@ def iqm(scores: Any) -> float:
     n = x.size
     if n == 0:
         return float("nan")
+    weight = _iqm_weights(n)
+    return float(np.sum(weight * x) / np.sum(weight))
+
+
+def _iqm_weights(n: int) -> np.ndarray:
     lo, hi = 0.25 * n, 0.75 * n
     edges = np.arange(n + 1, dtype=float)
-    weight = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0.0, None)
-    return float(np.sum(weight * x) / np.sum(weight))
+    return np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0.0, None)
+
+
+def _iqm_rows(x: np.ndarray) -> np.ndarray:
+    """:func:`iqm` of each row of ``x`` (n_rows, n)."""
+    w = _iqm_weights(x.shape[1])
+    return np.sum(w * np.sort(x, axis=1), axis=1) / np.sum(w)
 
 
 def bootstrap_ci(
@@ -107,9 +117,18 @@ def stratified_bootstrap_ci(
     rng = np.random.default_rng(seed)
     cols = np.arange(n_tasks)[None, :]
     stats = np.empty(n_boot)
-    for b in range(n_boot):
-        rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
-        stats[b] = statistic(s[rows, cols])
+    if statistic is iqm:
+        # the same resamples as the loop below (one draw of n_boot blocks consumes the
+        # generator like n_boot draws), the IQM of a block of them at once
+        block = max(1, 2**20 // s.size)
+        for b0 in range(0, n_boot, block):
+            nb = min(block, n_boot - b0)
+            rows = rng.integers(0, n_runs, size=(nb, n_runs, n_tasks))
+            stats[b0 : b0 + nb] = _iqm_rows(s[rows, cols].reshape(nb, -1))
+    else:
+        for b in range(n_boot):
+            rows = rng.integers(0, n_runs, size=(n_runs, n_tasks))
+            stats[b] = statistic(s[rows, cols])
     a = (1.0 - confidence) / 2.0
     lo, hi = np.quantile(stats, [a, 1.0 - a])
     return (float(lo), float(hi))

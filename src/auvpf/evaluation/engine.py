@@ -1,0 +1,715 @@
+"""The rollout engine: many evaluation runs as one jitted ``lax.scan``, vmapped over runs.
+
+Every run of an evaluation (controllers × policy members × paths × seeds) is
+one lane of a batch. Lanes that share a task core and a controller structure
+(:class:`~auvpf.control.functional.ControllerFn`) form a *group*: their
+controller params are stacked (members) and their resets are stacked (the
+scenario's runs), and the group is stepped by one compiled function,
+
+    vmap over members ∘ vmap over runs ∘ (controller → core.step → metric accumulators),
+
+scanned over chunks of :data:`CHUNK` steps until every lane has ended
+(termination, failure or the time limit). A lane that has ended is frozen and
+masked: nothing after its last row enters its metrics.
+
+The metrics of :func:`auvpf.evaluation.metrics.compute_metrics` are
+accumulated inside the scan (compensated float32 sums, maxima, first-event
+times), with completion and the track errors from an independent replay of the
+waypoint switching (eqs. 6-7) on the positions, exactly as ``compute_metrics``
+does on a recorded table; so a run needs no trajectory in memory. Two metrics
+need more than running sums: ``high_freq_power_share`` (a periodogram of the
+whole run) is computed on the host from the two torque channels, which are the
+only per-step values kept for every lane (8 bytes a step; ``spectral=False``
+drops them and the metric), and the sample interval is the median row
+interval of the run's own time column, as in ``compute_metrics``.
+
+Full trajectories (the columns of :class:`~auvpf.evaluation.trajectory.Trajectory`,
+the same values the Gymnasium loop records) are kept only for the lanes asked
+for.
+
+Resets reproduce the Gymnasium envs exactly: the JAX key of a reset with
+``seed=s`` is ``np_random(s).integers(0, 2**31 - 1)`` (what
+:meth:`auvpf.envs.auv_env.AUVEnv.reset` draws), the reset options become the
+core's overrides, and the env's time limit is the scan's step limit; so a lane
+is the run the Gymnasium loop (:func:`auvpf.evaluation.rollout`, the
+reference) makes, to float32 rounding.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from auvpf.control.functional import ControllerFn, device_params
+from auvpf.evaluation.metrics import high_frequency_share
+from auvpf.evaluation.trajectory import BASE_COLUMNS, Trajectory
+
+__all__ = [
+    "CHUNK",
+    "LaneResult",
+    "MixedFn",
+    "gym_reset_key",
+    "plan_groups",
+    "row_interval",
+    "run_policies",
+    "simulate_group",
+]
+
+#: steps per compiled scan call; the host checks between chunks whether every lane has ended
+CHUNK = 500
+CONVERGE_RADIUS = 2.0  # [m], compute_metrics' default
+CUTOFF_HZ = 1.0  # [Hz], compute_metrics' default
+
+# compensated sums, in this order
+_SUMS = ("d2", "e2", "h2", "ue2", "psie2", "thetae2", "eff_u", "eff_q", "eff_r",
+         "chat_q", "chat_r", "travel", "reward", "d2_conv")  # fmt: skip
+_S = {k: i for i, k in enumerate(_SUMS)}
+
+
+def gym_reset_key(seed: int) -> int:
+    """The integer of the JAX key that ``env.reset(seed=seed)`` of an auvpf env uses."""
+    from gymnasium.utils import seeding
+
+    rng, _ = seeding.np_random(int(seed))
+    return int(rng.integers(0, 2**31 - 1))
+
+
+@functools.lru_cache(maxsize=32)
+def _time_column(dt: float, n: int) -> np.ndarray:
+    """The core's time after each of ``n`` steps: float32 ``t += dt`` from 0, as float64."""
+    t = np.cumsum(np.full(n, np.float32(dt), dtype=np.float32), dtype=np.float32)
+    return t.astype(np.float64)
+
+
+@functools.lru_cache(maxsize=32)
+def _interval_counts(dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct row intervals of the time column and their cumulative counts per prefix."""
+    d = np.diff(_time_column(dt, n))
+    values, inverse = np.unique(d, return_inverse=True)
+    counts = np.zeros((len(d) + 1, len(values)), np.int32)
+    np.add.at(counts, (np.arange(1, len(d) + 1), inverse), 1)
+    return values, np.cumsum(counts, axis=0)
+
+
+def row_interval(dt: float, rows: int, max_rows: int) -> float:
+    """``median(diff(time[:rows]))`` of the core's time column (compute_metrics' Δt).
+
+    The time column of every run of a core is the same float32 sequence, so the
+    median over a prefix comes from counts of its few distinct intervals.
+    """
+    if rows < 2:
+        return float("nan")
+    values, cum = _interval_counts(float(dt), int(max_rows))
+    c = cum[rows - 1]  # counts over the first rows - 1 intervals
+    m = rows - 1
+    order = np.cumsum(c)
+
+    def kth(k: int) -> float:  # k-th smallest (0-based)
+        return float(values[int(np.searchsorted(order, k + 1))])
+
+    if m % 2:
+        return kth(m // 2)
+    return 0.5 * (kth(m // 2 - 1) + kth(m // 2))
+
+
+@dataclass(frozen=True)
+class MixedFn:
+    """Several controller structures in one group: each member picks one (its ``which``).
+
+    Every structure is evaluated for every lane and the member's own action is
+    selected, so a group pays for all of them; the engine merges only cheap
+    ones (the PID) into a group with one MLP (:func:`plan_groups`).
+    """
+
+    fns: tuple[ControllerFn, ...]
+
+    @property
+    def obs_size(self) -> int:
+        return self.fns[0].obs_size
+
+    def init(self, params: Any) -> Any:
+        return tuple(fn.init(p) for fn, p in zip(self.fns, params["p"], strict=True))
+
+    def apply(self, params: Any, obs: Any, state: Any) -> tuple[Any, Any]:
+        outs = [fn.apply(p, obs, st) for fn, p, st in
+                zip(self.fns, params["p"], state, strict=True)]  # fmt: skip
+        action = outs[0][0]
+        for j in range(1, len(outs)):
+            action = jnp.where(params["which"] == j, outs[j][0], action)
+        return action, tuple(o[1] for o in outs)
+
+
+class _Lane(NamedTuple):
+    """The scan carry of one lane. After the lane's last row the core and the controller
+    go on stepping (cheaper than freezing the state), and only the accumulators are held."""
+
+    s: Any  # EnvState
+    obs: Any
+    cs: Any  # controller state
+    alive: Any  # bool: the next step is a row of the run
+    rows: Any  # rows of the run so far
+    sums: Any  # (S,) compensated sums
+    comp: Any  # (S,) their compensation terms
+    max_d: Any
+    max_d_conv: Any
+    n_conv: Any  # rows from the first one within CONVERGE_RADIUS on
+    t_conv: Any
+    t_reached: Any
+    t_last: Any
+    seg: Any  # replayed active segment
+    reached: Any  # replayed completion
+    conv: Any
+    prev_pos: Any
+    prev_tau: Any
+    term: Any
+    trunc: Any
+    failure: Any
+    bad_action: Any
+
+
+def _kahan(s: Any, c: Any, x: Any) -> tuple[Any, Any]:
+    y = x - c
+    t = s + y
+    return t, (t - s) - y
+
+
+@functools.lru_cache(maxsize=32)
+def _reset_fn(core: Any) -> Any:
+    """The jitted reset of one run (one program per core, as the env's own reset)."""
+    return jax.jit(lambda k, ov: core.reset(jax.random.key(k), ov))
+
+
+def _reset_states(core: Any, seeds: Sequence[int], overrides: np.ndarray) -> tuple[Any, Any]:
+    """The reset state and observation of every run, stacked (NumPy).
+
+    Each run is reset on its own by a single-run program with the key the env
+    draws, as the Gymnasium env resets (a batched reset may round the LOS angles
+    of the first observation differently).
+    """
+    reset = _reset_fn(core)
+    outs = [reset(np.int32(gym_reset_key(seed)), np.asarray(ov, np.float32))
+            for seed, ov in zip(seeds, overrides, strict=True)]  # fmt: skip
+    return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *outs)
+
+
+def _init_lane(ctrl: MixedFn, params: Any, s: Any, obs: Any) -> _Lane:
+    f32 = jnp.float32
+    z = jnp.zeros((), f32)
+    nan = jnp.full((), jnp.nan, f32)
+    no = jnp.asarray(False)
+    return _Lane(
+        s=s, obs=obs, cs=ctrl.init(params), alive=jnp.asarray(True),
+        rows=jnp.zeros((), jnp.int32),
+        sums=jnp.zeros(len(_SUMS), f32), comp=jnp.zeros(len(_SUMS), f32),
+        max_d=jnp.full((), -jnp.inf, f32), max_d_conv=jnp.full((), -jnp.inf, f32),
+        n_conv=jnp.zeros((), jnp.int32), t_conv=nan, t_reached=nan, t_last=z,
+        seg=jnp.zeros((), jnp.int32), reached=no, conv=no,
+        prev_pos=s.eta[:3], prev_tau=s.tau, term=no, trunc=no,
+        failure=jnp.zeros((), jnp.int32), bad_action=no,
+    )  # fmt: skip
+
+
+def _step_lane(
+    core: Any, ctrl: MixedFn, params: Any, c: _Lane, limit: Any
+) -> tuple[_Lane, Any, Any]:
+    """One step of one lane: (new carry, packed record, raw torques τ_q, τ_r)."""
+    from auvpf.envs.common import pack_step
+    from auvpf.guidance.los import track_errors
+
+    cfg = core.config
+    action, cs = ctrl.apply(params, c.obs, c.cs)
+    bad = ~jnp.all(jnp.isfinite(action))
+    action = jnp.clip(action, -1.0, 1.0)
+    ns, obs, reward, term, _, info = core.step(c.s, action)
+    live = c.alive
+    pos = info["eta"][:3]
+    t = info["time"]
+    d = info["cross_track_error"]
+    tau = info["tau"]
+    scale = jnp.asarray(core.vehicle.tau_scale, jnp.float32)
+
+    # the waypoint switching of eqs. (6)-(7) replayed on the position (geometry.replay_switching)
+    wp, n = c.s.waypoints, c.s.n_waypoints
+    hit = jnp.linalg.norm(jnp.take(wp, c.seg + 1, axis=0) - pos) < cfg.switch_radius
+    last = c.seg >= n - 2
+    reached_now = hit & last & ~c.reached
+    seg = jnp.where(hit & ~last & ~c.reached, c.seg + 1, c.seg)
+    _, e, h, _ = track_errors(pos, jnp.take(wp, seg, axis=0), jnp.take(wp, seg + 1, axis=0))
+
+    conv_now = c.conv | (d <= CONVERGE_RADIUS)
+    dtau = jnp.abs(tau - c.prev_tau) / scale
+    later = jnp.where(c.rows == 0, 0.0, 1.0)  # differences start at the second row
+    x = jnp.stack([
+        d * d, e * e, h * h, info["u_e"] ** 2, info["psi_e"] ** 2, info["theta_e"] ** 2,
+        *(jnp.abs(tau) / scale),
+        later * dtau[1], later * dtau[2],
+        later * jnp.linalg.norm(pos - c.prev_pos), reward,
+        jnp.where(conv_now, d * d, 0.0),
+    ]).astype(jnp.float32)  # fmt: skip
+    sums, comp = _kahan(c.sums, c.comp, x)
+    rows = c.rows + 1
+    ended = term | (rows >= limit)
+
+    def held(new: Any, old: Any) -> Any:
+        return jnp.where(live, new, old)
+
+    new = _Lane(
+        s=ns, obs=obs, cs=cs, alive=live & ~ended, rows=held(rows, c.rows),
+        sums=held(sums, c.sums), comp=held(comp, c.comp),
+        max_d=held(jnp.maximum(c.max_d, d), c.max_d),
+        max_d_conv=held(jnp.where(conv_now, jnp.maximum(c.max_d_conv, d), c.max_d_conv),
+                        c.max_d_conv),
+        n_conv=held(c.n_conv + conv_now.astype(jnp.int32), c.n_conv),
+        t_conv=held(jnp.where(conv_now & ~c.conv, t, c.t_conv), c.t_conv),
+        t_reached=held(jnp.where(reached_now, t, c.t_reached), c.t_reached),
+        t_last=held(t, c.t_last), seg=held(seg, c.seg),
+        reached=held(c.reached | reached_now, c.reached), conv=held(conv_now, c.conv),
+        prev_pos=pos, prev_tau=tau, term=held(term, c.term),
+        trunc=held(ended & ~term, c.trunc),
+        failure=held(info["failure"].astype(jnp.int32), c.failure),
+        bad_action=c.bad_action | (live & bad),
+    )  # fmt: skip
+    record = pack_step(obs, reward, term, info)
+    return new, record, tau[1:]
+
+
+@functools.lru_cache(maxsize=32)
+def _compiled(core: Any, ctrl: MixedFn, chunk: int, spectral: bool, keep: bool) -> Any:
+    """The jitted init and chunk functions of one group (cached per structure)."""
+
+    def init(params: Any, states: Any, obs: Any) -> _Lane:
+        runs = jax.vmap(lambda p, s, o: _init_lane(ctrl, p, s, o), in_axes=(None, 0, 0))
+        return jax.vmap(runs, in_axes=(0, None, None))(params, states, obs)
+
+    step_runs = jax.vmap(
+        lambda p, c, lim: _step_lane(core, ctrl, p, c, lim), in_axes=(None, 0, None)
+    )
+    step_all = jax.vmap(step_runs, in_axes=(0, 0, None))
+
+    def run_chunk(params: Any, carry: _Lane, limit: Any, keep_idx: Any) -> tuple[_Lane, Any]:
+        def body(c: _Lane, _: Any) -> tuple[_Lane, Any]:
+            c2, rec, tq = step_all(params, c, limit)
+            out = {}
+            if spectral:
+                out["tau"] = tq
+            if keep:
+                flat = rec.reshape((-1, rec.shape[-1]))
+                out["rec"] = flat[keep_idx]
+            return c2, out
+
+        return jax.lax.scan(body, carry, None, length=chunk)
+
+    return jax.jit(init), jax.jit(run_chunk, donate_argnums=1)
+
+
+@dataclass
+class LaneResult:
+    """What the engine returns for one lane (one member on one run)."""
+
+    metrics: dict[str, Any]
+    """The metrics of :func:`~auvpf.evaluation.metrics.compute_metrics`."""
+    meta: dict[str, Any]
+    """``seed``, ``terminated``, ``truncated``, ``failure`` (as a rollout's meta)."""
+    trajectory: Trajectory | None = None
+    """The recorded run, when it was asked for."""
+
+
+def _stack_members(
+    fns: Sequence[ControllerFn], members: Sequence[tuple[int, Any]]
+) -> dict[str, Any]:
+    """Params of a :class:`MixedFn` group: per structure, every member's (a zero stand-in
+    where the member uses another structure), stacked; ``which`` picks a member's own."""
+    own: dict[int, Any] = {}
+    for j, p in members:
+        own.setdefault(j, p)
+    per_fn = []
+    for j in range(len(fns)):
+        if j not in own:
+            raise ValueError(f"controller structure {j} has no member")
+        zero = jax.tree_util.tree_map(np.zeros_like, own[j])
+        rows = [p if k == j else zero for k, p in members]
+        per_fn.append(jax.tree_util.tree_map(lambda *xs: np.stack(xs), *rows))
+    return {
+        "which": jnp.asarray([k for k, _ in members], jnp.int32),
+        "p": device_params(tuple(per_fn)),
+    }
+
+
+def simulate_group(
+    core: Any,
+    fns: Sequence[ControllerFn],
+    members: Sequence[tuple[int, Any]],
+    seeds: Sequence[int],
+    overrides: np.ndarray,
+    max_steps: int,
+    *,
+    keep: Sequence[tuple[int, int]] = (),
+    spectral: bool = True,
+    chunk: int = CHUNK,
+    waypoints: Sequence[np.ndarray] | None = None,
+) -> list[list[LaneResult]]:
+    """Run every member on every run of one core; returns ``results[member][run]``.
+
+    Parameters
+    ----------
+    core : TaskCore
+        The task (the env's core: ``Scenario.make_core``).
+    fns : sequence of ControllerFn
+        The controller structures of the group.
+    members : sequence of (int, params)
+        Each member's structure (an index into ``fns``) and params pytree.
+    seeds : sequence of int
+        Reset seed of each run (the Gymnasium ``reset(seed=...)``).
+    overrides : ndarray, shape (runs, 4)
+        The reset overrides of each run (NaN = drawn; ``overrides_from_options``).
+    max_steps : int
+        The step limit of a run (the env's ``max_episode_steps``).
+    keep : sequence of (member, run)
+        Lanes whose full trajectory is recorded.
+    spectral : bool
+        Keep the torque channels of every lane for ``high_freq_power_share``
+        (else that metric is None).
+    chunk : int
+        Steps per compiled scan call.
+    waypoints : sequence of ndarray, optional
+        The path of each run as the Gymnasium env reports it (for the kept
+        trajectories); taken from the reset state when omitted.
+    """
+    fns = tuple(fns)
+    for fn in fns:
+        if core.obs_size != fn.obs_size:
+            raise ValueError(
+                f"controller takes {fn.obs_size} observations, but the environment's "
+                f"observation {core.config.observation!r} has {core.obs_size}"
+            )
+    n_m, n_r = len(members), len(seeds)
+    if n_m == 0 or n_r == 0:
+        raise ValueError("simulate_group needs at least one member and one run")
+    if int(max_steps) != max_steps or max_steps < 1:
+        raise ValueError(f"max_steps = {max_steps!r} must be an integer >= 1")
+    ctrl = MixedFn(fns)
+    stacked = _stack_members(fns, members)
+    ov = np.asarray(overrides, np.float32).reshape(n_r, 4)
+    keep = [(int(m), int(r)) for m, r in keep]
+    init, run_chunk = _compiled(core, ctrl, int(chunk), bool(spectral), bool(keep))
+    states, obs0 = _reset_states(core, seeds, ov)
+    carry = init(stacked, states, obs0)
+    keep_idx = jnp.asarray([m * n_r + r for m, r in keep] or [0], jnp.int32)
+    limit = jnp.asarray(int(max_steps), jnp.int32)
+    taus: list[np.ndarray] = []
+    recs: list[np.ndarray] = []
+    done_steps = 0
+    while done_steps < max_steps:
+        carry, out = run_chunk(stacked, carry, limit, keep_idx)
+        done_steps += chunk
+        if spectral:
+            taus.append(np.asarray(out["tau"]))  # (chunk, M, R, 2)
+        if keep:
+            recs.append(np.asarray(out["rec"]))  # (chunk, P, width)
+        if not bool(np.asarray(carry.alive).any()):
+            break
+    final = _Lane(*(None if name in ("s", "obs", "cs") else np.asarray(v)
+                    for name, v in zip(_Lane._fields, carry, strict=True)))  # fmt: skip
+    if final.bad_action.any():
+        m, r = np.argwhere(final.bad_action)[0]
+        raise ValueError(
+            f"member {m} returned a non-finite action on run {r} (seed {seeds[r]}); "
+            "expected 3 finite numbers"
+        )
+    dt = float(core.config.dt)
+    scale = np.asarray(core.vehicle.tau_scale, np.float64)
+    kept = {lane: j for j, lane in enumerate(keep)}
+    rec_all = np.concatenate(recs, axis=0) if recs else None
+    wp_state = None
+    if keep and waypoints is None and core.fixed_waypoints is None:
+        wp_state = (states.waypoints, states.n_waypoints)
+    out_rows: list[list[LaneResult]] = []
+    for m in range(n_m):
+        row = []
+        for r in range(n_r):
+            lane = _lane_values(final, m, r)
+            steps = lane["steps"]
+            tqr = None
+            if spectral:
+                tqr = np.concatenate([t[:, m, r] for t in taus], axis=0)[:steps]
+            metrics = _metrics(lane, steps, dt, scale, max_steps, tqr)
+            meta = {
+                "seed": int(seeds[r]),
+                "terminated": lane["term"],
+                "truncated": lane["trunc"],
+                "failure": _failure_reason(lane["failure"]),
+            }
+            traj = None
+            if (m, r) in kept:
+                assert rec_all is not None
+                if waypoints is not None:
+                    wp = np.asarray(waypoints[r], dtype=float)
+                elif wp_state is not None:
+                    wp = wp_state[0][r].astype(np.float64)[: int(wp_state[1][r])]
+                else:
+                    wp = None
+                traj = _trajectory(rec_all[:steps, kept[(m, r)]], lane, core, wp)
+                traj.meta.update(meta)
+            row.append(LaneResult(metrics, meta, traj))
+        out_rows.append(row)
+    return out_rows
+
+
+def _failure_reason(code: int) -> str:
+    from auvpf.tasks.core import FAILURE_REASONS
+
+    return FAILURE_REASONS.get(int(code), "unknown")
+
+
+def _lane_values(final: _Lane, m: int, r: int) -> dict[str, Any]:
+    sums = final.sums[m, r].astype(np.float64) - final.comp[m, r].astype(np.float64)
+    return {
+        "steps": int(final.rows[m, r]),
+        "sums": sums,
+        "max_d": float(final.max_d[m, r]),
+        "max_d_conv": float(final.max_d_conv[m, r]),
+        "n_conv": int(final.n_conv[m, r]),
+        "t_conv": float(final.t_conv[m, r]),
+        "t_reached": float(final.t_reached[m, r]),
+        "t_last": float(final.t_last[m, r]),
+        "reached": bool(final.reached[m, r]),
+        "conv": bool(final.conv[m, r]),
+        "term": bool(final.term[m, r]),
+        "trunc": bool(final.trunc[m, r]),
+        "failure": int(final.failure[m, r]),
+    }
+
+
+def _metrics(
+    lane: dict[str, Any],
+    steps: int,
+    dt: float,
+    scale: np.ndarray,
+    max_steps: int,
+    tau_qr: np.ndarray | None,
+) -> dict[str, Any]:
+    """compute_metrics' dict from the accumulators of one lane."""
+    if steps < 2:
+        raise ValueError("a trajectory needs at least two rows to be evaluated")
+    s = lane["sums"]
+
+    def rms_of(key: str, n: int) -> float:
+        return float(math.sqrt(s[_S[key]] / n)) if s[_S[key]] >= 0 else float("nan")
+
+    interval = row_interval(dt, steps, max(max_steps, steps))
+    effort = {k: float(s[_S[f"eff_{k[-1]}"]] / steps) for k in ("tau_u", "tau_q", "tau_r")}
+    chat_q = float(s[_S["chat_q"]] / (steps - 1) / interval)
+    chat_r = float(s[_S["chat_r"]] / (steps - 1) / interval)
+    conv = lane["conv"]
+    hf = None
+    if tau_qr is not None:
+        hf = high_frequency_share(tau_qr.astype(np.float64) / scale[1:], interval, CUTOFF_HZ)
+    rms_conv = rms_of("d2_conv", lane["n_conv"]) if conv else None
+    return {
+        "completed": lane["reached"],
+        "completion_time_s": lane["t_reached"] if lane["reached"] else None,
+        "duration_s": lane["t_last"],
+        "steps": steps,
+        "path_error_rms_m": rms_of("d2", steps),
+        "path_error_max_m": lane["max_d"],
+        "converge_time_s": lane["t_conv"] if conv else None,
+        "path_error_rms_converged_m": (
+            rms_conv if rms_conv is not None and math.isfinite(rms_conv) else None
+        ),
+        "path_error_max_converged_m": lane["max_d_conv"] if conv else None,
+        "cross_track_rms_m": rms_of("e2", steps),
+        "vertical_track_rms_m": rms_of("h2", steps),
+        "u_e_rms_mps": rms_of("ue2", steps),
+        "psi_e_rms_rad": rms_of("psie2", steps),
+        "theta_e_rms_rad": rms_of("thetae2", steps),
+        "effort": effort,
+        **{f"effort_{k}": v for k, v in effort.items()},
+        "chattering_index": 0.5 * (chat_q + chat_r),
+        "chattering_tau_q": chat_q,
+        "chattering_tau_r": chat_r,
+        "high_freq_power_share": hf,
+        "distance_travelled_m": float(s[_S["travel"]]),
+        "return": float(s[_S["reward"]]),
+    }
+
+
+_VECTORS = {
+    "eta": ("x", "y", "z", "theta", "psi"),
+    "nu": ("u", "v", "w", "q", "r"),
+    "tau": ("tau_u", "tau_q", "tau_r"),
+    "action": ("action_u", "action_q", "action_r"),
+}
+_SCALARS = ("u_d", "theta_d", "psi_d", "u_e", "psi_e", "theta_e", "along_track_error",
+            "horizontal_cross_track_error", "vertical_track_error", "waypoint_index")  # fmt: skip
+
+
+def _trajectory(
+    rec: np.ndarray, lane: dict[str, Any], core: Any, waypoints: np.ndarray | None
+) -> Trajectory:
+    """The rollout's table from the packed step records of one lane."""
+    from auvpf.envs.common import SLICES, TERM_NAMES
+    from auvpf.tasks.core import waypoints_array
+
+    wide = rec.astype(np.float64)
+    cols: dict[str, np.ndarray] = {"time": wide[:, SLICES["time"].start]}
+    for key, names in _VECTORS.items():
+        sl = SLICES[key]
+        for j, name in enumerate(names):
+            cols[name] = wide[:, sl.start + j]
+    for name in _SCALARS:
+        cols[name] = wide[:, SLICES[name].start]
+    cols["waypoint_index"] = np.round(cols["waypoint_index"])
+    cols["path_error"] = wide[:, SLICES["cross_track_error"].start]
+    cols["reward"] = wide[:, SLICES["reward"].start]
+    columns = {k: cols[k] for k in BASE_COLUMNS}
+    t0 = SLICES["reward_terms"].start
+    for j, name in enumerate(TERM_NAMES):
+        columns[f"reward_{name}"] = wide[:, t0 + j]
+    n = len(wide)
+    terminated = np.zeros(n)
+    truncated = np.zeros(n)
+    terminated[-1] = float(lane["term"])
+    truncated[-1] = float(lane["trunc"])
+    columns["terminated"] = terminated
+    columns["truncated"] = truncated
+    if waypoints is None:
+        waypoints = waypoints_array(core)
+    meta = {
+        "dt": float(core.config.dt),
+        "switch_radius": float(core.config.switch_radius),
+        "tau_scale": [float(v) for v in core.vehicle.tau_scale],
+        "current": [float(v) for v in core.config.current],
+    }
+    return Trajectory(columns, np.asarray(waypoints, dtype=float), meta)
+
+
+# ---------------------------------------------------------------------- many policies
+def _expensive(fn: ControllerFn) -> bool:
+    return fn.kind != "pid"
+
+
+def plan_groups(
+    entries: Sequence[tuple[Any, ControllerFn]], n_runs: int
+) -> list[tuple[Any, tuple[ControllerFn, ...], list[int]]]:
+    """Group lanes: ``entries[i] = (core, fn)`` → ``[(core, fns, entry indices), ...]``.
+
+    One group per core and MLP structure; cheap structures (the PID) join the
+    first MLP group of their core when their lanes are at most half of its lanes
+    (or at most 64: few lanes are nearly free), saving a compilation, else they
+    form a group of their own.
+    """
+    by_core: dict[Any, list[int]] = {}
+    for i, (core, _) in enumerate(entries):
+        by_core.setdefault(core, []).append(i)
+    groups: list[tuple[Any, tuple[ControllerFn, ...], list[int]]] = []
+    for core, idx in by_core.items():
+        heavy: dict[ControllerFn, list[int]] = {}
+        cheap: dict[ControllerFn, list[int]] = {}
+        for i in idx:
+            fn = entries[i][1]
+            (heavy if _expensive(fn) else cheap).setdefault(fn, []).append(i)
+        parts = [([fn], list(ix)) for fn, ix in heavy.items()]
+        n_cheap = sum(len(ix) for ix in cheap.values()) * n_runs
+        if cheap:
+            if parts and n_cheap <= max(64, len(parts[0][1]) * n_runs // 2):
+                for fn, ix in cheap.items():
+                    parts[0][0].append(fn)
+                    parts[0][1].extend(ix)
+            else:
+                parts.append((list(cheap), [i for ix in cheap.values() for i in ix]))
+        groups.extend((core, tuple(fns), ix) for fns, ix in parts)
+    return groups
+
+
+def run_policies(
+    scenario: Any,
+    policies: Sequence[Any],
+    *,
+    keep: Sequence[Sequence[int]] | None = None,
+    spectral: bool = True,
+    chunk: int = CHUNK,
+) -> list[list[LaneResult]]:
+    """Every policy on every run of ``scenario``: ``results[policy][run]``.
+
+    Policies the engine can run (:func:`auvpf.control.functional.functional_controller`)
+    are grouped (:func:`plan_groups`) and stepped together, each in its own
+    task (its observation and θ_d limit, ``controller_task``); any other object
+    with ``predict`` runs in the Gymnasium loop (:func:`auvpf.evaluation.rollout`),
+    whose results have the same form.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`auvpf.evaluation.scenarios.make_scenario`.
+    policies : sequence
+        Controllers (``predict(obs, deterministic=True)``).
+    keep : sequence of sequences of int, optional
+        Per policy, the run indices whose trajectory is kept (none by default).
+    spectral : bool
+        Compute ``high_freq_power_share`` (keeps two torque channels per lane).
+    chunk : int
+        Steps per compiled scan call.
+    """
+    from auvpf.control.functional import functional_controller
+    from auvpf.evaluation.comparison import controller_task
+
+    runs = scenario.runs
+    seeds = [seed for _, seed, _ in runs]
+    if any(s is None for s in seeds):
+        raise ValueError(f"scenario {scenario.name}: every run needs a reset seed")
+    keep_sets = [set(k) for k in keep] if keep is not None else [set() for _ in policies]
+    if len(keep_sets) != len(policies):
+        raise ValueError("keep needs one entry per policy")
+    out: list[list[LaneResult] | None] = [None] * len(policies)
+    entries: list[tuple[Any, ControllerFn]] = []
+    params: list[Any] = []
+    where: list[int] = []
+    for i, pol in enumerate(policies):
+        conv = functional_controller(pol)
+        if conv is None:
+            out[i] = _gym_runs(scenario, pol, keep_sets[i], spectral)
+            continue
+        entries.append((scenario.make_core(controller_task(pol)), conv[0]))
+        params.append(conv[1])
+        where.append(i)
+    overrides = scenario.reset_overrides()
+    for core, fns, idx in plan_groups(entries, len(runs)):
+        members = [(fns.index(entries[e][1]), params[e]) for e in idx]
+        lanes = [(m, r) for m, e in enumerate(idx) for r in sorted(keep_sets[where[e]])]
+        res = simulate_group(core, fns, members, seeds, overrides, scenario.max_steps,
+                             keep=lanes, spectral=spectral, chunk=chunk)  # fmt: skip
+        for m, e in enumerate(idx):
+            out[where[e]] = res[m]
+    return out  # type: ignore[return-value]
+
+
+def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> list[LaneResult]:
+    """The Gymnasium loop (the reference) for a controller the engine cannot run."""
+    from auvpf.evaluation.comparison import controller_task
+    from auvpf.evaluation.metrics import compute_metrics
+    from auvpf.evaluation.rollout import rollout
+
+    env = scenario.make_env(controller_task(policy))
+    results = []
+    try:
+        for r, (_, seed, options) in enumerate(scenario.runs):
+            tr = rollout(policy, env, seed=seed, options=options)
+            m = compute_metrics(
+                tr.columns, tr.waypoints,
+                switch_radius=tr.meta.get("switch_radius", 5.0),
+                tau_scale=tuple(tr.meta.get("tau_scale", (10.0, 5.0, 5.0))),
+            )  # fmt: skip
+            if not spectral:
+                m["high_freq_power_share"] = None
+            meta = {k: tr.meta[k] for k in ("seed", "terminated", "truncated", "failure")}
+            results.append(LaneResult(m, meta, tr if r in keep else None))
+    finally:
+        env.close()
+    return results
