@@ -12,6 +12,7 @@ from auvpf.evaluation.comparison import (
 from auvpf.evaluation.metrics import compute_metrics
 from auvpf.evaluation.rollout import rollout
 from auvpf.evaluation.scenarios import Scenario, make_scenario
+from auvpf.evaluation.scoring import score_policies
 from auvpf.evaluation.stats import aggregate_runs, bootstrap_ci, iqm, stratified_bootstrap_ci
 from auvpf.evaluation.trajectory import Trajectory, load_run, save_run
 
@@ -30,5 +31,6 @@ __all__ = [
     "rollout",
     "run_comparison",
     "save_run",
+    "score_policies",
     "stratified_bootstrap_ci",
 ]

@@ -20,17 +20,20 @@ The cost of a gain set is the mean over the paths of
 (the u_e term keeps the search from buying path accuracy by sailing slower
 than the desired speed; the chattering term from bang-bang gains)
 
-with each run lasting until the last waypoint is reached or ``max_time_s``.
-Every candidate is run by the shipped :class:`~auvpf.control.pid.PidPolicy`
-on the environment's own pure core (``jax.vmap`` over candidates × paths),
-so the result is the same controller that ``auvpf evaluate --policy pid``
-runs. Run ``python -m auvpf.evaluation.tuning --seed 0 --out gains.json``.
+with each run lasting until the last waypoint is reached or ``max_time_s``
+(the terms are the metrics of docs/evaluation.md; a run that fails, e.g. by
+pitching past the limit, has not completed). All candidates × paths run as
+one batch of the rollout engine (:mod:`auvpf.evaluation.engine`) with the
+PID's JAX function, whose runs are those of the shipped
+:class:`~auvpf.control.pid.PidPolicy` in the Gymnasium env (the engine's
+equivalence tests), so the result is the same controller that
+``auvpf evaluate --policy pid`` runs. Run
+``python -m auvpf.evaluation.tuning --seed 0 --out gains.json``.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import math
 import sys
@@ -92,38 +95,12 @@ class TuningResult:
         }
 
 
-def _initial_states(path_seeds: Sequence[int], current: Any = None) -> tuple[Any, list[Any]]:
-    import gymnasium as gym
-
-    from auvpf.envs import register_envs
-
-    register_envs()
-    kwargs = {"current": current} if current is not None else {}
-    env = gym.make("auvpf/PathFollowing-v0", **kwargs).unwrapped
-    states = []
-    for s in path_seeds:
-        env.reset(seed=int(s))
-        states.append(env.state)
-    return env.core, states
-
-
-@functools.lru_cache(maxsize=8)
-def _stepper(core: Any) -> Any:
-    """Jitted, vmapped step of a core (cached: the core is frozen and hashable)."""
-    import jax
-
-    def one(s: Any, a: Any) -> Any:
-        ns, obs, _, term, _, info = core.step(s, a)
-        return ns, obs, term, info["cross_track_error"], info["tau"]
-
-    return jax.jit(jax.vmap(one))
-
-
 def evaluate_gains(
     gains: Sequence[PidGains],
     path_seeds: Sequence[int] = tuple(range(8)),
     *,
     max_time_s: float = 900.0,
+    current: Any = None,
     _cache: dict[str, Any] | None = None,
 ) -> np.ndarray:
     """Cost J (module docstring) of each gain set, averaged over the Part II paths.
@@ -133,57 +110,42 @@ def evaluate_gains(
     gains : sequence of PidGains
         Candidates, run side by side.
     path_seeds : sequence of int
-        Reset seeds of the Part II paths.
+        Reset seeds of the Part II paths (``auvpf/PathFollowing-v0``).
     max_time_s : float
         Time limit of each run [s].
+    current : 3 floats, optional
+        A constant earth-frame current [m/s].
 
     Returns
     -------
     ndarray, shape (len(gains),)
     """
-    import jax
-    import jax.numpy as jnp
+    from auvpf.control.functional import pid_fn, pid_params
+    from auvpf.envs.common import build_core
+    from auvpf.evaluation.engine import simulate_group
 
+    if not gains:
+        raise ValueError("evaluate_gains needs at least one gain set")
     cache = _cache if _cache is not None else {}
-    key = ("states", tuple(path_seeds))
+    key = ("core", None if current is None else tuple(current))
     if key not in cache:
-        core, states = _initial_states(path_seeds)
-        cache[key] = (core, states, _stepper(core))
-    core, states, step = cache[key]
-    n_g, n_p = len(gains), len(states)
-    rows = [states[j] for _ in range(n_g) for j in range(n_p)]
-    state = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *rows)
-    pid = PidPolicy(gains=[g for g in gains for _ in range(n_p)], dt=core.dt)
-    scale = np.asarray(core.vehicle.tau_scale)[1:]
-    obs = np.asarray(jax.vmap(core.observe)(state))
-    b = n_g * n_p
-    done = np.zeros(b, bool)
-    sq = np.zeros(b)
-    sq_u = np.zeros(b)
-    u_scale = core.config.obs_max.u_e
-    count = np.zeros(b)
-    chatter = np.zeros(b)
-    prev = np.zeros((b, 2))
-    for k in range(round(max_time_s / core.dt)):
-        action, _ = pid.predict(obs)
-        state, obs_j, term, dist, tau = step(state, jnp.asarray(action))
-        obs, term, dist = np.asarray(obs_j), np.asarray(term), np.asarray(dist)
-        tau_n = np.asarray(tau)[:, 1:] / scale
-        live = ~done
-        sq += np.where(live, dist**2, 0.0)
-        sq_u += np.where(live, (obs[:, 9] * u_scale) ** 2, 0.0)
-        count += live
-        if k > 0:
-            chatter += np.where(live, np.abs(tau_n - prev).mean(axis=1), 0.0)
-        prev = tau_n
-        done |= term
-        if done.all():
-            break
-    rms = np.sqrt(sq / np.maximum(count, 1))
-    ci = chatter / np.maximum(count - 1, 1) / core.dt
-    rms_u = np.sqrt(sq_u / np.maximum(count, 1))
-    cost = rms + W_SPEED * rms_u + W_CHATTER * ci + W_INCOMPLETE * (~done)
-    return cost.reshape(n_g, n_p).mean(axis=1)
+        cache[key] = build_core("path", current=current)
+    core = cache[key]
+    pid = PidPolicy(dt=core.dt)
+    fn = pid_fn(pid.tau_min, pid.tau_max, pid.obs_max, core.dt)
+    seeds = [int(s) for s in path_seeds]
+    results = simulate_group(
+        core, [fn], [(0, pid_params(g)) for g in gains], seeds,
+        np.full((len(seeds), 4), np.nan, np.float32), round(max_time_s / core.dt),
+        spectral=False,
+    )  # fmt: skip
+    cost = np.array([
+        [m.metrics["path_error_rms_m"] + W_SPEED * m.metrics["u_e_rms_mps"]
+         + W_CHATTER * m.metrics["chattering_index"]
+         + W_INCOMPLETE * (not m.metrics["completed"]) for m in row]
+        for row in results
+    ])  # fmt: skip
+    return cost.mean(axis=1)
 
 
 def _sample(rng: np.random.Generator, start: PidGains) -> PidGains:

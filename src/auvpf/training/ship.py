@@ -2,11 +2,13 @@
 
 The rule (never the paper's test path): every candidate run's final policy is
 evaluated on ``--validation`` Part II random paths (reset seeds 500, 501, ...,
-disjoint from the evaluation seeds, which start at 1000); the candidates are
-ranked by their mean 3D path-error RMS and the median one is shipped (with an
-even number of candidates, the better of the two middle ones). The choice,
-the scores and the command lines that trained the run are written into the
-shipped policy's metadata under ``shipping``.
+disjoint from the evaluation seeds, which start at 1000), or with
+``--scenario suite:val`` on the validation suite's multi-leg paths (reset seeds
+2000-2049); the candidates are ranked by their mean 3D path-error RMS and the
+median one is shipped (with an even number of candidates, the better of the two
+middle ones). All candidates run in one batch of the rollout engine. The
+choice, the scores and the command lines that trained the run are written into
+the shipped policy's metadata under ``shipping``.
 
 ``auvpf ship td3-paper runs/paper/td3 --out-dir src/auvpf/data/policies``
 """
@@ -27,6 +29,7 @@ __all__ = [
     "register",
     "retrain_command",
     "run",
+    "validation_scenario",
     "validation_scores",
 ]
 
@@ -145,20 +148,59 @@ def _check_finished(seed_dir: Path) -> None:
         )
 
 
-def validation_scores(policy: Any, n_paths: int, max_time_s: float = 3000.0) -> dict[str, float]:
-    """Mean path-error RMS and completion rate on ``n_paths`` Part II validation paths."""
-    from auvpf.evaluation.comparison import run_comparison
-    from auvpf.evaluation.scenarios import make_scenario
+def validation_scenario(spec: str = "part2", n_paths: int | None = None,
+                        max_time_s: float = 3000.0) -> Any:  # fmt: skip
+    """The scenario ``auvpf ship`` validates on: ``part2`` (reset seeds 500, 501, ...;
+    20 paths by default) or a validation suite (``suite:val``; all its paths by default).
 
-    scen = make_scenario(
-        "part2", seeds=n_paths, seed_start=VALIDATION_SEED_START, max_time_s=max_time_s
+    Raises
+    ------
+    ValueError
+        For any other scenario (the paper's test path and ``suite:test`` are never
+        used to choose) or a number of paths below 1.
+    """
+    from auvpf.evaluation.scenarios import SUITES, make_scenario
+
+    if n_paths is not None and n_paths < 1:
+        raise ValueError(f"--validation must be at least 1, got {n_paths}")
+    if spec == "part2":
+        return make_scenario("part2", seeds=20 if n_paths is None else n_paths,
+                             seed_start=VALIDATION_SEED_START, max_time_s=max_time_s)  # fmt: skip
+    suites = [f"suite:{k}" for k in SUITES if k != "test"]
+    if spec in suites:
+        return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s)
+    raise ValueError(
+        f"--scenario {spec!r}: ship validates on part2 or {', '.join(suites)} "
+        "(never on the paper's test path or suite:test)"
     )
-    m = run_comparison({"candidate": policy}, scen, None)["controllers"]["candidate"]
-    runs = m["runs"].values()
-    return {
-        "path_error_rms_m": float(np.mean([r["path_error_rms_m"] for r in runs])),
-        "completion_rate": float(np.mean([bool(r["completed"]) for r in runs])),
-    }
+
+
+def _describe(scen: Any) -> str:
+    seeds = [s for _, s, _ in scen.runs]
+    what = "Part II" if scen.name == "part2" else scen.name
+    return f"{len(seeds)} {what} paths (reset seeds {seeds[0]}-{seeds[-1]})"
+
+
+def validation_scores(
+    policy: Any, n_paths: int | None = None, max_time_s: float = 3000.0, scenario: str = "part2"
+) -> dict[str, float]:
+    """Mean path-error RMS and completion rate on the validation paths.
+
+    The paths are those of :func:`validation_scenario`.
+    """
+    return _scores([policy], validation_scenario(scenario, n_paths, max_time_s))[0]
+
+
+def _scores(policies: list[Any], scen: Any) -> list[dict[str, float]]:
+    from auvpf.evaluation.scoring import score_policies
+
+    out = []
+    for s in score_policies(policies, scen, spectral=False):
+        rms = [r["path_error_rms_m"] for r in s["per_run"].values()]
+        out.append(
+            {"path_error_rms_m": float(np.mean(rms)), "completion_rate": s["completion_rate"]}
+        )
+    return out
 
 
 def median_index(scores: list[float]) -> int:
@@ -172,13 +214,11 @@ def run(args: argparse.Namespace) -> int:
     from auvpf.control.policy import load_policy, save_policy
     from auvpf.evaluation.compare_cli import invoked_command
 
-    if args.validation < 1:
-        raise ValueError(f"--validation must be at least 1, got {args.validation}")
+    scen = validation_scenario(args.scenario, args.validation, args.max_time)
     runs = _candidates(args.runs, args.from_checkpoint)
     table: list[dict[str, Any]] = []
-    for folder in runs:
-        policy = load_policy(folder)
-        score = validation_scores(policy, args.validation, args.max_time)
+    scores = _scores([load_policy(folder) for folder in runs], scen)
+    for folder, score in zip(runs, scores, strict=True):
         cmd_file = next(
             (
                 d / "command.txt"
@@ -192,15 +232,14 @@ def run(args: argparse.Namespace) -> int:
             {"run": str(folder), **score, "retrain": retrain_command(folder), "commands": commands}
         )
         print(f"{folder}: path error RMS {score['path_error_rms_m']:.3f} m, "
-              f"completed {score['completion_rate']:.0%} of {args.validation} paths")  # fmt: skip
+              f"completed {score['completion_rate']:.0%} of {len(scen.runs)} paths")  # fmt: skip
     chosen = table[median_index([t["path_error_rms_m"] for t in table])]
     policy = load_policy(chosen["run"])
     meta = {k: v for k, v in policy.meta.items() if k not in _META_DROP}
     meta["shipping"] = {
         "name": args.name,
         "rule": f"median of {len(table)} candidate(s) by mean 3D path-error RMS on "
-        f"{args.validation} Part II paths (reset seeds {VALIDATION_SEED_START}-"
-        f"{VALIDATION_SEED_START + args.validation - 1})",
+        f"{_describe(scen)}",
         "chosen": chosen["run"],
         "retrain": chosen["retrain"],
         "commands": chosen["commands"],
@@ -221,8 +260,12 @@ def register(subparsers: Any) -> None:
     )  # fmt: skip
     p.add_argument("name", help="shipped name, e.g. td3-paper")
     p.add_argument("runs", nargs="+", help="run folders (a multi-seed folder counts each seed)")
-    p.add_argument("--validation", type=int, default=20, metavar="N",
-                   help="number of Part II validation paths (default 20)")  # fmt: skip
+    p.add_argument("--validation", type=int, default=None, metavar="N",
+                   help="number of validation paths (default: 20 Part II paths, or the "
+                        "whole suite)")  # fmt: skip
+    p.add_argument("--scenario", default="part2", metavar="part2|suite:val",
+                   help="validation paths: Part II random paths from reset seed 500 "
+                        "(default) or the validation suite's multi-leg paths")  # fmt: skip
     p.add_argument("--max-time", type=float, default=3000.0, metavar="SECONDS",
                    help="time limit of each validation run (default 3000 s)")  # fmt: skip
     p.add_argument("--out-dir", default=str(default_dir),
