@@ -10,7 +10,7 @@ import pytest
 
 from auvpf.cli import main
 from auvpf.control.policy import available_policies, load_policy
-from auvpf.training.ship import median_index
+from auvpf.training.ship import median_index, score_key
 
 
 def test_median_index_picks_the_middle_and_the_better_of_two_middles():
@@ -61,6 +61,42 @@ def test_ship_exports_a_checkpoint_and_records_the_rule(tmp_path, capsys):
     assert main(["ship", "again", str(run), "--validation", "1", "--out-dir", str(out)]) == 2
     assert "from part 1 of a run planned as parts [1, 2]" in capsys.readouterr().err
     assert not (out / "again.json").exists()
+
+
+def test_ship_snapshots_chooses_each_seeds_best_checkpoint_on_validation(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--part", "1", "--total-steps", "600",
+                 "--max-steps", "200", "--set", "train.learning_starts=200",
+                 "--set", "train.snapshot_every=200", "--set", "train.chunk_steps=200",
+                 "--out", str(run), "--quiet"]) == 0  # fmt: skip
+    snaps = sorted((run / "part1" / "snapshots").glob("step_*.json"))
+    assert [p.stem for p in snaps] == ["step_000000200", "step_000000400", "step_000000600"]
+    out = tmp_path / "policies"
+    assert main(["ship", "mine", str(run), "--snapshots", "--validation", "2",
+                 "--max-time", "30", "--out-dir", str(out)]) == 0  # fmt: skip
+    ship = json.loads((out / "mine.json").read_text())["shipping"]
+    cand = ship["candidates"][0]
+    checkpoints = cand["checkpoints"]
+    assert [c["policy"] for c in checkpoints] == [*map(str, snaps), str(run / "policy.json")]
+    scores = {c["policy"]: c["path_error_rms_m"] for c in checkpoints}
+    assert len(set(scores.values())) > 1  # the checkpoints differ, so the choice matters
+    best = min(checkpoints, key=score_key)
+    assert cand["policy"] == best["policy"] and cand["path_error_rms_m"] == best["path_error_rms_m"]
+    for (w1, _), (w2, _) in zip(load_policy(out / "mine.json").layers,
+                                load_policy(best["policy"]).layers, strict=True):  # fmt: skip
+        np.testing.assert_array_equal(w1, w2)
+    assert ship["rule"].startswith("per seed the snapshot or final policy")
+    assert main(["ship", "x", str(run), "--snapshots", "--from-checkpoint",
+                 "--out-dir", str(out)]) == 2  # fmt: skip
+    assert "does not combine" in capsys.readouterr().err
+
+
+def test_score_key_ranks_completion_before_rms():
+    a = {"completion_rate": 1.0, "path_error_rms_m": 2.0}
+    b = {"completion_rate": 0.9, "path_error_rms_m": 0.5}
+    c = {"completion_rate": 1.0, "path_error_rms_m": 1.0}
+    assert sorted([a, b, c], key=score_key) == [c, a, b]
+    assert median_index([score_key(x) for x in (a, b, c)]) == 0
 
 
 def test_ship_refuses_a_folder_without_a_policy(tmp_path, capsys):

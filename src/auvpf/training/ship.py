@@ -10,6 +10,13 @@ middle ones). All candidates run in one batch of the rollout engine. The
 choice, the scores and the command lines that trained the run are written into
 the shipped policy's metadata under ``shipping``.
 
+With ``--snapshots`` (the recipe's rule, docs/agents.md) each seed first
+contributes its best checkpoint: among the actor snapshots of its last part
+(``part<N>/snapshots/``, written every ``train.snapshot_every`` steps) and its
+final policy, the one with the best validation score, i.e. the highest
+completion rate and, among equal rates, the lowest mean 3D path-error RMS; the
+seeds are then ranked by the same score and the median one is shipped.
+
 ``auvpf ship td3-paper runs/paper/td3 --out-dir src/auvpf/data/policies``
 """
 
@@ -203,9 +210,22 @@ def _scores(policies: list[Any], scen: Any) -> list[dict[str, float]]:
     return out
 
 
-def median_index(scores: list[float]) -> int:
+def snapshot_candidates(seed_dir: Path) -> list[Path]:
+    """A finished seed folder's checkpoints to choose among: the snapshots of its last part
+    (oldest first) and its final policy."""
+    part = json.loads((seed_dir / "policy.json").read_text()).get("part", 2)
+    snaps = sorted((seed_dir / f"part{part}" / "snapshots").glob("step_*.json"))
+    return [*snaps, seed_dir / "policy.json"]
+
+
+def score_key(score: dict[str, float]) -> tuple[float, float]:
+    """Validation score as a sort key (smaller is better): completion rate, then mean RMS."""
+    return (-float(score["completion_rate"]), float(score["path_error_rms_m"]))
+
+
+def median_index(scores: list[Any]) -> int:
     """Index of the median score (the better of the two middle ones for an even count)."""
-    order = np.argsort(np.asarray(scores), kind="stable")
+    order = sorted(range(len(scores)), key=lambda i: scores[i])  # stable
     return int(order[(len(scores) - 1) // 2])
 
 
@@ -215,10 +235,28 @@ def run(args: argparse.Namespace) -> int:
     from auvpf.evaluation.compare_cli import invoked_command
 
     scen = validation_scenario(args.scenario, args.validation, args.max_time)
+    if args.snapshots and args.from_checkpoint:
+        raise ValueError("--snapshots chooses among a finished run's snapshots; it does not "
+                         "combine with --from-checkpoint")  # fmt: skip
     runs = _candidates(args.runs, args.from_checkpoint)
     table: list[dict[str, Any]] = []
-    scores = _scores([load_policy(folder) for folder in runs], scen)
-    for folder, score in zip(runs, scores, strict=True):
+    chosen_files: list[Path] = list(runs)
+    if args.snapshots:
+        cands = [snapshot_candidates(folder) for folder in runs]
+        flat = [f for c in cands for f in c]
+        all_scores = _scores([load_policy(f) for f in flat], scen)
+        scores, i = [], 0
+        snapshot_tables = []
+        for k, c in enumerate(cands):
+            sc = all_scores[i : i + len(c)]
+            i += len(c)
+            best = min(range(len(c)), key=lambda j, sc=sc: score_key(sc[j]))
+            chosen_files[k] = c[best]
+            scores.append(sc[best])
+            snapshot_tables.append([{"policy": str(f), **x} for f, x in zip(c, sc, strict=True)])
+    else:
+        scores = _scores([load_policy(folder) for folder in runs], scen)
+    for k, (folder, score) in enumerate(zip(runs, scores, strict=True)):
         cmd_file = next(
             (
                 d / "command.txt"
@@ -228,18 +266,27 @@ def run(args: argparse.Namespace) -> int:
             folder / "command.txt",
         )
         commands = cmd_file.read_text().splitlines() if cmd_file.is_file() else []
-        table.append(
-            {"run": str(folder), **score, "retrain": retrain_command(folder), "commands": commands}
-        )
+        row = {"run": str(folder), "policy": str(chosen_files[k]), **score,
+               "retrain": retrain_command(folder), "commands": commands}  # fmt: skip
+        if args.snapshots:
+            row["checkpoints"] = snapshot_tables[k]
+        table.append(row)
         print(f"{folder}: path error RMS {score['path_error_rms_m']:.3f} m, "
               f"completed {score['completion_rate']:.0%} of {len(scen.runs)} paths")  # fmt: skip
-    chosen = table[median_index([t["path_error_rms_m"] for t in table])]
-    policy = load_policy(chosen["run"])
+    if args.snapshots:
+        chosen = table[median_index([score_key(t) for t in table])]
+        rule = (f"per seed the snapshot or final policy with the highest completion rate, then "
+                f"the lowest mean 3D path-error RMS, on {_describe(scen)}; then the median of "
+                f"{len(table)} seed(s) by the same score")  # fmt: skip
+    else:
+        chosen = table[median_index([t["path_error_rms_m"] for t in table])]
+        rule = (f"median of {len(table)} candidate(s) by mean 3D path-error RMS on "
+                f"{_describe(scen)}")  # fmt: skip
+    policy = load_policy(chosen["policy"])
     meta = {k: v for k, v in policy.meta.items() if k not in _META_DROP}
     meta["shipping"] = {
         "name": args.name,
-        "rule": f"median of {len(table)} candidate(s) by mean 3D path-error RMS on "
-        f"{_describe(scen)}",
+        "rule": rule,
         "chosen": chosen["run"],
         "retrain": chosen["retrain"],
         "commands": chosen["commands"],
@@ -270,6 +317,9 @@ def register(subparsers: Any) -> None:
                    help="time limit of each validation run (default 3000 s)")  # fmt: skip
     p.add_argument("--out-dir", default=str(default_dir),
                    help="where the shipped policies live (default: the package's)")  # fmt: skip
+    p.add_argument("--snapshots", action="store_true",
+                   help="choose each seed's best snapshot or final policy first (the recipe's "
+                        "rule; docs/agents.md)")  # fmt: skip
     p.add_argument(
         "--from-checkpoint",
         action="store_true",
