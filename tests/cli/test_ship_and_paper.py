@@ -132,16 +132,17 @@ def paper_run(tmp_path_factory):
 
 def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
     out, metrics = paper_run
-    assert set(metrics) == {"td3", "ddpg", "pid"}
+    recipe = {n for n in ("td3", "ddpg") if n in available_policies()}
+    assert set(metrics) == {"td3-paper", "ddpg-paper", "pid", *recipe}
     assert metrics["pid"]["completed"] is True
     assert metrics["pid"]["path_error_rms_m"] < 1.0
-    for name in ("td3", "ddpg"):
+    for name in ("td3-paper", "ddpg-paper", *recipe):
         # the learned entries are the shipped policies' own trajectories
         header = (out / "runs" / name / "paper" / "trajectory.csv").read_text().split("\n")[0]
         assert header.startswith("time,x,y,z")
         assert metrics[name]["steps"] > 1000
     report = (out / "report.md").read_text()
-    assert "| metric | td3 | ddpg | pid |" in report
+    assert "| td3-paper | ddpg-paper | pid |" in report
     for stem in ("fig7_path_3d", "fig8_path_errors", "fig9_control_inputs",
                  "fig10_kinematic_errors"):  # fmt: skip
         assert (out / "figures" / f"{stem}.png").stat().st_size > 5000
@@ -155,8 +156,31 @@ def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
 @pytest.mark.xfail(
     strict=True, reason="known miss: the shipped TD3 and DDPG lose the test path (README Results)"
 )
-@pytest.mark.parametrize("name", ["td3", "ddpg"])
+@pytest.mark.parametrize("name", ["td3-paper", "ddpg-paper"])
 def test_shipped_learned_policies_complete_the_paper_test_path(paper_run, name):
     _, metrics = paper_run
     assert metrics[name]["completed"] is True
     assert metrics[name]["path_error_rms_m"] < 3.0
+
+
+def test_shipped_recipe_td3_completes_the_paper_test_path(paper_run):
+    """The recipe's target on the test path (README Results): chosen on suite:val only."""
+    _, metrics = paper_run
+    assert metrics["td3"]["completed"] is True
+    assert metrics["td3"]["path_error_rms_m"] < 3.0
+
+
+def test_shipped_recipe_td3_records_its_observation_and_the_snapshot_rule():
+    policy = load_policy("td3")
+    assert policy.obs_size == 13 and policy.meta["observation"] == "invariant_tau"
+    assert policy.task_overrides == {"observation": "invariant_tau", "theta_d_max": 0.5236}
+    ship = policy.meta["shipping"]
+    assert "suite:val" in ship["rule"] and "snapshot" in ship["rule"]
+    assert "test" not in ship["rule"]
+    cands = ship["candidates"]
+    assert len(cands) == 3
+    chosen = cands[median_index([score_key(c) for c in cands])]
+    assert ship["chosen"] == chosen["run"]
+    for c in cands:  # each seed's checkpoint is its best on validation
+        assert score_key(c) == min(score_key(k) for k in c["checkpoints"])
+    assert ship["retrain"].startswith("auvpf train --algo td3 --seed ")

@@ -1,9 +1,11 @@
 """``auvpf paper``: the paper's comparison on its test path, from the shipped policies.
 
-Evaluates the shipped TD3 policy (``td3-paper``), the shipped DDPG policy
-(``ddpg-paper``) and the LOS + PID baseline on the test path of Tables 3-4,
-and writes Figs. 7-10, ``metrics.json`` (entries ``td3``, ``ddpg``, ``pid``)
-and ``report.md`` into ``--out`` (default ``results/paper``).
+Evaluates the shipped policies, the recommended recipe's ``td3`` and ``ddpg``
+(each shown when it is shipped) and the faithful reproductions ``td3-paper``
+and ``ddpg-paper``, and the LOS + PID baseline on the test path of Tables 3-4,
+and writes Figs. 7-10, ``metrics.json`` (one entry per controller, named as
+the shipped policy, and ``pid``) and ``report.md`` into ``--out`` (default
+``results/paper``).
 """
 
 from __future__ import annotations
@@ -15,7 +17,12 @@ from typing import Any
 __all__ = ["PAPER_CONTROLLERS", "register", "run"]
 
 #: metrics.json entry -> controller spec (a shipped policy name or ``pid``)
-PAPER_CONTROLLERS: dict[str, str] = {"td3": "td3-paper", "ddpg": "ddpg-paper", "pid": "pid"}
+PAPER_CONTROLLERS: dict[str, str] = {
+    "td3": "td3", "ddpg": "ddpg", "td3-paper": "td3-paper", "ddpg-paper": "ddpg-paper",
+    "pid": "pid",
+}  # fmt: skip
+#: the recipe's policies are shown when shipped; the paper's reproductions are required
+OPTIONAL = ("td3", "ddpg")
 
 
 def register(subparsers: Any) -> None:
@@ -45,20 +52,22 @@ def run(args: argparse.Namespace) -> int:
 
     check_output(args.out, args.overwrite)  # before any computing
     shipped = set(available_policies())
-    missing = [spec for spec in PAPER_CONTROLLERS.values() if spec != "pid" and spec not in shipped]
+    missing = [spec for name, spec in PAPER_CONTROLLERS.items()
+               if spec != "pid" and spec not in shipped and name not in OPTIONAL]  # fmt: skip
     if missing:
         raise FileNotFoundError(
             f"shipped policies {', '.join(missing)} are not in this installation "
             f"(shipped: {', '.join(sorted(shipped)) or 'none'}); train them with "
             "'auvpf train' (docs/agents.md) or compare saved ones with 'auvpf compare'"
         )
-    controllers = {name: resolve_policy(spec) for name, spec in PAPER_CONTROLLERS.items()}
+    controllers = {name: resolve_policy(spec) for name, spec in PAPER_CONTROLLERS.items()
+                   if spec == "pid" or spec in shipped}  # fmt: skip
     metrics = run_comparison(controllers, make_scenario("paper"), args.out,
                              overwrite=args.overwrite, command=invoked_command(),
                              log=lambda m: print(m, file=sys.stderr))  # fmt: skip
     for name, m in metrics["controllers"].items():
         print(
-            f"{name:5s} completed={m['completed']} path error RMS "
+            f"{name:10s} completed={m['completed']} path error RMS "
             f"{m['path_error_rms_m']:.3f} m, chattering {m['chattering_index']:.4f} 1/s"
         )
     print(f"wrote {args.out}/metrics.json, {args.out}/report.md, {args.out}/figures/")
