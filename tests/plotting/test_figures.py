@@ -99,3 +99,19 @@ def test_training_figure_pools_run_folders_and_keeps_the_longest_seed(tmp_path):
     np.testing.assert_allclose(y[6:], np.arange(6, 12, dtype=float))
     band = fig.axes[0].collections[0].get_paths()[0].vertices
     assert band[:, 0].max() <= 6.0  # the band spans only the episodes two seeds reached
+
+
+def test_long_series_are_drawn_as_their_envelope():
+    from auvpf.plotting.figures import MAX_POINTS, _envelope
+
+    t = 0.1 * np.arange(1, 30_001)
+    y = np.where(np.arange(30_000) % 2 == 0, 1.0, -1.0) * (1 + 0.001 * t)  # chattering
+    y[12_345] = 7.0  # one spike
+    tt, yy = _envelope(t, y)
+    assert len(tt) <= MAX_POINTS + 2 and np.all(np.diff(tt) > 0)
+    assert (tt[0], tt[-1]) == (t[0], t[-1])
+    assert yy.max() == 7.0 and yy.min() == y.min()  # the extremes survive
+    # every bin of the drawn line still spans the signal's band there: no aliasing
+    assert np.mean(np.abs(yy) > 1.0) > 0.99
+    short_t, short_y = _envelope(t[:100], y[:100])
+    assert np.array_equal(short_y, y[:100])

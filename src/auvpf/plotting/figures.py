@@ -55,6 +55,36 @@ def _color(i: int) -> str:
     return _COLORS[i % len(_COLORS)]
 
 
+#: most points drawn per line (6.5 in at 150 dpi is about 1,000 pixels wide)
+MAX_POINTS = 4000
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[Any, Any]:
+    """A long series thinned to its minimum and maximum in each of ``max_points / 2`` bins.
+
+    The drawn envelope, a chattering signal's included, is the same at the
+    figures' resolution; drawing 30,000-step runs point by point took seconds.
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(y)
+    if n <= max_points:
+        return t, y
+    bins = max_points // 2
+    k = -(-n // bins)
+    pad = np.concatenate([y, np.full(bins * k - n, y[-1])]).reshape(bins, k)
+    base = np.arange(bins) * k
+    idx = np.concatenate([base + np.argmin(pad, axis=1), base + np.argmax(pad, axis=1), [0, n - 1]])
+    idx = np.unique(np.minimum(idx, n - 1))
+    return t[idx], y[idx]
+
+
+def _thin(pos: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Every k-th row of a (smooth) 3D path, the first and the last kept."""
+    if len(pos) <= max_points:
+        return pos
+    return pos[np.unique(np.linspace(0, len(pos) - 1, max_points).astype(int))]
+
+
 def _switch_times(traj: Trajectory) -> np.ndarray:
     wi = np.asarray(traj["waypoint_index"])
     return np.asarray(traj["time"])[1:][np.diff(wi) != 0]
@@ -74,7 +104,7 @@ def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None =
         fig = _figure(5.2)
         ax = fig.add_subplot(projection="3d")
         for i, (name, tr) in enumerate(trajs.items()):
-            pos = np.vstack([wp[:1], tr.positions])
+            pos = _thin(np.vstack([wp[:1], tr.positions]))
             ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=_color(i), lw=1.4, label=name)
         ax.plot(wp[:, 0], wp[:, 1], wp[:, 2], "k--", lw=0.8, label="desired path")
         ax.scatter(wp[1:, 0], wp[1:, 1], wp[1:, 2], c="k", s=14, marker="o", label="waypoints")
@@ -105,7 +135,8 @@ def _panels(
         axes = fig.subplots(len(rows), 1, sharex=True)
         for ax, (col, label, scale) in zip(axes, rows, strict=True):
             for i, (name, tr) in enumerate(trajs.items()):
-                ax.plot(tr["time"], np.asarray(tr[col]) * scale, color=_color(i), label=name)
+                tt, yy = _envelope(tr["time"], np.asarray(tr[col]) * scale)
+                ax.plot(tt, yy, color=_color(i), label=name)
             ax.set_ylabel(label)
         if switches:
             for t in _switch_times(next(iter(trajs.values()))):
