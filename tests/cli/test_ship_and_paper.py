@@ -10,7 +10,7 @@ import pytest
 
 from auvpf.cli import main
 from auvpf.control.policy import available_policies, load_policy
-from auvpf.training.ship import median_index
+from auvpf.training.ship import median_index, score_key
 
 
 def test_median_index_picks_the_middle_and_the_better_of_two_middles():
@@ -63,6 +63,42 @@ def test_ship_exports_a_checkpoint_and_records_the_rule(tmp_path, capsys):
     assert not (out / "again.json").exists()
 
 
+def test_ship_snapshots_chooses_each_seeds_best_checkpoint_on_validation(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--part", "1", "--total-steps", "600",
+                 "--max-steps", "200", "--set", "train.learning_starts=200",
+                 "--set", "train.snapshot_every=200", "--set", "train.chunk_steps=200",
+                 "--out", str(run), "--quiet"]) == 0  # fmt: skip
+    snaps = sorted((run / "part1" / "snapshots").glob("step_*.json"))
+    assert [p.stem for p in snaps] == ["step_000000200", "step_000000400", "step_000000600"]
+    out = tmp_path / "policies"
+    assert main(["ship", "mine", str(run), "--snapshots", "--validation", "2",
+                 "--max-time", "30", "--out-dir", str(out)]) == 0  # fmt: skip
+    ship = json.loads((out / "mine.json").read_text())["shipping"]
+    cand = ship["candidates"][0]
+    checkpoints = cand["checkpoints"]
+    assert [c["policy"] for c in checkpoints] == [*map(str, snaps), str(run / "policy.json")]
+    scores = {c["policy"]: c["path_error_rms_m"] for c in checkpoints}
+    assert len(set(scores.values())) > 1  # the checkpoints differ, so the choice matters
+    best = min(checkpoints, key=score_key)
+    assert cand["policy"] == best["policy"] and cand["path_error_rms_m"] == best["path_error_rms_m"]
+    for (w1, _), (w2, _) in zip(load_policy(out / "mine.json").layers,
+                                load_policy(best["policy"]).layers, strict=True):  # fmt: skip
+        np.testing.assert_array_equal(w1, w2)
+    assert ship["rule"].startswith("per seed the snapshot or final policy")
+    assert main(["ship", "x", str(run), "--snapshots", "--from-checkpoint",
+                 "--out-dir", str(out)]) == 2  # fmt: skip
+    assert "does not combine" in capsys.readouterr().err
+
+
+def test_score_key_ranks_completion_before_rms():
+    a = {"completion_rate": 1.0, "path_error_rms_m": 2.0}
+    b = {"completion_rate": 0.9, "path_error_rms_m": 0.5}
+    c = {"completion_rate": 1.0, "path_error_rms_m": 1.0}
+    assert sorted([a, b, c], key=score_key) == [c, a, b]
+    assert median_index([score_key(x) for x in (a, b, c)]) == 0
+
+
 def test_ship_refuses_a_folder_without_a_policy(tmp_path, capsys):
     assert main(["ship", "x", str(tmp_path), "--out-dir", str(tmp_path / "o")]) == 2
     assert "no policy.json" in capsys.readouterr().err
@@ -96,16 +132,17 @@ def paper_run(tmp_path_factory):
 
 def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
     out, metrics = paper_run
-    assert set(metrics) == {"td3", "ddpg", "pid"}
+    recipe = {n for n in ("td3", "ddpg") if n in available_policies()}
+    assert set(metrics) == {"td3-paper", "ddpg-paper", "pid", *recipe}
     assert metrics["pid"]["completed"] is True
     assert metrics["pid"]["path_error_rms_m"] < 1.0
-    for name in ("td3", "ddpg"):
+    for name in ("td3-paper", "ddpg-paper", *recipe):
         # the learned entries are the shipped policies' own trajectories
         header = (out / "runs" / name / "paper" / "trajectory.csv").read_text().split("\n")[0]
         assert header.startswith("time,x,y,z")
         assert metrics[name]["steps"] > 1000
     report = (out / "report.md").read_text()
-    assert "| metric | td3 | ddpg | pid |" in report
+    assert "| td3-paper | ddpg-paper | pid |" in report
     for stem in ("fig7_path_3d", "fig8_path_errors", "fig9_control_inputs",
                  "fig10_kinematic_errors"):  # fmt: skip
         assert (out / "figures" / f"{stem}.png").stat().st_size > 5000
@@ -119,8 +156,31 @@ def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
 @pytest.mark.xfail(
     strict=True, reason="known miss: the shipped TD3 and DDPG lose the test path (README Results)"
 )
-@pytest.mark.parametrize("name", ["td3", "ddpg"])
+@pytest.mark.parametrize("name", ["td3-paper", "ddpg-paper"])
 def test_shipped_learned_policies_complete_the_paper_test_path(paper_run, name):
     _, metrics = paper_run
     assert metrics[name]["completed"] is True
     assert metrics[name]["path_error_rms_m"] < 3.0
+
+
+def test_shipped_recipe_td3_completes_the_paper_test_path(paper_run):
+    """The recipe's target on the test path (README Results): chosen on suite:val only."""
+    _, metrics = paper_run
+    assert metrics["td3"]["completed"] is True
+    assert metrics["td3"]["path_error_rms_m"] < 3.0
+
+
+def test_shipped_recipe_td3_records_its_observation_and_the_snapshot_rule():
+    policy = load_policy("td3")
+    assert policy.obs_size == 13 and policy.meta["observation"] == "invariant_tau"
+    assert policy.task_overrides == {"observation": "invariant_tau", "theta_d_max": 0.5236}
+    ship = policy.meta["shipping"]
+    assert "suite:val" in ship["rule"] and "snapshot" in ship["rule"]
+    assert "test" not in ship["rule"]
+    cands = ship["candidates"]
+    assert len(cands) == 3
+    chosen = cands[median_index([score_key(c) for c in cands])]
+    assert ship["chosen"] == chosen["run"]
+    for c in cands:  # each seed's checkpoint is its best on validation
+        assert score_key(c) == min(score_key(k) for k in c["checkpoints"])
+    assert ship["retrain"].startswith("auvpf train --algo td3 --seed ")
