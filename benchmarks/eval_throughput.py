@@ -45,12 +45,12 @@ MEMORY_CHILD = """
 import os, resource, sys, time, dataclasses
 os.environ.setdefault("XLA_FLAGS", {flags!r})
 t0, c0 = time.perf_counter(), time.process_time()
-from auvpf.control.policy import load_policy
+from auvpf.evaluation.comparison import resolve_policy
 from auvpf.evaluation.engine import run_policies
 from auvpf.evaluation.scenarios import make_scenario
 sc = make_scenario("paper")
 sc = dataclasses.replace(sc, runs=tuple((f"paper_{{i}}", 0, None) for i in range({n})))
-(lanes,) = run_policies(sc, [load_policy({controller!r})], keep=[[0]])
+(lanes,) = run_policies(sc, [resolve_policy({controller!r})], keep=[[0]])
 steps = sum(lane.metrics["steps"] for lane in lanes)
 assert all(lane.metrics["high_freq_power_share"] is not None for lane in lanes)
 print(steps, time.perf_counter() - t0, time.process_time() - c0,
@@ -108,7 +108,9 @@ def gym_times(spec: str, n: int) -> dict[str, float]:
 
 def memory(spec: str, n: int) -> dict[str, float]:
     code = MEMORY_CHILD.format(flags=os.environ["XLA_FLAGS"], n=n, controller=spec)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if out.returncode:
+        raise RuntimeError(f"memory run failed:\n{out.stderr}")
     steps, wall, cpu, rss_kb = out.stdout.split()[-4:]
     return {"runs": float(n), "steps": float(steps), "wall_s": float(wall),
             "cpu_s": float(cpu), "peak_rss_mib": float(rss_kb) / 1024}  # fmt: skip

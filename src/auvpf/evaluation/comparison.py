@@ -296,7 +296,7 @@ def run_comparison(
         else:
             keep.append([])
         shown.add(name)
-    results = run_policies(scenario, [m for _, _, m in flat], keep=keep)
+    results = run_policies(scenario, [m for _, _, m in flat], keep=keep, log=log)
     trajs: dict[str, dict[str, Trajectory]] = {name: {} for name in controllers}
     by_ctrl: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in controllers}
     for (name, label, _), lanes in zip(flat, results, strict=True):

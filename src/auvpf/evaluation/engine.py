@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -219,8 +220,7 @@ def _init_lane(ctrl: MixedFn, params: Any, s: Any, obs: Any) -> _Lane:
 def _step_lane(
     core: Any, ctrl: MixedFn, params: Any, c: _Lane, limit: Any
 ) -> tuple[_Lane, Any, Any]:
-    """One step of one lane: (new carry, packed record, raw torques τ_q, τ_r)."""
-    from auvpf.envs.common import pack_step
+    """One step of one lane: (new carry, (obs, reward, terminated, info), raw τ_q, τ_r)."""
     from auvpf.guidance.los import track_errors
 
     cfg = core.config
@@ -276,8 +276,7 @@ def _step_lane(
         failure=held(info["failure"].astype(jnp.int32), c.failure),
         bad_action=c.bad_action | (live & bad),
     )  # fmt: skip
-    record = pack_step(obs, reward, term, info)
-    return new, record, tau[1:]
+    return new, (obs, reward, term, info), tau[1:]
 
 
 @functools.lru_cache(maxsize=32)
@@ -293,15 +292,19 @@ def _compiled(core: Any, ctrl: MixedFn, chunk: int, spectral: bool, keep: bool) 
     )
     step_all = jax.vmap(step_runs, in_axes=(0, 0, None))
 
+    from auvpf.envs.common import pack_step
+
     def run_chunk(params: Any, carry: _Lane, limit: Any, keep_idx: Any) -> tuple[_Lane, Any]:
         def body(c: _Lane, _: Any) -> tuple[_Lane, Any]:
-            c2, rec, tq = step_all(params, c, limit)
+            c2, step_out, tq = step_all(params, c, limit)
             out = {}
             if spectral:
                 out["tau"] = tq
-            if keep:
-                flat = rec.reshape((-1, rec.shape[-1]))
-                out["rec"] = flat[keep_idx]
+            if keep:  # the packed record (the Gymnasium env's step output) of the kept lanes
+                kept = jax.tree_util.tree_map(
+                    lambda x: x.reshape((-1, *x.shape[2:]))[keep_idx], step_out
+                )
+                out["rec"] = jax.vmap(pack_step)(*kept)
             return c2, out
 
         return jax.lax.scan(body, carry, None, length=chunk)
@@ -354,6 +357,7 @@ def simulate_group(
     spectral: bool = True,
     chunk: int = CHUNK,
     waypoints: Sequence[np.ndarray] | None = None,
+    log: Any = None,
 ) -> list[list[LaneResult]]:
     """Run every member on every run of one core; returns ``results[member][run]``.
 
@@ -381,6 +385,8 @@ def simulate_group(
     waypoints : sequence of ndarray, optional
         The path of each run as the Gymnasium env reports it (for the kept
         trajectories); taken from the reset state when omitted.
+    log : callable, optional
+        Called with a line when the group starts and when it ends.
     """
     fns = tuple(fns)
     for fn in fns:
@@ -394,6 +400,11 @@ def simulate_group(
         raise ValueError("simulate_group needs at least one member and one run")
     if int(max_steps) != max_steps or max_steps < 1:
         raise ValueError(f"max_steps = {max_steps!r} must be an integer >= 1")
+    say = log or (lambda _msg: None)
+    t_start = time.perf_counter()
+    kinds = "+".join(fn.kind for fn in fns)
+    say(f"engine: {n_m} {kinds} controller(s) x {n_r} run(s) on the {core.kind} task, "
+        f"up to {max_steps} steps")  # fmt: skip
     ctrl = MixedFn(fns)
     stacked = _stack_members(fns, members)
     ov = np.asarray(overrides, np.float32).reshape(n_r, 4)
@@ -417,6 +428,8 @@ def simulate_group(
             break
     final = _Lane(*(None if name in ("s", "obs", "cs") else np.asarray(v)
                     for name, v in zip(_Lane._fields, carry, strict=True)))  # fmt: skip
+    say(f"engine: {n_m * n_r} run(s) done in {done_steps} steps, "
+        f"{time.perf_counter() - t_start:.1f} s with compilation")  # fmt: skip
     if final.bad_action.any():
         m, r = np.argwhere(final.bad_action)[0]
         raise ValueError(
@@ -635,6 +648,7 @@ def run_policies(
     keep: Sequence[Sequence[int]] | None = None,
     spectral: bool = True,
     chunk: int = CHUNK,
+    log: Any = None,
 ) -> list[list[LaneResult]]:
     """Every policy on every run of ``scenario``: ``results[policy][run]``.
 
@@ -656,6 +670,8 @@ def run_policies(
         Compute ``high_freq_power_share`` (keeps two torque channels per lane).
     chunk : int
         Steps per compiled scan call.
+    log : callable, optional
+        Called with a progress line per group.
     """
     from auvpf.control.functional import functional_controller
     from auvpf.evaluation.comparison import controller_task
@@ -684,7 +700,7 @@ def run_policies(
         members = [(fns.index(entries[e][1]), params[e]) for e in idx]
         lanes = [(m, r) for m, e in enumerate(idx) for r in sorted(keep_sets[where[e]])]
         res = simulate_group(core, fns, members, seeds, overrides, scenario.max_steps,
-                             keep=lanes, spectral=spectral, chunk=chunk)  # fmt: skip
+                             keep=lanes, spectral=spectral, chunk=chunk, log=log)  # fmt: skip
         for m, e in enumerate(idx):
             out[where[e]] = res[m]
     return out  # type: ignore[return-value]
