@@ -9,8 +9,9 @@ scenario's runs), and the group is stepped by one compiled function,
     vmap over members ∘ vmap over runs ∘ (controller → core.step → metric accumulators),
 
 scanned over chunks of :data:`CHUNK` steps until every lane has ended
-(termination, failure or the time limit). A lane that has ended is frozen and
-masked: nothing after its last row enters its metrics.
+(termination, failure or the time limit). A lane that has ended goes on
+stepping (cheaper than freezing its state) but its accumulators are held:
+nothing after its last row enters its metrics.
 
 The metrics of :func:`auvpf.evaluation.metrics.compute_metrics` are
 accumulated inside the scan (compensated float32 sums, maxima, first-event
@@ -30,9 +31,12 @@ for.
 Resets reproduce the Gymnasium envs exactly: the JAX key of a reset with
 ``seed=s`` is ``np_random(s).integers(0, 2**31 - 1)`` (what
 :meth:`auvpf.envs.auv_env.AUVEnv.reset` draws), the reset options become the
-core's overrides, and the env's time limit is the scan's step limit; so a lane
-is the run the Gymnasium loop (:func:`auvpf.evaluation.rollout`, the
-reference) makes, to float32 rounding.
+core's overrides, and the env's time limit is the scan's step limit; each run
+is reset by a single-run program, as the env resets. With the controllers'
+float64 arithmetic (:mod:`auvpf.control.functional`) a lane is the run the
+Gymnasium loop (:func:`auvpf.evaluation.rollout`, the reference) makes: the
+equivalence tests find the states and actions equal to the bit over whole
+runs, and allow float32 rounding.
 """
 
 from __future__ import annotations
