@@ -1,0 +1,67 @@
+"""The controllers' JAX functions against their NumPy ``predict`` (the engine's controllers)."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from auvpf.control.functional import device_params, functional_controller
+from auvpf.control.pid import PidGains, PidPolicy
+from auvpf.control.policy import Policy, load_policy
+
+ULP = 1.2e-7  # one float32 step at 1.0: the actions are float32 in [-1, 1]
+
+
+def run_fn(policy, observations):
+    """The functional controller stepped over a sequence of observations (jitted scan)."""
+    fn, params = functional_controller(policy)
+    p = device_params(params)
+
+    def body(state, obs):
+        action, state = fn.apply(p, obs, state)
+        return state, action
+
+    _, actions = jax.jit(lambda o: jax.lax.scan(body, fn.init(p), o))(observations)
+    return np.asarray(actions)
+
+
+def test_the_mlp_function_is_predict_and_predict_does_not_depend_on_the_batch():
+    policy = load_policy("td3-paper")
+    obs = np.random.default_rng(0).normal(0.0, 0.5, (400, 10)).astype(np.float32)
+    batch, _ = policy.predict(obs)
+    single = np.stack([policy.predict(o)[0] for o in obs])
+    np.testing.assert_array_equal(batch, single)  # float64 inside: no BLAS-shape dependence
+    assert batch.dtype == np.float32 and np.abs(batch).max() <= 1.0
+    np.testing.assert_allclose(run_fn(policy, obs), single, rtol=0, atol=ULP)
+    # the shipped TD3 saturates: many actions sit at the box's edge
+    assert np.mean(np.abs(single) > 0.999) > 0.1
+
+
+def test_the_pid_function_is_predict_with_its_integrators_and_saturation():
+    gains = PidGains(surge_ki=2.0, pitch_ki=3.0, heading_ki=1.5)
+    rng = np.random.default_rng(1)
+    # a slowly drifting observation with large errors, so that loops saturate and
+    # the anti-windup freezes and releases the integrators
+    obs = np.cumsum(rng.normal(0.0, 0.05, (600, 10)), axis=0).astype(np.float32)
+    pid = PidPolicy(gains)
+    expected = np.stack([pid.predict(o)[0] for o in obs])
+    assert np.mean(np.abs(expected) == 1.0) > 0.05  # saturated some of the time
+    np.testing.assert_allclose(run_fn(PidPolicy(gains), obs), expected, rtol=0, atol=ULP)
+
+
+def test_only_known_controllers_with_their_own_predict_are_converted():
+    class Tweaked(Policy):
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return -super().predict(obs)[0], None
+
+    base = load_policy("td3-paper")
+    assert functional_controller(Tweaked(base.layers, base.meta)) is None
+    assert functional_controller(PidPolicy([PidGains(), PidGains()])) is None  # batched gains
+    assert functional_controller(object()) is None
+    fn, params = functional_controller(base)
+    assert fn.kind == "mlp" and fn.obs_size == 10 and len(params) == 3
+    with pytest.raises(ValueError, match="activation 'swish' is not known"):
+        from auvpf.control.functional import mlp_fn
+
+        mlp_fn((10, 3), "swish", "tanh")
