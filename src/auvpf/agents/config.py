@@ -127,6 +127,19 @@ class TrainConfig:
     """Every this many environment steps (at the chunk that crosses each multiple) the
     actor is also exported to ``part<N>/snapshots/step_<global step>.{npz,json}``, for
     choosing a checkpoint on validation paths afterwards; 0 = no snapshots."""
+    validate_every: int = 0
+    """Every this many environment steps (at the chunk that crosses each multiple) and at
+    the end of a path-following part, the actor is scored on ``validate_scenario`` with
+    the rollout engine: ``part<N>/validation.csv``, TensorBoard ``part<N>/val_*`` and the
+    best actor so far in ``part<N>/policy_best`` (:mod:`auvpf.training.validation`);
+    0 = no validation."""
+    validate_scenario: str = "suite:val"
+    """Where the periodic validation scores the actor: a scenario name or file
+    (:func:`auvpf.evaluation.make_scenario`); never a test suite."""
+    validate_seeds: int = 0
+    """Runs of a named validation scenario that takes a count (0 = its default)."""
+    validate_max_time_s: float = 3000.0
+    """Time limit of each validation run [s] (the test protocol's 3,000 s by default)."""
 
 
 @dataclass(frozen=True)
@@ -224,6 +237,16 @@ class Range:
         return f"in {left}{lo}, {num(self.hi)}{right}"
 
 
+class _Text:
+    """Allowed values of a free text field: a non-empty string."""
+
+    def __contains__(self, value: Any) -> bool:
+        return isinstance(value, str) and bool(value.strip())
+
+    def __str__(self) -> str:
+        return "a non-empty string (a scenario name such as 'suite:val', or a file)"
+
+
 _INT_MAX = 2**31 - 1  # step counters are int32
 _WIDTH = Range(1, 65_536)
 _PART_RANGES = {
@@ -264,6 +287,10 @@ FIELD_RANGES: dict[str, dict[str, Any]] = {
         "tensorboard": (True, False),
         "progress": (True, False),
         "snapshot_every": Range(0, _INT_MAX),
+        "validate_every": Range(0, _INT_MAX),
+        "validate_scenario": _Text(),
+        "validate_seeds": Range(0, 100_000),
+        "validate_max_time_s": Range(0, 1e6, lo_open=True),
     },
     "part1": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
     "part2": {"task": ("attitude", "path", "paper"), **_PART_RANGES},

@@ -40,6 +40,7 @@ __all__ = [
     "PolicyError",
     "available_policies",
     "load_policy",
+    "policy_from_layers",
     "save_policy",
 ]
 
@@ -127,6 +128,25 @@ class Policy:
         return self.predict(obs)[0]
 
 
+def _network_meta(layers: Sequence[tuple[Any, Any]], meta: dict[str, Any]) -> dict[str, Any]:
+    """The ``network`` entry of a policy's metadata: its shape and activations."""
+    sizes = [int(np.shape(layers[0][0])[0]), *(int(np.shape(w)[1]) for w, _ in layers)]
+    return {
+        "type": "mlp",
+        "layer_sizes": sizes,
+        "hidden": sizes[1:-1],
+        "activation": "relu",
+        "output_activation": "tanh",
+        **meta.get("network", {}),
+    }
+
+
+def policy_from_layers(layers: Sequence[tuple[Any, Any]], meta: dict[str, Any]) -> Policy:
+    """The :class:`Policy` that :func:`save_policy` then :func:`load_policy` would give,
+    without writing files (used to validate a training actor in memory)."""
+    return Policy(layers, {**meta, "network": _network_meta(layers, meta)})
+
+
 def save_policy(path: str | Path, layers: Sequence[tuple[Any, Any]], meta: dict[str, Any]) -> Path:
     """Write ``<stem>.npz`` and ``<stem>.json`` (atomically); returns the ``.json`` path.
 
@@ -143,15 +163,7 @@ def save_policy(path: str | Path, layers: Sequence[tuple[Any, Any]], meta: dict[
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     blob = buf.getvalue()
-    sizes = [int(np.shape(layers[0][0])[0]), *(int(np.shape(w)[1]) for w, _ in layers)]
-    network = {
-        "type": "mlp",
-        "layer_sizes": sizes,
-        "hidden": sizes[1:-1],
-        "activation": "relu",
-        "output_activation": "tanh",
-        **meta.get("network", {}),
-    }
+    network = _network_meta(layers, meta)
     full = {
         "format": POLICY_FORMAT,
         "version": POLICY_VERSION,

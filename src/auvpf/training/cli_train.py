@@ -325,7 +325,18 @@ def run(args: argparse.Namespace) -> int:
     parts = [args.part] if args.part else [1, 2]
     if args.init is not None and parts[0] != 2:
         raise ValueError("--init starts Part II from a Part I run: use it with --part 2")
+    if args.backend == "sb3" and args.init is not None:
+        raise ValueError("--init is supported by the jax backend only")
     inits = _init_dirs(args.init, seeds)
+    if cfg.train.validate_every:  # a bad validation scenario stops before anything is written
+        from auvpf.evaluation.scenarios import make_scenario
+
+        t = cfg.train
+        try:
+            make_scenario(t.validate_scenario, seeds=t.validate_seeds or None,
+                          max_time_s=t.validate_max_time_s)  # fmt: skip
+        except (FileNotFoundError, ValueError) as exc:
+            raise ValueError(f"train.validate_scenario = {t.validate_scenario!r}: {exc}") from None
     out: Path = args.out
     plan = {
         "algo": args.algo,
@@ -342,8 +353,8 @@ def run(args: argparse.Namespace) -> int:
         if args.backend == "sb3":
             from auvpf.agents.sb3 import train_sb3
 
-            for i, (s, d) in enumerate(zip(seeds, _seed_dirs(out, seeds), strict=True)):
-                train_sb3(cfg, d, s, parts, init=inits[i] if inits else None, quiet=args.quiet)
+            for s, d in zip(seeds, _seed_dirs(out, seeds), strict=True):
+                train_sb3(cfg, d, s, parts)
             return 0
         if len(seeds) > 1 and args.parallel == "processes":
             return _spawn([_child_command(args, out, s) for s in seeds])

@@ -207,6 +207,15 @@ class EpisodeLog:
                     continue  # no update yet (warm-up) or no actor update this episode
                 self._tb.add_scalar(f"part{self.part}/{name}", value, global_step)
 
+    def scalars(self, values: dict[str, Any], global_step: int) -> None:
+        """TensorBoard scalars ``part<N>/<name>`` at ``global_step`` (None/NaN skipped)."""
+        if self._tb is None:
+            return
+        for name, value in values.items():
+            if value is None or not np.isfinite(value):
+                continue
+            self._tb.add_scalar(f"part{self.part}/{name}", float(value), global_step)
+
     def flush(self) -> None:
         self._fh.flush()
         if self._tb is not None:

@@ -48,6 +48,7 @@ from auvpf.training.loop import (
     next_part_carry,
     part_finished,
 )
+from auvpf.training.validation import ValidationLog, summary_row
 
 __all__ = ["TrainingError", "make_agent", "make_part_core", "train_seeds"]
 
@@ -100,11 +101,8 @@ def _load(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
     return load_checkpoint(folder, _zeros(agent, core))
 
 
-def _export(
-    folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int,
-    stem: str = "policy",
-) -> None:  # fmt: skip
-    meta = policy_metadata(
+def _policy_meta(carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int) -> dict:
+    return policy_metadata(
         cfg.agent.algo,
         "jax",
         core,
@@ -116,6 +114,13 @@ def _export(
             "hyperparameters": config_to_dict(cfg)["agent"],
         },
     )
+
+
+def _export(
+    folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int,
+    stem: str = "policy",
+) -> None:  # fmt: skip
+    meta = _policy_meta(carry, cfg, core, part, seed)
     export_policy(folder / stem, actor_layers(jax.device_get(carry.agent.actor)), meta)
 
 
@@ -301,10 +306,69 @@ def _complete_part(
         if last and not _policy_matches(d, part, int(s), step):
             _export(d, c, cfg, core, part, int(s))
             done.append("policy.json")
+        if cfg.train.validate_every and core.kind != "attitude":
+            vlog = ValidationLog(d / f"part{part}", part, step)
+            if not vlog.done_at(step):
+                from auvpf.evaluation.scenarios import make_scenario
+
+                tcfg = cfg.train
+                scen = make_scenario(tcfg.validate_scenario, seeds=tcfg.validate_seeds or None,
+                                     max_time_s=tcfg.validate_max_time_s)  # fmt: skip
+                _validate(cfg, core, part, scen, [(d, int(s), jax.device_get(c), vlog, None)],
+                          quiet=True)  # fmt: skip
+                done.append(f"part{part}/validation.csv")
         if done:
             _say(f"completed the interrupted end of part {part} in {d}: wrote {', '.join(done)}")
         elif last:
             _say(f"{d}: the run is complete (part {part} finished at global step {step})")
+
+
+def _validate(
+    cfg: RunConfig,
+    core: Any,
+    part: int,
+    scenario: Any,
+    items: Sequence[tuple[Path, int, Carry, ValidationLog, EpisodeLog | None]],
+    quiet: bool,
+    final: bool = False,
+) -> None:
+    """Score each seed's actor on the validation scenario (:mod:`auvpf.training.validation`).
+
+    ``items`` holds (seed folder, seed, host carry, its validation log, its episode log
+    for TensorBoard or None). With ``final``, a seed whose log already has a row at its
+    global step (the end of a part validated before a kill) is skipped.
+    """
+    from auvpf.control.policy import policy_from_layers
+    from auvpf.evaluation.scoring import score_policies
+
+    todo = [it for it in items if not (final and it[3].done_at(int(it[2].global_step)))]
+    if not todo:
+        return
+    pols = [
+        policy_from_layers(actor_layers(c.agent.actor), _policy_meta(c, cfg, core, part, seed))
+        for _, seed, c, _, _ in todo
+    ]
+    t0 = time.perf_counter()
+    scores = score_policies(pols, scenario)
+    secs = (time.perf_counter() - t0) / len(todo)
+    for (d, seed, c, vlog, elog), score in zip(todo, scores, strict=True):
+        row = summary_row(part, int(c.global_step), int(c.episode), score, secs)
+        if vlog.is_better(row):  # the policy first: a kill leaves no best row without it
+            _export(d / f"part{part}", c, cfg, core, part, seed, "policy_best")
+        vlog.add(row)
+        if elog is not None:
+            elog.scalars({
+                "val_completion_rate": row["completion_rate"],
+                "val_path_error_rms_m": row["path_error_rms_m"],
+                "val_chattering_index": row["chattering_index"],
+                "val_caps_smoothness": row["caps_smoothness"],
+            }, int(c.global_step))  # fmt: skip
+        if not quiet:
+            rms = row["path_error_rms_m"]
+            _say(f"seed {seed} part {part} step {row['global_step']}: validation "
+                 f"{row['completed']}/{row['runs']} completed, path-error RMS "
+                 f"{'–' if rms is None else f'{rms:.3f} m'}, chattering "
+                 f"{row['chattering_index']:.3f} 1/s ({secs:.1f} s)")  # fmt: skip
 
 
 def _first_nonfinite(out: Any, n: int) -> tuple[int, int, int] | None:
@@ -381,6 +445,20 @@ def _run_part(
     last_ckpt = int(np.max(jax.device_get(carry.global_step))) // tcfg.checkpoint_every
     snap_every = tcfg.snapshot_every
     last_snap = int(np.max(jax.device_get(carry.global_step))) // snap_every if snap_every else 0
+    val_every = tcfg.validate_every if core.kind != "attitude" else 0
+    last_val = int(np.max(jax.device_get(carry.global_step))) // val_every if val_every else 0
+    vlogs: list[ValidationLog] = []
+    val_scenario = None
+    if val_every:
+        from auvpf.evaluation.scenarios import make_scenario
+
+        val_scenario = make_scenario(tcfg.validate_scenario, seeds=tcfg.validate_seeds or None,
+                                     max_time_s=tcfg.validate_max_time_s)  # fmt: skip
+        vlogs = [
+            ValidationLog(d / f"part{part}", part,
+                          None if resume_step is None else int(resume_step[i]["global_step"]))
+            for i, d in enumerate(seed_dirs)
+        ]  # fmt: skip
 
     def meta(i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
         return {
@@ -420,6 +498,12 @@ def _run_part(
             fn()
         except OSError as exc:
             raise stopped(describe_os_error(exc)) from None
+
+    def validate(host: Any, final: bool = False) -> None:
+        items = [(i, _slice(host, i if n > 1 else None)) for i in range(n)]
+        _validate(cfg, core, part, val_scenario,
+                  [(seed_dirs[i], int(seeds[i]), ci, vlogs[i], logs[i]) for i, ci in items],
+                  quiet, final)  # fmt: skip
 
     try:
         while True:
@@ -482,6 +566,9 @@ def _run_part(
                                 int(seeds[i]), name)  # fmt: skip
 
                 guarded(snapshots)
+            if val_every and int(steps_after.max()) // val_every > last_val:
+                last_val = int(steps_after.max()) // val_every
+                guarded(lambda carry=carry: validate(jax.device_get(carry)))
             mark = int(steps_after.max()) // tcfg.checkpoint_every
             if mark > last_ckpt:
                 last_ckpt = mark
@@ -503,6 +590,8 @@ def _run_part(
                 _export(d, ci, cfg, core, part, int(seeds[i]))
 
         guarded(exports)
+        if val_every:
+            guarded(lambda: validate(host, final=True))
     finally:
         bar.close()
         for lg in logs:
