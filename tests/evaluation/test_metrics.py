@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from auvpf.evaluation.geometry import replay_switching, segment_track_errors
-from auvpf.evaluation.metrics import chattering_index, compute_metrics, high_frequency_share
+from auvpf.evaluation.metrics import (
+    caps_smoothness,
+    chattering_index,
+    compute_metrics,
+    high_frequency_share,
+)
 
 DT = 0.1
 
@@ -115,6 +120,33 @@ def test_high_frequency_share_of_two_sines():
     x = a * np.sin(2 * np.pi * 0.5 * t) + b * np.sin(2 * np.pi * 2.0 * t)
     assert high_frequency_share(x, DT) == pytest.approx(b**2 / (a**2 + b**2))
     assert high_frequency_share(np.full(50, 0.3), DT) == 0.0
+
+
+def test_caps_smoothness_of_a_sine_on_a_bin_is_hand_computed():
+    # Sm = 2/(n f_s) * sum_i M_i f_i; a sine of amplitude A on bin k has M_k = A only:
+    # Sm = 2 A (k / (N dt)) / (n / dt) = 2 A k / (N n), with n = N // 2 + 1 bins
+    n_t, dt, k, amp = 1000, 0.1, 37, 0.4
+    t = np.arange(n_t) * dt
+    x = amp * np.sin(2 * np.pi * k * t / (n_t * dt)) + 0.3  # the offset is removed
+    want = 2 * amp * k / (n_t * (n_t // 2 + 1))
+    assert caps_smoothness(x, dt) == pytest.approx(want, rel=1e-9)
+    # two channels: the mean of the two
+    y = 0.1 * np.cos(2 * np.pi * 5 * t / (n_t * dt))
+    two = caps_smoothness(np.stack([x, y], axis=1), dt)
+    assert two == pytest.approx(0.5 * (want + 2 * 0.1 * 5 / (n_t * (n_t // 2 + 1))), rel=1e-9)
+
+
+def test_caps_smoothness_is_zero_for_a_constant_and_grows_with_frequency():
+    dt = 0.1
+    t = np.arange(2000) * dt
+    assert caps_smoothness(np.full(2000, 0.7), dt) == pytest.approx(0.0, abs=1e-15)
+    slow = caps_smoothness(np.sin(2 * np.pi * 0.05 * t), dt)
+    fast = caps_smoothness(np.sin(2 * np.pi * 2.0 * t), dt)
+    flip = caps_smoothness(np.where(np.arange(2000) % 2 == 0, 1.0, -1.0), dt)
+    assert 0 < slow < fast < flip
+    # the Nyquist square wave: amplitude 1 at f_s / 2, counted once
+    assert flip == pytest.approx(2 * 1.0 * 5.0 / (1001 / dt), rel=1e-9)
+    assert math.isnan(caps_smoothness(np.zeros(1), dt))
 
 
 def test_effort_is_mean_absolute_torque_over_its_limit():

@@ -53,7 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvpf.control.functional import ControllerFn, device_params
-from auvpf.evaluation.metrics import high_frequency_share
+from auvpf.evaluation.metrics import caps_smoothness, high_frequency_share
 from auvpf.evaluation.trajectory import BASE_COLUMNS, Trajectory
 
 __all__ = [
@@ -525,9 +525,11 @@ def _metrics(
     chat_q = float(s[_S["chat_q"]] / (steps - 1) / interval)
     chat_r = float(s[_S["chat_r"]] / (steps - 1) / interval)
     conv = lane["conv"]
-    hf = None
+    hf = sm = None
     if tau_qr is not None:
-        hf = high_frequency_share(tau_qr.astype(np.float64) / scale[1:], interval, CUTOFF_HZ)
+        tau_n = tau_qr.astype(np.float64) / scale[1:]
+        hf = high_frequency_share(tau_n, interval, CUTOFF_HZ)
+        sm = caps_smoothness(tau_n, interval)
     rms_conv = rms_of("d2_conv", lane["n_conv"]) if conv else None
     return {
         "completed": lane["reached"],
@@ -552,6 +554,7 @@ def _metrics(
         "chattering_tau_q": chat_q,
         "chattering_tau_r": chat_r,
         "high_freq_power_share": hf,
+        "caps_smoothness": sm,
         "distance_travelled_m": float(s[_S["travel"]]),
         "return": float(s[_S["reward"]]),
     }
@@ -727,7 +730,7 @@ def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> lis
                 tau_scale=tuple(tr.meta.get("tau_scale", (10.0, 5.0, 5.0))),
             )  # fmt: skip
             if not spectral:
-                m["high_freq_power_share"] = None
+                m["high_freq_power_share"] = m["caps_smoothness"] = None
             meta = {k: tr.meta[k] for k in ("seed", "terminated", "truncated", "failure")}
             results.append(LaneResult(m, meta, tr if r in keep else None))
     finally:

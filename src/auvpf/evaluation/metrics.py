@@ -18,6 +18,7 @@ from auvpf.evaluation.geometry import distance_to_polyline, replay_switching, se
 
 __all__ = [
     "METRIC_KEYS",
+    "caps_smoothness",
     "chattering_index",
     "compute_metrics",
     "high_frequency_share",
@@ -43,6 +44,7 @@ METRIC_KEYS: tuple[tuple[str, str, str], ...] = (
     ("effort_tau_r", "effort τ_r", "{:.3f}"),
     ("chattering_index", "chattering index [1/s]", "{:.4f}"),
     ("high_freq_power_share", "power share > 1 Hz", "{:.4f}"),
+    ("caps_smoothness", "CAPS smoothness Sm", "{:.2e}"),
 )
 
 
@@ -99,6 +101,32 @@ def high_frequency_share(tau_normalised: np.ndarray, dt: float, cutoff_hz: float
     if total <= 1e-300:
         return 0.0
     return float(power[freq > cutoff_hz].sum() / total)
+
+
+def caps_smoothness(tau_normalised: np.ndarray, dt: float) -> float:
+    """The FFT smoothness measure of CAPS (Mysore et al., ICRA 2021), averaged over channels.
+
+    ``Sm = 2 / (n f_s) · Σ_{i=1}^{n} M_i f_i``: the amplitude-weighted mean
+    frequency of each mean-removed channel, with ``M_i`` the one-sided amplitude
+    spectrum (a sinusoid of amplitude A on a frequency bin gives ``M = A`` there),
+    ``f_i`` the bins' frequencies (``numpy.fft.rfftfreq``), ``n`` their number and
+    ``f_s = 1 / dt``. Smaller is smoother; a constant signal gives 0, and the
+    value grows with both the amplitude and the frequency of what moves (the
+    chattering index counts only step-to-step changes).
+    """
+    t = np.asarray(tau_normalised, dtype=float)
+    if t.ndim == 1:
+        t = t[:, None]
+    if len(t) < 2:
+        return float("nan")
+    n_t = len(t)
+    amp = np.abs(np.fft.rfft(t - t.mean(axis=0), axis=0)) * (2.0 / n_t)
+    amp[0] *= 0.5  # DC (zero after the mean is removed) and Nyquist count once
+    if n_t % 2 == 0:
+        amp[-1] *= 0.5
+    freq = np.fft.rfftfreq(n_t, d=dt)
+    n_bins = len(freq)
+    return float((2.0 / (n_bins / dt) * (amp * freq[:, None]).sum(axis=0)).mean())
 
 
 def path_errors(
@@ -201,6 +229,7 @@ def compute_metrics(
         "chattering_tau_q": chattering_index(tau_n[:, 1], dt),
         "chattering_tau_r": chattering_index(tau_n[:, 2], dt),
         "high_freq_power_share": high_frequency_share(tau_n[:, 1:], dt, cutoff_hz),
+        "caps_smoothness": caps_smoothness(tau_n[:, 1:], dt),
         "distance_travelled_m": float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum()),
     }
     if "reward" in columns:
