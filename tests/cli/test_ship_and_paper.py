@@ -117,9 +117,19 @@ def test_shipped_policies_are_the_median_validation_seed_of_finished_runs(name, 
     assert ship["chosen"] == cands[median_index([c["path_error_rms_m"] for c in cands])]["run"]
     assert "seeds 500-" in ship["rule"]  # validation paths, never the test path
     assert ship["retrain"].startswith(f"auvpf train --algo {algo} --seed {meta['seed']} ")
-    # the shipped weights act: a zero observation gives a finite action inside the box
-    action, _ = policy.predict(np.zeros(10, dtype=np.float32), deterministic=True)
-    assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
+    # the shipped weights steer the right way: at cruise (u = 1.5 m/s, all else 0), a
+    # heading error ψ_e = ψ_d − ψ of ±36° (±0.2 normalised by π) asks for yaw torque of its
+    # sign, a pitch error θ_e of ±36° for pitch torque of its sign (a network that did not
+    # learn to steer fails this half the time)
+    names = meta["obs_names"]
+    cruise = np.zeros(10, dtype=np.float32)
+    cruise[names.index("u")] = 1.5 / meta["obs_max"]["u"]
+    for err, channel in (("psi_e", 2), ("theta_e", 1)):
+        for value in (-0.2, 0.2):
+            obs = cruise.copy()
+            obs[names.index(err)] = value
+            action, _ = policy.predict(obs, deterministic=True)
+            assert np.sign(action[channel]) == np.sign(value), (err, value, action)
 
 
 @pytest.fixture(scope="module")

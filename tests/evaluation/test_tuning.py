@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
+
 from auvpf.control.pid import PidGains
-from auvpf.evaluation.tuning import W_INCOMPLETE, evaluate_gains, tune_pid
+from auvpf.evaluation.tuning import START_GAINS, W_INCOMPLETE, evaluate_gains, tune_pid
 
 
 def test_cost_penalises_gains_that_never_finish_the_path():
@@ -13,9 +15,13 @@ def test_cost_penalises_gains_that_never_finish_the_path():
     assert cost[1] >= W_INCOMPLETE
 
 
-def test_tuning_is_reproducible_and_never_worse_than_its_start():
+def test_tuning_is_reproducible_and_reports_the_costs_of_what_it_returns():
     kw = {"seed": 3, "n_paths": 1, "n_random": 2, "rounds": 1, "max_time_s": 30.0}
     a, b = tune_pid(**kw), tune_pid(**kw)
     assert a.gains == b.gains and a.cost == b.cost
-    assert a.cost <= a.start_cost
     assert a.to_dict()["settings"]["path_seeds"] == [0]
+    # the reported costs are those of the returned and the start gains, evaluated afresh
+    fresh = evaluate_gains([a.gains, START_GAINS], [0], max_time_s=30.0)
+    assert a.cost == pytest.approx(fresh[0], rel=1e-9)
+    assert a.start_cost == pytest.approx(fresh[1], rel=1e-9)
+    assert a.cost < a.start_cost  # this search found better gains than its start

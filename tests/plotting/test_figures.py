@@ -37,7 +37,11 @@ def test_test_figures_are_written_as_png_and_pdf_at_paper_width(tmp_path):
         assert pdf.read_bytes()[:4] == b"%PDF"
         h, w = imread(png).shape[:2]
         assert 800 <= w <= 1100  # 6.5 in at 150 dpi, trimmed to the drawing
-        assert h > 300
+        img = imread(png)[..., :3]
+        # both controllers are drawn: pixels in their line colours (tab:blue, tab:red)
+        for rgb in ((0.122, 0.467, 0.706), (0.839, 0.153, 0.157)):
+            near = np.all(np.abs(img - np.array(rgb)) < 0.06, axis=-1)
+            assert near.sum() > 50, (png.name, rgb)
 
 
 def test_path_figure_draws_each_controller_from_the_start_with_depth_down():

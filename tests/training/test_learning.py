@@ -61,6 +61,6 @@ def test_short_sb3_run_beats_the_untrained_policy(tmp_path):
     untrained = episode_returns(
         sb3_actor_layers(make_sb3_model(cfg, make_env(cfg, 1), 0)), core, 32
     )
-    train_sb3(cfg, tmp_path, 0, [1], quiet=True)
+    train_sb3(cfg, tmp_path, 0, [1])
     trained = episode_returns(load_policy(tmp_path).layers, core, 32)
     clearly_better(trained, untrained)

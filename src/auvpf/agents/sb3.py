@@ -126,8 +126,6 @@ def train_sb3(
     folder: Path,
     seed: int,
     parts: Sequence[int],
-    init: Path | None = None,
-    quiet: bool = False,
 ) -> Any:
     """Train with Stable-Baselines3 through ``parts``, write the run folder, return the model."""
     _require_sb3()
@@ -135,8 +133,6 @@ def train_sb3(
     from auvpf.training.logs import EpisodeLog, policy_metadata
     from auvpf.training.run import make_part_core
 
-    if init is not None:
-        raise ValueError("--init is supported by the jax backend only")
     folder = Path(folder)
     model, t_start, wall = None, time.perf_counter(), 0.0
     for part in parts:
