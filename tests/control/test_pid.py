@@ -106,3 +106,44 @@ def test_gains_file_round_trip_and_errors(tmp_path):
         PidGains(pitch_kp=math.nan)
     with pytest.raises(ValueError, match="length 10"):
         PidPolicy().predict(np.zeros(9))
+
+
+# ------------------------------------------------- the PID and the env it drives (issue 9)
+def _core(**task):
+    from auvpf.tasks import make_core
+    from auvpf.tasks.config import from_mapping
+
+    return make_core("path", from_mapping(task))
+
+
+def test_a_pid_with_other_scaling_limits_or_step_is_refused_naming_what_differs():
+    from auvpf.evaluation.comparison import check_compatible
+
+    core = _core()
+    check_compatible("pid", PidPolicy(), core)  # the defaults are the env's
+    other_core = _core(obs_max={"u": 2.0})
+    with pytest.raises(
+        ValueError, match=r"controller pid: the PID has obs_max\.u = 2\.5, the env 2"
+    ):
+        check_compatible("pid", PidPolicy(), other_core)
+    with pytest.raises(ValueError, match=r"tau_max = \[8\.0, 5\.0, 5\.0\]"):
+        check_compatible("pid", PidPolicy(tau_max=(8.0, 5.0, 5.0)), core)
+    with pytest.raises(ValueError, match=r"dt = 0\.05 s, the env with 0\.1 s"):
+        check_compatible("pid", PidPolicy(dt=0.05), core)
+    with pytest.raises(ValueError, match="observation 'invariant'"):
+        check_compatible("pid", PidPolicy(), _core(observation="invariant"))
+
+
+def test_the_pid_built_for_a_core_takes_its_scaling_and_acts_on_physical_values():
+    core = _core(obs_max={"u": 2.0, "psi_e": 2.0})
+    pid = PidPolicy.for_core(core)
+    assert pid.mismatch(core) is None
+    assert pid.obs_max[0] == 2.0 and pid.obs_max[8] == 2.0 and pid.obs_max[7] == math.pi
+    # the same physical state, normalised by each env's own maxima, gives the same torques
+    raw = np.array([1.2, 0.0, 0.0, 0.01, -0.02, 0.0, 0.3, 0.05, -0.4, 0.3])
+    default = PidPolicy()
+    t_default = default.torques(raw / np.asarray(DEFAULT_OBS_MAX))
+    t_core = pid.torques(raw / pid.obs_max)
+    np.testing.assert_allclose(t_core, t_default, rtol=1e-12)
+    with pytest.raises(ValueError, match="the PID reads the paper's observation"):
+        PidPolicy.for_core(_core(observation="invariant_tau"))

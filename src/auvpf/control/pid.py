@@ -45,14 +45,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DEFAULT_OBS_MAX", "Pid", "PidGains", "PidPolicy", "load_pid"]
+__all__ = ["DEFAULT_OBS_MAX", "PID_OBS_NAMES", "Pid", "PidGains", "PidPolicy", "load_pid"]
 
 #: eq. (11) maxima in observation order [u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e] (SPEC 4)
 DEFAULT_OBS_MAX: tuple[float, ...] = (
     2.5, 0.5, 0.5, 0.5, 0.5, math.pi / 2, math.pi, math.pi, math.pi, 2.5,
 )  # fmt: skip
 
-_U, _Q, _R, _THETA_E, _PSI_E, _U_E = 0, 3, 4, 7, 8, 9
+#: the observation the PID reads: the paper's eq. (8), in this order
+PID_OBS_NAMES = ("u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e")
+_U, _Q, _R, _THETA_E, _PSI_E, _U_E = (PID_OBS_NAMES.index(k) for k in
+                                      ("u", "q", "r", "theta_e", "psi_e", "u_e"))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -207,6 +210,51 @@ class PidPolicy:
         self.surge = Pid(g["surge_kp"], g["surge_ki"], 0.0, lo[0], hi[0], dt)
         self.pitch = Pid(g["pitch_kp"], g["pitch_ki"], g["pitch_kd"], lo[1], hi[1], dt)
         self.heading = Pid(g["heading_kp"], g["heading_ki"], g["heading_kd"], lo[2], hi[2], dt)
+
+    @classmethod
+    def for_core(cls, core: Any, gains: PidGains | Sequence[PidGains] | None = None) -> PidPolicy:
+        """The PID that drives the task core ``core``: its torque limits, observation maxima
+        and Δt (the gains are the vehicle's own business: the tuned defaults when omitted).
+
+        Raises ValueError when the core's observation is not the one the PID reads.
+        """
+        names = tuple(core.obs_names)
+        if names != PID_OBS_NAMES:
+            raise ValueError(
+                f"the PID reads the paper's observation {list(PID_OBS_NAMES)}; the environment's "
+                f"observation {core.config.observation!r} is {list(names)}"
+            )
+        return cls(
+            gains,
+            tau_min=tuple(float(x) for x in core.vehicle.tau_min),
+            tau_max=tuple(float(x) for x in core.vehicle.tau_max),
+            obs_max=core.config.obs_max.as_tuple(),
+            dt=float(core.config.dt),
+        )
+
+    def mismatch(self, core: Any) -> str | None:
+        """What differs between this PID and the task core ``core`` it would drive, or None.
+
+        The PID un-normalises the observation with its ``obs_max`` and maps its torques
+        with its limits; run on an env with other ones it would act on wrong numbers.
+        """
+        names = tuple(core.obs_names)
+        if names != PID_OBS_NAMES:
+            return (f"the PID reads the paper's observation, but the environment's observation "
+                    f"{core.config.observation!r} is {list(names)}")  # fmt: skip
+        env_max = np.asarray(core.config.obs_max.as_tuple(), dtype=float)
+        for i, name in enumerate(PID_OBS_NAMES):
+            if abs(self.obs_max[i] - env_max[i]) > 1e-9:
+                return f"the PID has obs_max.{name} = {self.obs_max[i]:g}, the env {env_max[i]:g}"
+        for label, mine, theirs in (("tau_min", self.tau_min, core.vehicle.tau_min),
+                                    ("tau_max", self.tau_max, core.vehicle.tau_max)):  # fmt: skip
+            theirs = np.asarray(theirs, dtype=float)
+            if np.any(np.abs(mine - theirs) > 1e-9):
+                return (f"the PID has {label} = {[float(x) for x in mine]}, the env's vehicle "
+                        f"{[float(x) for x in theirs]}")  # fmt: skip
+        if abs(self.surge.dt - float(core.config.dt)) > 1e-12:
+            return f"the PID steps with dt = {self.surge.dt:g} s, the env with {core.config.dt:g} s"
+        return None
 
     def reset(self) -> None:
         """Clear the integrators (call at the start of an episode)."""

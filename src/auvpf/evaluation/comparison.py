@@ -149,17 +149,24 @@ def controller_task(policy: Any) -> dict[str, Any]:
 
 
 def check_compatible(name: str, policy: Any, env: Any) -> None:
-    """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11).
+    """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
+    or a PID whose observation maxima, torque limits or Δt differ from the env's.
 
     ``env`` is an environment or its task core.
 
     A saved policy records the ``obs_max`` it was trained with; fed a
     differently normalised observation it would act on wrong numbers.
     """
+    from auvpf.control.pid import PidPolicy
     from auvpf.tasks.core import TaskCore
 
     recorded = getattr(policy, "obs_max", None)
     core = env if isinstance(env, TaskCore) else getattr(env.unwrapped, "core", None)
+    if isinstance(policy, PidPolicy):
+        why = policy.mismatch(core) if core is not None else None
+        if why is not None:
+            raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")
+        return
     size = getattr(policy, "obs_size", None)
     if core is not None and isinstance(size, int) and size != core.obs_size:
         raise ValueError(
