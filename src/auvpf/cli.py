@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -42,8 +43,40 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def default_jax_cache() -> str | None:
+    """Where the command line keeps JAX's persistent compilation cache, or None for none.
+
+    ``$AUVPF_JAX_CACHE`` (a folder, or ``0`` for none), else an already set
+    ``$JAX_COMPILATION_CACHE_DIR``, else ``$XDG_CACHE_HOME/auvpf/jax`` (by default
+    ``~/.cache/auvpf/jax``). A command's XLA compilations (seconds each) are then
+    reused by the next command with the same shapes instead of redone.
+    """
+    own = os.environ.get("AUVPF_JAX_CACHE")
+    if own is not None:
+        return None if own.strip() in ("", "0") else own
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return os.environ["JAX_COMPILATION_CACHE_DIR"]
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "auvpf", "jax")
+
+
+def _enable_jax_cache() -> None:
+    path = default_jax_cache()
+    if path is None:
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return  # an unwritable home: compile every time, as without the cache
+    if "jax" in sys.modules:  # called in a process that already uses JAX
+        sys.modules["jax"].config.update("jax_compilation_cache_dir", path)
+    else:  # read by JAX when it is imported (commands that never need it do not pay)
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
+    _enable_jax_cache()
     command = next((a for a in args_list if not a.startswith("-")), None)
     parser = build_parser(only=command if command in COMMANDS else None)
     if command not in COMMANDS:
