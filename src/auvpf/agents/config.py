@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from auvpf.tasks.config import ConfigError  # one error class for every config
+
 __all__ = [
     "ALGO_PRESETS",
     "AgentConfig",
@@ -34,10 +36,6 @@ __all__ = [
     "shipped_config",
     "task_config",
 ]
-
-
-class ConfigError(ValueError):
-    """A config file or override that cannot be applied (unknown key, wrong type)."""
 
 
 @dataclass(frozen=True)
