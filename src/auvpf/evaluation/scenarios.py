@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from auvpf import seeds
+
 __all__ = ["SUITES", "Scenario", "make_scenario", "parse_current", "suite_config"]
 
 
@@ -46,7 +48,7 @@ def suite_config() -> Any:
     return TaskConfig(paths=PathConfig(generator="multileg"))
 
 
-PART2_SEED_START = 1000  # evaluation seeds; tuning uses seeds below this
+PART2_SEED_START = seeds.EVALUATION.start  # evaluation seeds (auvpf.seeds: the whole split)
 #: registered env id -> task kind of its core (``auvpf.envs.auv_env``)
 ENV_KINDS: dict[str, str] = {
     "auvpf/AttitudeTracking-v0": "attitude",
@@ -54,7 +56,10 @@ ENV_KINDS: dict[str, str] = {
     "auvpf/PaperPath-v0": "paper",
 }
 #: name -> (first reset seed, number of paths) of the multi-leg suites
-SUITES: dict[str, tuple[int, int]] = {"val": (2000, 50), "test": (3000, 100)}
+SUITES: dict[str, tuple[int, int]] = {
+    "val": (seeds.SUITE_VAL.start, len(seeds.SUITE_VAL)),
+    "test": (seeds.SUITE_TEST.start, len(seeds.SUITE_TEST)),
+}
 
 
 @dataclass(frozen=True)

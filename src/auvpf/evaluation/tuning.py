@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from auvpf.control.pid import PidGains, PidPolicy
+from auvpf.seeds import TUNING
 
 __all__ = ["GAIN_RANGES", "START_GAINS", "TuningResult", "evaluate_gains", "main", "tune_pid"]
 
@@ -189,7 +190,12 @@ def tune_pid(
     """
     say = log or (lambda _msg: None)
     start = start if start is not None else START_GAINS
-    seeds = tuple(range(n_paths))
+    if not 1 <= n_paths <= len(TUNING):
+        raise ValueError(
+            f"n_paths = {n_paths}: the tuning paths are reset seeds "
+            f"{TUNING.start}-{TUNING.stop - 1} (auvpf.seeds), so 1 to {len(TUNING)}"
+        )
+    seeds = tuple(TUNING[:n_paths])
     cache: dict[str, Any] = {}
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from auvpf import seeds
+
 __all__ = [
     "VALIDATION_SEED_START",
     "median_index",
@@ -40,7 +42,7 @@ __all__ = [
     "validation_scores",
 ]
 
-VALIDATION_SEED_START = 500
+VALIDATION_SEED_START = seeds.SHIP_VALIDATION.start
 _META_DROP = ("format", "version", "network", "weights", "sha256")
 
 
