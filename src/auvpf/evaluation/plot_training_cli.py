@@ -13,19 +13,30 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf plot-training``."""
-    from auvpf.plotting.training import load_training_run, save_training_figure
+    from auvpf.plotting.training import (
+        load_training_run,
+        load_validation_run,
+        save_training_figure,
+        save_validation_figure,
+    )
 
     if args.window < 1:
         raise ValueError(f"--window must be at least 1, got {args.window}")
     runs: dict[str, Any] = {}
+    vals: dict[str, Any] = {}
     for item in args.runs:
         name, _, folder = item.rpartition("=") if "=" in item else ("", "", item)
         label = name or Path(folder.split(",")[0]).resolve().name
         if label in runs:
             raise ValueError(f"training run label {label!r} is given twice (use NAME=RUN_DIR)")
         runs[label] = load_training_run(folder)
+        val = load_validation_run(folder)
+        if val:
+            vals[label] = val
     with staged_output(args.out, args.overwrite) as tmp:
         paths = save_training_figure(runs, tmp, window=args.window)
+        if vals:  # runs trained with train.validate_every: their validation curves too
+            paths += save_validation_figure(vals, tmp)
     print(f"wrote {', '.join(str(Path(args.out) / p.name) for p in paths)}")
     return 0
 
@@ -36,7 +47,9 @@ def register(subparsers: Any) -> None:
         "plot-training", help="draw Fig. 6 (episode rewards per training part) from run folders",
         description="Draw episode rewards and their moving average per training part (Fig. 6). "
                     "A run folder holds episodes.csv or seed_<n>/episodes.csv (seeds shaded); "
-                    "NAME=DIR1,DIR2,... pools the seeds of several run folders into one curve.",
+                    "NAME=DIR1,DIR2,... pools the seeds of several run folders into one curve. "
+                    "Runs with part<N>/validation.csv (train.validate_every) also get "
+                    "fig6_validation: completion and path error on validation against steps.",
     )  # fmt: skip
     p.add_argument("runs", nargs="+", metavar="[NAME=]RUN_DIR", help="training run folders")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")

@@ -22,10 +22,14 @@ from auvpf.plotting.figures import STYLE, WIDTH, save_figure
 
 __all__ = [
     "load_training_run",
+    "load_validation_run",
     "moving_average",
     "plot_training",
+    "plot_validation",
     "read_episodes",
+    "read_validation",
     "save_training_figure",
+    "save_validation_figure",
 ]
 
 REQUIRED = ("part", "episode", "reward")
@@ -163,3 +167,90 @@ def save_training_figure(runs: Mapping[str, Sequence[Any]], folder: str | Path,
                          window: int = 20) -> list[Path]:  # fmt: skip
     """Draw Fig. 6 and write ``fig6_training_rewards.png`` / ``.pdf`` into ``folder``."""
     return save_figure(plot_training(runs, window), folder, "fig6_training_rewards")
+
+
+# ------------------------------------------------------- periodic validation curves
+VALIDATION_REQUIRED = ("part", "global_step", "completion_rate", "path_error_rms_m")
+
+
+def read_validation(path: str | Path) -> dict[str, np.ndarray]:
+    """Read one ``part<N>/validation.csv`` (``auvpf.training.validation``) as columns:
+    ``global_step``, ``completion_rate``, ``path_error_rms_m`` (NaN where empty), in order.
+
+    Raises
+    ------
+    ValueError
+        For a missing column or a non-numeric value (with the row).
+    """
+    path = Path(path)
+    with path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        missing = [c for c in VALIDATION_REQUIRED if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: missing column(s) {', '.join(missing)}")
+        cols: dict[str, list[float]] = {k: [] for k in VALIDATION_REQUIRED[1:]}
+        for i, row in enumerate(reader, start=2):
+            try:
+                for k in cols:
+                    cols[k].append(float(row[k]) if row[k] != "" else np.nan)
+            except (TypeError, ValueError):
+                raise ValueError(f"{path}: row {i} has a non-numeric value") from None
+    return {k: np.asarray(v) for k, v in cols.items()}
+
+
+def load_validation_run(folder: str | Path) -> list[dict[str, np.ndarray]]:
+    """The validation rows of every seed of a run folder (comma-joined folders pool their
+    seeds, as :func:`load_training_run`); a seed without ``validation.csv`` gives none."""
+    if isinstance(folder, str) and "," in folder:
+        return [v for f in folder.split(",") if f for v in load_validation_run(f)]
+    folder = Path(folder)
+    seed_dirs = [folder] if (folder / "episodes.csv").is_file() else sorted(
+        p.parent for p in folder.glob("seed_*/episodes.csv"))  # fmt: skip
+    out = []
+    for d in seed_dirs:
+        files = sorted(d.glob("part*/validation.csv"))
+        if files:
+            tabs = [read_validation(f) for f in files]
+            out.append({k: np.concatenate([t[k] for t in tabs]) for k in tabs[0]})
+    return out
+
+
+def plot_validation(runs: Mapping[str, Sequence[dict[str, np.ndarray]]]) -> Any:
+    """Completion rate and mean 3D path-error RMS on the validation scenario against the
+    training step: one colour per run, a thin line per seed and the seeds' mean bold."""
+    import matplotlib.pyplot as plt
+
+    from auvpf.plotting.figures import _color
+
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(1, 2, figsize=(WIDTH, 2.9), layout="constrained")
+        for i, (label, seeds) in enumerate(runs.items()):
+            c = _color(i)
+            for key, ax, scale in (("completion_rate", axes[0], 100.0),
+                                   ("path_error_rms_m", axes[1], 1.0)):  # fmt: skip
+                for s in seeds:
+                    ax.plot(s["global_step"] / 1e6, s[key] * scale, color=c, lw=0.6, alpha=0.45)
+                steps = sorted({float(x) for s in seeds for x in s["global_step"]})
+                mean = [np.nanmean([s[key][s["global_step"] == x][0] * scale for s in seeds
+                                    if np.any(s["global_step"] == x)]) for x in steps]  # fmt: skip
+                ax.plot(
+                    np.asarray(steps) / 1e6,
+                    mean,
+                    color=c,
+                    lw=1.6,
+                    label=f"{label} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})",
+                )
+        axes[0].set_ylabel("validation paths completed [%]")
+        axes[0].set_ylim(-3, 103)
+        axes[1].set_ylabel("mean 3D path-error RMS [m]")
+        axes[1].set_yscale("log")
+        for ax in axes:
+            ax.set_xlabel("environment steps [M]")
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(3, len(labels)))
+    return fig
+
+
+def save_validation_figure(runs: Mapping[str, Sequence[Any]], folder: str | Path) -> list[Path]:
+    """Draw the validation curves and write ``fig6_validation.png`` / ``.pdf`` into ``folder``."""
+    return save_figure(plot_validation(runs), folder, "fig6_validation")
