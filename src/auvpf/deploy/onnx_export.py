@@ -1,0 +1,446 @@
+"""A trained policy as an ONNX graph: raw measurements in, torques in N and N m out.
+
+The graph computes, for a batch of N observations (docs/deploy.md)::
+
+    x        = observation / divisors    eq. (11), in float32 as the env does it
+    action   = tanh(W_n relu(... relu(W_1 x + b_1) ...) + b_n)      the actor, in [-1, 1]^3
+    tau_cmd  = tau_min + (clip(action, -1, 1) + 1) / 2 (tau_max - tau_min)      eq. (12)
+    tau      = (1 - alpha) filter_state + alpha tau_cmd                          eq. (13)
+
+Inputs ``observation`` (N, n) float32 in the units of the observation variant
+(un-normalised) and ``filter_state`` (N, 3) float32, the torques applied at the
+previous control step (zeros at the start). Outputs ``tau`` (N, 3) float32, the
+torques to apply now [N, N m, N m]; ``filter_state_next``, equal to ``tau``, to
+feed back at the next step; and ``action`` (N, 3), the policy's normalised output
+(what the Gymnasium env's ``step`` takes; the env applies eqs. 12-13 itself).
+
+``alpha = dt / (T_f + dt)`` per channel (1, i.e. no filter, on τ_u unless the
+policy's task filtered it; 1 on every channel when T_f = 0). The network runs in
+float64 by default, as :meth:`auvpf.control.policy.Policy.predict` does, so the two
+agree to the last float32 bit on almost every observation.
+
+The model's metadata (``onnx`` ``metadata_props``) holds the observation variant,
+its entry names, units and divisors, the torque limits, Δt, T_f, alpha, the
+SHA-256 of the policy's ``.npz`` and ``.json`` and the whole contract as JSON
+under ``auvpf.contract``.
+
+Building needs ``onnx``; running an exported file (:class:`OnnxController`) needs
+``onnxruntime``. Neither is imported by ``import auvpf``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from auvpf.control.policy import Policy, PolicyError, load_policy
+
+__all__ = [
+    "CONTRACT_FORMAT",
+    "CONTRACT_VERSION",
+    "OnnxController",
+    "build_onnx_model",
+    "deployment_contract",
+    "export_onnx",
+    "read_contract",
+]
+
+CONTRACT_FORMAT = "auvpf-onnx-policy"
+CONTRACT_VERSION = 1
+OPSET = 17
+IR_VERSION = 8  # onnxruntime >= 1.10 reads it
+PRECISIONS = ("float64", "float32")
+
+#: observation entries that are divided by an ``obs_max`` field of the same name
+_OBS_MAX_ENTRIES = ("u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e")
+#: entries that are not divided (sin/cos of an angle)
+_UNIT_ENTRIES = ("sin_psi_e", "cos_psi_e")
+#: entries divided by the torque scale (the applied torques)
+_TAU_ENTRIES = ("tau_u", "tau_q", "tau_r")
+
+
+def _need(module: str) -> Any:
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ImportError(
+            f'{module} is not installed; install the extra: pip install "auvpf[onnx]"'
+        ) from None
+
+
+def _task_config(policy: Policy, where: str) -> Any:
+    """The task configuration the policy was trained with (its metadata)."""
+    from auvpf.tasks.config import ConfigError, TaskConfig, from_mapping
+
+    cfg = policy.meta.get("task", {}).get("config")
+    if cfg is None:
+        return TaskConfig()
+    try:
+        return from_mapping(dict(cfg), where=f"{where}: task.config")
+    except ConfigError as exc:
+        raise PolicyError(str(exc)) from None
+
+
+def _limits(policy: Policy, where: str) -> tuple[np.ndarray, np.ndarray]:
+    lim = policy.meta.get("action_limits")
+    if lim is None:
+        from auvpf.vehicle.params import load_vehicle
+
+        v = load_vehicle("remus100")
+        return np.asarray(v.tau_min, float), np.asarray(v.tau_max, float)
+    try:
+        lo = np.asarray(lim["tau_min"], dtype=float)
+        hi = np.asarray(lim["tau_max"], dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PolicyError(f"{where}: action_limits is malformed ({exc})") from None
+    if lo.shape != (3,) or hi.shape != (3,) or not np.all(np.isfinite(lo + hi)) or np.any(lo >= hi):
+        raise PolicyError(
+            f"{where}: action_limits tau_min = {lo.tolist()}, tau_max = {hi.tolist()} "
+            "must be 3 finite numbers each with tau_min < tau_max"
+        )
+    return lo, hi
+
+
+def _divisors(names: tuple[str, ...], config: Any, tau_scale: np.ndarray, variant: str) -> list:
+    out = []
+    for name in names:
+        if name in _OBS_MAX_ENTRIES:
+            out.append(float(getattr(config.obs_max, name)))
+        elif name in _UNIT_ENTRIES:
+            out.append(1.0)
+        elif name in _TAU_ENTRIES:
+            out.append(float(tau_scale[_TAU_ENTRIES.index(name)]))
+        else:
+            known = ", ".join((*_OBS_MAX_ENTRIES, *_UNIT_ENTRIES, *_TAU_ENTRIES))
+            raise ValueError(
+                f"observation {variant!r}: entry {name!r} has no known raw form, so it cannot "
+                f"be exported (exportable entries: {known})"
+            )
+    return out
+
+
+def _check_variant(config: Any, divisors: list[float], names: tuple[str, ...]) -> None:
+    """Check on random states that the variant really is ``raw entry / divisor``.
+
+    A registered variant that reuses an entry name for something else (say a
+    squared error) would otherwise be exported wrong without a word.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from auvpf.tasks.core import make_core
+
+    core = make_core("path", config)
+    rng = np.random.default_rng(0)
+    n = 8
+    states, _ = jax.vmap(core.reset)(jax.random.split(jax.random.key(0), n))
+    f32 = jnp.float32
+    nu = rng.uniform(-1, 1, (n, 5)) * [2, 0.4, 0.4, 0.4, 0.4]
+    att = rng.uniform(-1, 1, (n, 2)) * [1.2, 3.0]
+    tau = rng.uniform(-1, 1, (n, 3)) * [5, 4, 4] + [5, 0, 0]
+    states = states._replace(
+        nu=jnp.asarray(nu, f32),
+        eta=states.eta.at[:, 3:5].set(jnp.asarray(att, f32)),
+        tau=jnp.asarray(tau, f32),
+    )
+    got = np.asarray(jax.vmap(core.observe)(states), dtype=float)
+    errs = jax.vmap(core._errors)(states)
+    nu, eta, tau = (np.asarray(a, float) for a in (states.nu, states.eta, states.tau))
+    te, pe, ue = (np.asarray(a, float) for a in errs[:3])
+    raw = {
+        "u": nu[:, 0], "v": nu[:, 1], "w": nu[:, 2], "q": nu[:, 3], "r": nu[:, 4],
+        "theta": eta[:, 3], "psi": eta[:, 4], "theta_e": te, "psi_e": pe, "u_e": ue,
+        "sin_psi_e": np.sin(pe), "cos_psi_e": np.cos(pe),
+        "tau_u": tau[:, 0], "tau_q": tau[:, 1], "tau_r": tau[:, 2],
+    }  # fmt: skip
+    want = np.stack([raw[k] for k in names], axis=1) / np.asarray(divisors)
+    bad = np.argwhere(~np.isclose(got, want, rtol=1e-5, atol=1e-6))
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        raise ValueError(
+            f"observation {config.observation!r}: entry {names[j]!r} is not its raw value "
+            f"divided by {divisors[j]:g} (got {got[i, j]:.6g}, expected {want[i, j]:.6g}); "
+            "this variant cannot be exported"
+        )
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) -> dict[str, Any]:
+    """What the exported graph computes and expects (the ``auvpf.contract`` metadata).
+
+    Parameters
+    ----------
+    policy : Policy
+        A loaded policy.
+    files : dict, optional
+        ``{"npz": path, "json": path}`` of the policy, whose SHA-256 are recorded.
+    """
+    from auvpf.tasks.observations import get_observation
+
+    where = str(files["json"]) if files else repr(policy)
+    config = _task_config(policy, where)
+    variant = policy.task_overrides.get("observation", config.observation)
+    if variant != config.observation:
+        config = config.replace(observation=variant)
+    obs = get_observation(variant)
+    if obs.size != policy.obs_size:
+        raise PolicyError(
+            f"{where}: the network takes {policy.obs_size} inputs but observation "
+            f"{variant!r} has {obs.size}"
+        )
+    recorded = policy.meta.get("obs_names")
+    if recorded is not None and list(recorded) != list(obs.names):
+        raise PolicyError(
+            f"{where}: obs_names {list(recorded)} differ from observation {variant!r}'s "
+            f"{list(obs.names)}"
+        )
+    if policy.obs_max:
+        from auvpf.tasks.config import ObservationScale
+
+        config = config.replace(obs_max=ObservationScale(**policy.obs_max))
+    lo, hi = _limits(policy, where)
+    tau_scale = np.maximum(np.abs(lo), np.abs(hi))
+    divisors = _divisors(obs.names, config, tau_scale, variant)
+    _check_variant(config, divisors, obs.names)
+    alpha = float(config.filter_alpha)
+    alphas = [alpha if config.filter_surge else 1.0, alpha, alpha]
+    contract: dict[str, Any] = {
+        "format": CONTRACT_FORMAT,
+        "version": CONTRACT_VERSION,
+        "algorithm": policy.algorithm,
+        "observation": variant,
+        "obs_names": list(obs.names),
+        "obs_units": list(obs.units),
+        "obs_divisors": divisors,
+        "action_names": ["tau_u", "tau_q", "tau_r"],
+        "action_units": ["N", "N m", "N m"],
+        "tau_min": lo.tolist(),
+        "tau_max": hi.tolist(),
+        "dt": float(config.dt),
+        "filter_time_constant": float(config.filter_time_constant),
+        "filter_surge": bool(config.filter_surge),
+        "filter_alpha": alphas,
+        "lookahead": float(config.lookahead),
+        "switch_radius": float(config.switch_radius),
+        "theta_d_max": float(config.theta_d_max),
+        "package_version": str(policy.meta.get("package_version", "")),
+        "weights_sha256": str(policy.meta.get("sha256", "")),
+    }
+    if files:
+        contract["policy_files"] = {k: Path(p).name for k, p in files.items()}
+        contract["policy_sha256"] = {k: _sha256(Path(p)) for k, p in files.items()}
+    return contract
+
+
+def build_onnx_model(policy: Policy, contract: dict[str, Any], precision: str = "float64") -> Any:
+    """The ONNX ``ModelProto`` of ``policy`` under ``contract`` (module docstring)."""
+    onnx = _need("onnx")
+    from onnx import TensorProto, helper, numpy_helper
+
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    np_t = np.float64 if precision == "float64" else np.float32
+    onnx_t = TensorProto.DOUBLE if precision == "float64" else TensorProto.FLOAT
+    n_obs = policy.obs_size
+    inits: list[Any] = []
+
+    def const(name: str, value: Any) -> str:
+        inits.append(numpy_helper.from_array(np.asarray(value, dtype=np_t), name))
+        return name
+
+    # the division in float32, as the env normalises (so the network sees the env's numbers)
+    inits.append(
+        numpy_helper.from_array(np.asarray(contract["obs_divisors"], np.float32), "divisors")
+    )
+    nodes = [
+        helper.make_node("Div", ["observation", "divisors"], ["obs_n"]),
+        helper.make_node("Cast", ["obs_n"], ["h0"], to=onnx_t),
+    ]
+    x = "h0"
+    acts = {"relu": "Relu", "tanh": "Tanh", "identity": None}
+    net = policy.meta["network"]
+    for i, (w, b) in enumerate(policy.layers):
+        last = i == len(policy.layers) - 1
+        act = acts[net.get("output_activation", "tanh") if last else net.get("activation", "relu")]
+        lin = f"lin{i}"
+        nodes.append(
+            helper.make_node(
+                "Gemm", [x, const(f"layer{i}/kernel", w), const(f"layer{i}/bias", b)], [lin]
+            )
+        )
+        x = lin
+        if act is not None:
+            nodes.append(helper.make_node(act, [lin], [f"act{i}"]))
+            x = f"act{i}"
+    lo = np.asarray(contract["tau_min"], float)
+    hi = np.asarray(contract["tau_max"], float)
+    alpha = np.asarray(contract["filter_alpha"], float)
+    nodes += [
+        helper.make_node("Cast", [x], ["action"], to=TensorProto.FLOAT),
+        helper.make_node("Clip", [x, const("minus_one", -1.0), const("one", 1.0)], ["a_clip"]),
+        helper.make_node("Add", ["a_clip", "one"], ["a_plus"]),
+        helper.make_node("Mul", ["a_plus", const("half_range", 0.5 * (hi - lo))], ["a_span"]),
+        helper.make_node("Add", ["a_span", const("tau_min", lo)], ["tau_cmd"]),
+        helper.make_node("Cast", ["filter_state"], ["prev_x"], to=onnx_t),
+        helper.make_node("Mul", ["prev_x", const("one_minus_alpha", 1.0 - alpha)], ["keep"]),
+        helper.make_node("Mul", ["tau_cmd", const("alpha", alpha)], ["new"]),
+        helper.make_node("Add", ["keep", "new"], ["tau_x"]),
+        helper.make_node("Cast", ["tau_x"], ["tau"], to=TensorProto.FLOAT),
+        helper.make_node("Identity", ["tau"], ["filter_state_next"]),
+    ]
+    f32 = TensorProto.FLOAT
+    graph = helper.make_graph(
+        nodes,
+        f"auvpf_{contract['algorithm']}_{contract['observation']}",
+        [
+            helper.make_tensor_value_info("observation", f32, ["N", n_obs]),
+            helper.make_tensor_value_info("filter_state", f32, ["N", 3]),
+        ],
+        [
+            helper.make_tensor_value_info("tau", f32, ["N", 3]),
+            helper.make_tensor_value_info("filter_state_next", f32, ["N", 3]),
+            helper.make_tensor_value_info("action", f32, ["N", 3]),
+        ],
+        initializer=inits,
+        doc_string=(
+            "observation (raw, units in metadata obs_units) -> tau [N, N m, N m]; "
+            "filter_state = the tau of the previous step (zeros at start); see docs/deploy.md"
+        ),
+    )
+    model = helper.make_model(
+        graph,
+        producer_name="auvpf",
+        producer_version=contract.get("package_version") or "",
+        opset_imports=[helper.make_opsetid("", OPSET)],
+        ir_version=IR_VERSION,
+        doc_string=f"auvpf {contract['algorithm']} policy, observation {contract['observation']}",
+    )
+    props = {
+        "auvpf.contract": json.dumps({**contract, "precision": precision}),
+        "observation": contract["observation"],
+        "obs_names": json.dumps(contract["obs_names"]),
+        "obs_units": json.dumps(contract["obs_units"]),
+        "obs_divisors": json.dumps(contract["obs_divisors"]),
+        "tau_min": json.dumps(contract["tau_min"]),
+        "tau_max": json.dumps(contract["tau_max"]),
+        "dt": repr(contract["dt"]),
+        "filter_time_constant": repr(contract["filter_time_constant"]),
+        "filter_alpha": json.dumps(contract["filter_alpha"]),
+    }
+    for k, v in (contract.get("policy_sha256") or {}).items():
+        props[f"policy_sha256_{k}"] = v
+    helper.set_model_props(model, props)
+    onnx.checker.check_model(model)
+    return model
+
+
+def _policy_files(spec: str | Path) -> dict[str, Path]:
+    from auvpf.control.policy import _resolve
+
+    npz, js = _resolve(spec)
+    meta_weights = json.loads(js.read_text()).get("weights")
+    if meta_weights:
+        npz = js.parent / meta_weights
+    return {"npz": npz, "json": js}
+
+
+def export_onnx(
+    spec: str | Path, out: str | Path, *, precision: str = "float64", overwrite: bool = False
+) -> dict[str, Any]:
+    """Export the policy ``spec`` (shipped name, run folder, ``.npz`` or ``.json``) to ``out``.
+
+    Writes ``out`` atomically (:func:`auvpf.storage.atomic_write`); refuses an
+    existing ``out`` unless ``overwrite``. Returns the contract.
+    """
+    from auvpf.storage import atomic_write
+
+    _need("onnx")
+    out = Path(out)
+    if out.suffix != ".onnx":
+        raise ValueError(f"--out {out}: the file name must end with .onnx")
+    if out.is_dir():
+        raise ValueError(f"--out {out}: is a folder; give a file name ending with .onnx")
+    if out.exists() and not overwrite:
+        raise ValueError(f"--out {out}: the file exists; pass --overwrite to replace it")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"--out {out}: the folder {out.parent} does not exist")
+    policy = load_policy(spec)
+    files = _policy_files(spec)
+    contract = deployment_contract(policy, files)
+    model = build_onnx_model(policy, contract, precision)
+    atomic_write(out, model.SerializeToString())
+    return {**contract, "precision": precision}
+
+
+def read_contract(session_or_path: Any) -> dict[str, Any]:
+    """The ``auvpf.contract`` metadata of an exported file or an onnxruntime session."""
+    sess = session_or_path
+    if not hasattr(sess, "get_modelmeta"):
+        ort = _need("onnxruntime")
+        sess = ort.InferenceSession(str(session_or_path), providers=["CPUExecutionProvider"])
+    meta = sess.get_modelmeta().custom_metadata_map
+    if "auvpf.contract" not in meta:
+        raise ValueError(f"{session_or_path}: not an auvpf export (no auvpf.contract metadata)")
+    contract = json.loads(meta["auvpf.contract"])
+    if contract.get("format") != CONTRACT_FORMAT:
+        raise ValueError(f"{session_or_path}: foreign contract format {contract.get('format')!r}")
+    return contract
+
+
+class OnnxController:
+    """Runs an exported file with onnxruntime, keeping the filter state.
+
+    :meth:`step` is the deployment call (raw observation in, torques out);
+    :meth:`predict` lets :func:`auvpf.evaluation.rollout` drive a Gymnasium env
+    with it: it takes the env's normalised observation, multiplies it back by the
+    divisors and returns the graph's ``action`` (the env applies eqs. 12-13 itself;
+    the graph's own ``tau`` is kept in :attr:`taus` for comparison).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        ort = _need("onnxruntime")
+        self.path = Path(path)
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        self.session = ort.InferenceSession(
+            str(self.path), opts, providers=["CPUExecutionProvider"]
+        )
+        self.contract = read_contract(self.session)
+        self.divisors = np.asarray(self.contract["obs_divisors"], dtype=np.float32)
+        self.state = np.zeros((1, 3), np.float32)
+        self.taus: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        """Zero the filter state (the env's applied torques start at zero)."""
+        self.state = np.zeros((1, 3), np.float32)
+        self.taus = []
+
+    def run(self, raw_obs: Any, filter_state: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One graph call on a batch: ``(tau, filter_state_next, action)``."""
+        obs = np.asarray(raw_obs, dtype=np.float32)
+        if obs.ndim == 1:
+            obs = obs[None]
+        feed = {"observation": obs, "filter_state": np.asarray(filter_state, np.float32)}
+        tau, nxt, action = self.session.run(["tau", "filter_state_next", "action"], feed)
+        return tau, nxt, action
+
+    def step(self, raw_obs: Any) -> np.ndarray:
+        """Torques [N, N m, N m] for one raw observation; advances the filter state."""
+        tau, self.state, _ = self.run(raw_obs, self.state)
+        return tau[0]
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """The normalised action for one env observation (Gymnasium loop)."""
+        raw = np.asarray(obs, dtype=np.float32) * self.divisors
+        tau, self.state, action = self.run(raw, self.state)
+        self.taus.append(tau[0])
+        return action[0], None

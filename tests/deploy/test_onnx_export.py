@@ -1,0 +1,210 @@
+"""``auvpf export --format onnx``: the graph against Policy.predict and the env's own mapping."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+onnx = pytest.importorskip("onnx")
+ort = pytest.importorskip("onnxruntime")
+
+import gymnasium as gym  # noqa: E402
+
+from auvpf import load_policy  # noqa: E402
+from auvpf.cli import main  # noqa: E402
+from auvpf.control.policy import save_policy  # noqa: E402
+from auvpf.deploy.onnx_export import (  # noqa: E402
+    OnnxController,
+    deployment_contract,
+    export_onnx,
+    read_contract,
+)
+from auvpf.tasks.config import TaskConfig  # noqa: E402
+
+N_ENVS, STEPS = 50, 210  # 10,500 observations per variant
+
+
+def _record(policy, seed: int) -> np.ndarray:
+    """Observations of ``policy`` driving N_ENVS Part II paths (Gymnasium vector env)."""
+    cfg = TaskConfig().replace(**policy.task_overrides)
+    env = gym.make_vec("auvpf/PathFollowing-v0", num_envs=N_ENVS, config=cfg)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(STEPS - 1):
+        action, _ = policy.predict(obs)
+        obs, *_ = env.step(np.clip(action, -1.0, 1.0))
+        out.append(obs)
+    env.close()
+    return np.concatenate(out)
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """variant -> recorded observations (the env's normalised ones)."""
+    inv_tau = _record(load_policy("td3"), seed=11)
+    paper = _record(load_policy("td3-paper"), seed=12)
+    return {"invariant_tau": inv_tau, "invariant": inv_tau[:, :10], "paper": paper}
+
+
+@pytest.fixture(scope="module")
+def invariant_policy(tmp_path_factory):
+    """A policy of the ``invariant`` observation: td3's network without its torque inputs."""
+    td3 = load_policy("td3")
+    layers = [(w.copy(), b.copy()) for w, b in td3.layers]
+    layers[0] = (layers[0][0][:10], layers[0][1])
+    meta = {
+        k: v
+        for k, v in td3.meta.items()
+        if k not in ("format", "version", "network", "sha256", "weights", "obs_names")
+    }
+    meta["observation"] = "invariant"
+    meta["task"] = json.loads(json.dumps(td3.meta["task"]))
+    meta["task"]["config"]["observation"] = "invariant"
+    return save_policy(tmp_path_factory.mktemp("inv") / "policy", layers, meta)
+
+
+CASES = [("td3", "invariant_tau"), ("td3-paper", "paper"), ("ddpg-paper", "paper"),
+         ("invariant", "invariant")]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "variant"), CASES)
+def test_graph_agrees_with_predict_on_recorded_observations(
+    name, variant, recorded, invariant_policy, tmp_path
+):
+    spec = str(invariant_policy) if name == "invariant" else name
+    policy = load_policy(spec)
+    out = tmp_path / "p.onnx"
+    contract = export_onnx(spec, out)
+    assert contract["observation"] == variant
+    ctl = OnnxController(out)
+    y = recorded[variant]
+    assert len(y) >= 10_000 and y.shape[1] == policy.obs_size
+    raw = (y * ctl.divisors).astype(np.float32)  # the measurements, in the variant's units
+    rng = np.random.default_rng(0)
+    lo, hi = np.asarray(contract["tau_min"]), np.asarray(contract["tau_max"])
+    prev = rng.uniform(lo, hi, size=(len(y), 3)).astype(np.float32)
+    tau, nxt, action = ctl.run(raw, prev)
+    # the network on what the env would normalise these measurements to (float32 division)
+    err_same_input = np.abs(action - policy.predict(raw / ctl.divisors)[0]).max()
+    # and on the recorded observations themselves (they differ by the last bit of y * d / d)
+    err_recorded = np.abs(action - policy.predict(y)[0]).max()
+    print(f"{name}: max |onnx - predict| = {err_same_input:.3g} (same input), "
+          f"{err_recorded:.3g} (recorded observations)")  # fmt: skip
+    assert err_same_input <= 1e-5
+    assert err_recorded <= 1e-5
+    # eqs. (12)-(13) as the env's core computes them, from the graph's own action
+    from auvpf.tasks.core import make_core
+
+    cfg = TaskConfig().replace(observation=variant)
+    core = make_core("path", cfg)
+    want = np.asarray(core.filter_tau(prev, core.action_to_tau(action)))
+    assert np.abs(tau - want).max() <= 1e-5 * 10
+    np.testing.assert_array_equal(nxt, tau)
+    # the filter really acts: τ_q, τ_r move by alpha of the way; τ_u (unfiltered) jumps
+    alpha = contract["filter_alpha"]
+    assert alpha == pytest.approx([1.0, 0.1 / 0.3, 0.1 / 0.3])
+
+
+def test_metadata_contract(tmp_path):
+    out = tmp_path / "td3.onnx"
+    assert main(["export", "td3", "--format", "onnx", "--out", str(out)]) == 0
+    model = onnx.load(str(out))
+    props = {p.key: p.value for p in model.metadata_props}
+    contract = read_contract(out)
+    assert contract["observation"] == props["observation"] == "invariant_tau"
+    assert json.loads(props["obs_names"])[-3:] == ["tau_u", "tau_q", "tau_r"]
+    assert json.loads(props["obs_units"])[:2] == ["m/s", "m/s"]
+    assert contract["obs_divisors"][7:] == [1.0, 1.0, 2.5, 10.0, 5.0, 5.0]
+    assert contract["tau_min"] == [0.0, -5.0, -5.0] and contract["tau_max"] == [10.0, 5.0, 5.0]
+    assert contract["dt"] == 0.1 and contract["filter_time_constant"] == 0.2
+    import hashlib
+
+    from auvpf.control.policy import _SHIPPED
+
+    for ext in ("npz", "json"):
+        digest = hashlib.sha256((_SHIPPED / f"td3.{ext}").read_bytes()).hexdigest()
+        assert props[f"policy_sha256_{ext}"] == digest == contract["policy_sha256"][ext]
+    assert [i.name for i in model.graph.input] == ["observation", "filter_state"]
+    assert [o.name for o in model.graph.output] == ["tau", "filter_state_next", "action"]
+    # a single observation: raw zero error state at rest → finite torques within limits
+    ctl = OnnxController(out)
+    tau = ctl.step(np.zeros(13, np.float32))
+    assert tau.shape == (3,) and np.all(tau >= [0, -5, -5]) and np.all(tau <= [10, 5, 5])
+    np.testing.assert_array_equal(ctl.state[0], tau)
+
+
+def test_export_refusals(tmp_path, capsys):
+    out = tmp_path / "a.onnx"
+    assert main(["export", "td3", "--out", str(out)]) == 0
+    assert main(["export", "td3", "--out", str(out)]) == 2
+    assert "the file exists; pass --overwrite" in capsys.readouterr().err
+    assert main(["export", "td3", "--out", str(out), "--overwrite"]) == 0
+    assert main(["export", "nosuch", "--out", str(tmp_path / "b.onnx")]) == 2
+    assert "no policy file or shipped policy named 'nosuch'" in capsys.readouterr().err
+    assert main(["export", "td3", "--out", str(tmp_path / "b.txt")]) == 2
+    assert "must end with .onnx" in capsys.readouterr().err
+    assert main(["export", "td3", "--out", str(tmp_path / "no" / "b.onnx")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "b.onnx").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.onnx"]  # no temporary left
+
+
+def test_unexportable_variant_is_refused():
+    """A variant whose entry is not raw / divisor is refused by name, not exported wrong."""
+    import jax.numpy as jnp
+
+    from auvpf.tasks.observations import OBSERVATIONS, Observation, register_observation
+
+    def squared(core, s, theta_e, psi_e, u_e):
+        return jnp.stack([theta_e**2, psi_e, u_e]).astype(jnp.float32)
+
+    register_observation(Observation("test_sq", ("theta_e", "psi_e", "u_e"),
+                                     ("rad", "rad", "m/s"), squared))  # fmt: skip
+    try:
+        td3 = load_policy("td3-paper")
+        w = np.zeros((3, 3), np.float32)
+        from auvpf.control.policy import Policy
+
+        meta = json.loads(json.dumps(td3.meta))
+        meta["task"]["config"]["observation"] = "test_sq"
+        meta.pop("obs_names")
+        pol = Policy([(w, np.zeros(3, np.float32))], {**meta, "network": {"layer_sizes": [3, 3]}})
+        with pytest.raises(ValueError, match="entry 'theta_e' is not its raw value"):
+            deployment_contract(pol)
+    finally:
+        OBSERVATIONS.pop("test_sq")
+
+
+@pytest.mark.slow
+def test_closed_loop_on_paper_path_matches_evaluate(tmp_path):
+    """td3 through onnxruntime on the paper path: the metrics of ``auvpf evaluate``."""
+    from auvpf.evaluation.comparison import run_comparison
+    from auvpf.evaluation.metrics import compute_metrics
+    from auvpf.evaluation.rollout import rollout
+    from auvpf.evaluation.scenarios import make_scenario
+
+    out = tmp_path / "td3.onnx"
+    export_onnx("td3", out)
+    ctl = OnnxController(out)
+    sc = make_scenario("paper")
+    policy = load_policy("td3")
+    env = sc.make_env(policy.task_overrides)
+    _, seed, options = sc.runs[0]
+    tr = rollout(ctl, env, seed=seed, options=options)
+    env.close()
+    # the graph's torques are the env's applied ones, every step
+    taus = np.asarray(ctl.taus)
+    env_tau = np.column_stack([tr["tau_u"], tr["tau_q"], tr["tau_r"]])
+    assert taus.shape == env_tau.shape
+    assert np.abs(taus - env_tau).max() <= 1e-5 * 10
+    got = compute_metrics(tr.columns, tr.waypoints, switch_radius=5.0, tau_scale=(10.0, 5.0, 5.0))
+    ref = run_comparison({"td3": policy}, sc)["controllers"]["td3"]
+    assert got["completed"] and ref["completed"]
+    for key in ("path_error_rms_m", "path_error_max_m", "completion_time_s",
+                "cross_track_rms_m", "vertical_track_rms_m", "u_e_rms_mps", "chattering_index",
+                "distance_travelled_m"):  # fmt: skip
+        if key in ref and ref[key] is not None:
+            print(f"{key}: onnx {got[key]!r} evaluate {ref[key]!r}")
+            assert got[key] == pytest.approx(ref[key], rel=1e-4, abs=1e-6), key
