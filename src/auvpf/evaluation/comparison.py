@@ -8,6 +8,8 @@ computes the metrics and their aggregate, and writes into ``out``::
     metrics.json                      scenario, per-controller metrics, runs, aggregate
     report.md                         metrics table and figures
     figures/fig{7,8,9,10}_*.{png,pdf} Figs. 7-10 of the first run, all controllers
+    view.html                         the same runs in an interactive 3D page (plotly,
+                                      extra ``viewer``; skipped with a line without it)
     runs/<controller>/<run>/trajectory.csv, waypoints.csv
                                       the runs the figures draw; every run with
                                       ``save_trajectories``
@@ -322,6 +324,11 @@ def run_comparison(
                           for n, t in trajs.items() if t}  # fmt: skip
             drawn = draw_test_figures(drawn_runs, tmp / "figures")
             fig_paths = {stem: f"figures/{p[0].name}" for stem, p in drawn.items()}
+            if drawn_runs:  # the interactive view of the same runs (docs/viewer.md)
+                from auvpf.plotting.view import SKIPPED, write_view
+
+                if write_view(tmp / "view.html", drawn_runs, metrics) is None:
+                    say(SKIPPED)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
         (tmp / "report.md").write_text(render_report(metrics, fig_paths, first) + "\n",
                                        encoding="utf-8")  # fmt: skip
