@@ -17,6 +17,7 @@ from auvpf.cli import main  # noqa: E402
 from auvpf.control.policy import save_policy  # noqa: E402
 from auvpf.deploy.onnx_export import (  # noqa: E402
     OnnxController,
+    build_onnx_model,
     deployment_contract,
     export_onnx,
     read_contract,
@@ -81,25 +82,30 @@ def test_graph_agrees_with_predict_on_recorded_observations(
     ctl = OnnxController(out)
     y = recorded[variant]
     assert len(y) >= 10_000 and y.shape[1] == policy.obs_size
-    raw = (y * ctl.divisors).astype(np.float32)  # the measurements, in the variant's units
+    # the measurements, in the variant's units, that the env normalised into y
+    raw = y.astype(np.float64) * ctl.divisors
     rng = np.random.default_rng(0)
     lo, hi = np.asarray(contract["tau_min"]), np.asarray(contract["tau_max"])
-    prev = rng.uniform(lo, hi, size=(len(y), 3)).astype(np.float32)
+    prev = rng.uniform(lo, hi, size=(len(y), 3))
     tau, nxt, action = ctl.run(raw, prev)
-    # the network on what the env would normalise these measurements to (float32 division)
-    err_same_input = np.abs(action - policy.predict(raw / ctl.divisors)[0]).max()
-    # and on the recorded observations themselves (they differ by the last bit of y * d / d)
-    err_recorded = np.abs(action - policy.predict(y)[0]).max()
-    print(f"{name}: max |onnx - predict| = {err_same_input:.3g} (same input), "
-          f"{err_recorded:.3g} (recorded observations)")  # fmt: skip
-    assert err_same_input <= 1e-5
-    assert err_recorded <= 1e-5
+    err = np.abs(action - policy.predict(y)[0]).max()
+    # the float32 graph (runtimes without double): its own rounding, not held to 1e-5
+    (tmp_path / "p32.onnx").write_bytes(
+        build_onnx_model(policy, contract, precision="float32").SerializeToString()
+    )
+    ctl32 = OnnxController(tmp_path / "p32.onnx")
+    _, _, action32 = ctl32.run(raw.astype(np.float32), prev.astype(np.float32))
+    err32 = np.abs(action32 - policy.predict(y)[0]).max()
+    print(f"{name}: {len(y)} observations, max |onnx - predict| = {err:.3g} "
+          f"(float64 graph), {err32:.3g} (float32 graph)")  # fmt: skip
+    assert err <= 1e-5
+    assert err32 <= 1e-3
     # eqs. (12)-(13) as the env's core computes them, from the graph's own action
     from auvpf.tasks.core import make_core
 
     cfg = TaskConfig().replace(observation=variant)
     core = make_core("path", cfg)
-    want = np.asarray(core.filter_tau(prev, core.action_to_tau(action)))
+    want = np.asarray(core.filter_tau(prev.astype(np.float32), core.action_to_tau(action)))
     assert np.abs(tau - want).max() <= 1e-5 * 10
     np.testing.assert_array_equal(nxt, tau)
     # the filter really acts: τ_q, τ_r move by alpha of the way; τ_u (unfiltered) jumps
@@ -130,7 +136,7 @@ def test_metadata_contract(tmp_path):
     assert [o.name for o in model.graph.output] == ["tau", "filter_state_next", "action"]
     # a single observation: raw zero error state at rest → finite torques within limits
     ctl = OnnxController(out)
-    tau = ctl.step(np.zeros(13, np.float32))
+    tau = ctl.step(np.zeros(13))
     assert tau.shape == (3,) and np.all(tau >= [0, -5, -5]) and np.all(tau <= [10, 5, 5])
     np.testing.assert_array_equal(ctl.state[0], tau)
 

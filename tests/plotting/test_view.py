@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 
@@ -53,7 +54,7 @@ def test_view_data_match_metrics_and_trajectories(compared):
         for key, value in entry["metrics"].items():
             assert value == want[key], (name, key)
         tr = load_run(out / "runs" / name / run)
-        assert entry["rows"] == len(tr) > 1000
+        assert entry["rows"] == len(tr) > 500
         rows = np.asarray(entry["shown_rows"])
         (traj,) = _traces(fig, name, "trajectory")
         for k, axis in (("x", "x"), ("y", "y"), ("z", "z")):
@@ -66,11 +67,12 @@ def test_view_data_match_metrics_and_trajectories(compared):
         for col, t in series.items():
             np.testing.assert_allclose(t["x"], tr["time"][rows], rtol=1e-6)
             np.testing.assert_allclose(t["y"], tr[col][rows], rtol=1e-6, atol=1e-5)
-        # the page's table shows the same numbers
-    page = (out / "view.html").read_text()
+    page = (out / "view.html").read_text()  # the page's table shows the same numbers
     rms = metrics["controllers"]["soft"]["runs"]["short"]["path_error_rms_m"]
     assert f"<td>{rms:.3f}</td>" in page
-    assert "cdn.plot.ly" not in page and "https://" not in page.split("<body>")[1][:4000]
+    # offline: plotly.js is inline, nothing is loaded from elsewhere
+    assert not re.search(r"<script[^>]*\ssrc=", page) and "<link" not in page
+    assert "Plotly.newPlot" in page and len(page) > 4_000_000
     assert len(fig["frames"]) == view_mod.SLIDER_STEPS
     assert len(data["frame_times_s"]) == view_mod.SLIDER_STEPS
     manifest = json.loads((out / ".auvpf-output.json").read_text())

@@ -2,22 +2,27 @@
 
 The graph computes, for a batch of N observations (docs/deploy.md)::
 
-    x        = observation / divisors    eq. (11), in float32 as the env does it
+    x        = float32(observation / divisors)    eq. (11), rounded as the env rounds it
     action   = tanh(W_n relu(... relu(W_1 x + b_1) ...) + b_n)      the actor, in [-1, 1]^3
     tau_cmd  = tau_min + (clip(action, -1, 1) + 1) / 2 (tau_max - tau_min)      eq. (12)
     tau      = (1 - alpha) filter_state + alpha tau_cmd                          eq. (13)
 
-Inputs ``observation`` (N, n) float32 in the units of the observation variant
-(un-normalised) and ``filter_state`` (N, 3) float32, the torques applied at the
-previous control step (zeros at the start). Outputs ``tau`` (N, 3) float32, the
-torques to apply now [N, N m, N m]; ``filter_state_next``, equal to ``tau``, to
-feed back at the next step; and ``action`` (N, 3), the policy's normalised output
-(what the Gymnasium env's ``step`` takes; the env applies eqs. 12-13 itself).
+Inputs ``observation`` (N, n), the entries of the observation variant in their
+units (un-normalised), and ``filter_state`` (N, 3), the torques applied at the
+previous control step (zeros at the start). Outputs ``tau`` (N, 3), the torques to
+apply now [N, N m, N m]; ``filter_state_next``, equal to ``tau``, to feed back at
+the next step; and ``action`` (N, 3), the policy's normalised output (what the
+Gymnasium env's ``step`` takes; the env applies eqs. 12-13 itself).
 
 ``alpha = dt / (T_f + dt)`` per channel (1, i.e. no filter, on τ_u unless the
-policy's task filtered it; 1 on every channel when T_f = 0). The network runs in
-float64 by default, as :meth:`auvpf.control.policy.Policy.predict` does, so the two
-agree to the last float32 bit on almost every observation.
+policy's task filtered it; 1 on every channel when T_f = 0). The divisors are the
+float32 values the env divides by. By default (``precision="float64"``) every
+input, output and operation is float64 and the normalised observation is rounded
+to float32 before the network, exactly as the env's observation is, so the graph
+equals :meth:`auvpf.control.policy.Policy.predict` (which evaluates in float64) on
+the env's observations to about 1e-14. ``precision="float32"`` makes everything
+float32, for runtimes without double; its rounding moves the actions by up to
+about 1e-4.
 
 The model's metadata (``onnx`` ``metadata_props``) holds the observation variant,
 its entry names, units and divisors, the torque limits, Δt, T_f, alpha, the
@@ -209,7 +214,8 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
         config = config.replace(obs_max=ObservationScale(**policy.obs_max))
     lo, hi = _limits(policy, where)
     tau_scale = np.maximum(np.abs(lo), np.abs(hi))
-    divisors = _divisors(obs.names, config, tau_scale, variant)
+    # the env divides in float32, by the float32 roundings of these (π as 3.1415927...)
+    divisors = [float(np.float32(d)) for d in _divisors(obs.names, config, tau_scale, variant)]
     _check_variant(config, divisors, obs.names)
     alpha = float(config.filter_alpha)
     alphas = [alpha if config.filter_surge else 1.0, alpha, alpha]
@@ -257,14 +263,17 @@ def build_onnx_model(policy: Policy, contract: dict[str, Any], precision: str = 
         inits.append(numpy_helper.from_array(np.asarray(value, dtype=np_t), name))
         return name
 
-    # the division in float32, as the env normalises (so the network sees the env's numbers)
-    inits.append(
-        numpy_helper.from_array(np.asarray(contract["obs_divisors"], np.float32), "divisors")
-    )
-    nodes = [
-        helper.make_node("Div", ["observation", "divisors"], ["obs_n"]),
-        helper.make_node("Cast", ["obs_n"], ["h0"], to=onnx_t),
-    ]
+    # the normalised observation rounded to float32, as the env's (so the network sees the
+    # env's numbers): in float64 the quotient is rounded once more, to float32
+    nodes = [helper.make_node("Div", ["observation", const("divisors", contract["obs_divisors"])],
+                              ["obs_q"])]  # fmt: skip
+    if precision == "float64":
+        nodes += [
+            helper.make_node("Cast", ["obs_q"], ["obs_n"], to=TensorProto.FLOAT),
+            helper.make_node("Cast", ["obs_n"], ["h0"], to=onnx_t),
+        ]
+    else:
+        nodes.append(helper.make_node("Identity", ["obs_q"], ["h0"]))
     x = "h0"
     acts = {"relu": "Relu", "tanh": "Tanh", "identity": None}
     net = policy.meta["network"]
@@ -285,19 +294,17 @@ def build_onnx_model(policy: Policy, contract: dict[str, Any], precision: str = 
     hi = np.asarray(contract["tau_max"], float)
     alpha = np.asarray(contract["filter_alpha"], float)
     nodes += [
-        helper.make_node("Cast", [x], ["action"], to=TensorProto.FLOAT),
+        helper.make_node("Identity", [x], ["action"]),
         helper.make_node("Clip", [x, const("minus_one", -1.0), const("one", 1.0)], ["a_clip"]),
         helper.make_node("Add", ["a_clip", "one"], ["a_plus"]),
         helper.make_node("Mul", ["a_plus", const("half_range", 0.5 * (hi - lo))], ["a_span"]),
         helper.make_node("Add", ["a_span", const("tau_min", lo)], ["tau_cmd"]),
-        helper.make_node("Cast", ["filter_state"], ["prev_x"], to=onnx_t),
-        helper.make_node("Mul", ["prev_x", const("one_minus_alpha", 1.0 - alpha)], ["keep"]),
+        helper.make_node("Mul", ["filter_state", const("one_minus_alpha", 1.0 - alpha)], ["keep"]),
         helper.make_node("Mul", ["tau_cmd", const("alpha", alpha)], ["new"]),
-        helper.make_node("Add", ["keep", "new"], ["tau_x"]),
-        helper.make_node("Cast", ["tau_x"], ["tau"], to=TensorProto.FLOAT),
+        helper.make_node("Add", ["keep", "new"], ["tau"]),
         helper.make_node("Identity", ["tau"], ["filter_state_next"]),
     ]
-    f32 = TensorProto.FLOAT
+    f32 = onnx_t  # every input and output has the graph's precision
     graph = helper.make_graph(
         nodes,
         f"auvpf_{contract['algorithm']}_{contract['observation']}",
@@ -415,21 +422,22 @@ class OnnxController:
             str(self.path), opts, providers=["CPUExecutionProvider"]
         )
         self.contract = read_contract(self.session)
-        self.divisors = np.asarray(self.contract["obs_divisors"], dtype=np.float32)
-        self.state = np.zeros((1, 3), np.float32)
+        self.dtype = np.float64 if self.contract.get("precision") == "float64" else np.float32
+        self.divisors = np.asarray(self.contract["obs_divisors"], dtype=self.dtype)
+        self.state = np.zeros((1, 3), self.dtype)
         self.taus: list[np.ndarray] = []
 
     def reset(self) -> None:
         """Zero the filter state (the env's applied torques start at zero)."""
-        self.state = np.zeros((1, 3), np.float32)
+        self.state = np.zeros((1, 3), self.dtype)
         self.taus = []
 
     def run(self, raw_obs: Any, filter_state: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One graph call on a batch: ``(tau, filter_state_next, action)``."""
-        obs = np.asarray(raw_obs, dtype=np.float32)
+        obs = np.asarray(raw_obs, dtype=self.dtype)
         if obs.ndim == 1:
             obs = obs[None]
-        feed = {"observation": obs, "filter_state": np.asarray(filter_state, np.float32)}
+        feed = {"observation": obs, "filter_state": np.asarray(filter_state, self.dtype)}
         tau, nxt, action = self.session.run(["tau", "filter_state_next", "action"], feed)
         return tau, nxt, action
 
@@ -440,7 +448,7 @@ class OnnxController:
 
     def predict(self, obs: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
         """The normalised action for one env observation (Gymnasium loop)."""
-        raw = np.asarray(obs, dtype=np.float32) * self.divisors
+        raw = np.asarray(obs, dtype=np.float32).astype(self.dtype) * self.divisors
         tau, self.state, action = self.run(raw, self.state)
         self.taus.append(tau[0])
-        return action[0], None
+        return action[0].astype(np.float32), None

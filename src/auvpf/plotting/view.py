@@ -181,7 +181,8 @@ def build_view(
     if verts:
         v, t = np.vstack(verts), np.vstack(tris)
         fig.add_trace(go.Mesh3d(x=_f32(v[:, 0]), y=_f32(v[:, 1]), z=_f32(v[:, 2]),
-                                i=t[:, 0], j=t[:, 1], k=t[:, 2], color="gray", opacity=0.18,
+                                i=t[:, 0].astype(np.int32), j=t[:, 1].astype(np.int32),
+                                k=t[:, 2].astype(np.int32), color="gray", opacity=0.18,
                                 name=f"switching spheres (R_T = {radius:g} m)",
                                 showlegend=True, hoverinfo="name"), row=1, col=1)  # fmt: skip
     extent = float(np.ptp(wp, axis=0).max()) if len(wp) > 1 else 50.0
