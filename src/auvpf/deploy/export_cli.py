@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {args.out}: {contract['algorithm']} policy, observation "
         f"{contract['observation']!r} ({len(contract['obs_names'])} raw entries: {names}) -> "
         f"tau [N, N m, N m]; dt {contract['dt']:g} s, filter T_f "
-        f"{contract['filter_time_constant']:g} s; {contract['precision']} network "
+        f"{contract['filter_time_constant']:g} s; {contract['precision']} graph "
         "(docs/deploy.md)"
     )
     return 0
