@@ -75,6 +75,7 @@ def test_view_data_match_metrics_and_trajectories(compared):
     assert "Plotly.newPlot" in page and len(page) > 4_000_000
     assert len(fig["frames"]) == view_mod.SLIDER_STEPS
     assert len(data["frame_times_s"]) == view_mod.SLIDER_STEPS
+    assert "[view.html](view.html)" in (out / "report.md").read_text()
     manifest = json.loads((out / ".auvpf-output.json").read_text())
     assert "view.html" in json.dumps(manifest)
 
@@ -105,6 +106,7 @@ def test_without_plotly_the_command_works_and_says_so(tmp_path, monkeypatch, cap
     assert rc == 0
     assert (out / "metrics.json").is_file() and (out / "figures").is_dir()
     assert not (out / "view.html").exists()
+    assert "view.html" not in (out / "report.md").read_text()
     err = capsys.readouterr().err
     assert err.count(SKIPPED) == 1
     assert 'pip install "auvpf[viewer]"' in SKIPPED

@@ -316,6 +316,7 @@ def run_comparison(
             for run_id, tr in by_run.items():
                 save_run(tr, tmp / "runs" / name / run_id)
         fig_paths: dict[str, str] = {}
+        view_note = ""
         if figures:
             from auvpf.plotting.figures import draw_test_figures
 
@@ -329,7 +330,9 @@ def run_comparison(
 
                 if write_view(tmp / "view.html", drawn_runs, metrics) is None:
                     say(SKIPPED)
+                else:
+                    view_note = "Interactive 3D view of these runs: [view.html](view.html)\n"
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
-        (tmp / "report.md").write_text(render_report(metrics, fig_paths, first) + "\n",
-                                       encoding="utf-8")  # fmt: skip
+        (tmp / "report.md").write_text(render_report(metrics, fig_paths, first) + "\n"
+                                       + view_note, encoding="utf-8")  # fmt: skip
     return metrics
