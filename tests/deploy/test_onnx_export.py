@@ -157,6 +157,27 @@ def test_export_refusals(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.onnx"]  # no temporary left
 
 
+def test_export_from_a_run_folder_and_a_policy_file(tmp_path):
+    src = load_policy("td3-paper")
+    meta = {k: v for k, v in src.meta.items() if k in ("algorithm", "obs_max", "task")}
+    js = save_policy(tmp_path / "run" / "policy", src.layers, meta)
+    import hashlib
+
+    want = hashlib.sha256(js.with_suffix(".npz").read_bytes()).hexdigest()
+    for spec in (tmp_path / "run", js.with_suffix(".npz")):
+        out = tmp_path / f"{spec.name}.onnx"
+        contract = export_onnx(spec, out)
+        assert contract["policy_sha256"]["npz"] == want
+        assert contract["observation"] == "paper"
+        ctl = OnnxController(out)
+        y = np.full((1, 10), 0.1, np.float32)
+        assert (
+            np.abs(ctl.run(y * ctl.divisors, np.zeros((1, 3)))[2] - src.predict(y)[0]).max() < 1e-7
+        )
+        with pytest.raises(ValueError, match=r"observation has shape \(1, 13\); the graph takes"):
+            ctl.run(np.zeros((1, 13)), np.zeros((1, 3)))
+
+
 def test_unexportable_variant_is_refused():
     """A variant whose entry is not raw / divisor is refused by name, not exported wrong."""
     import jax.numpy as jnp

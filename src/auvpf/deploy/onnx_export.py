@@ -437,6 +437,12 @@ class OnnxController:
         obs = np.asarray(raw_obs, dtype=self.dtype)
         if obs.ndim == 1:
             obs = obs[None]
+        n = len(self.contract["obs_names"])
+        if obs.ndim != 2 or obs.shape[1] != n:
+            raise ValueError(
+                f"{self.path}: observation has shape {obs.shape}; the graph takes ({n},) or "
+                f"(N, {n}): {', '.join(self.contract['obs_names'])}"
+            )
         feed = {"observation": obs, "filter_state": np.asarray(filter_state, self.dtype)}
         tau, nxt, action = self.session.run(["tau", "filter_state_next", "action"], feed)
         return tau, nxt, action
