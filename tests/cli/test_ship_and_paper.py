@@ -180,8 +180,10 @@ def test_shipped_recipe_td3_completes_the_paper_test_path(paper_run):
     assert metrics["td3"]["path_error_rms_m"] < 3.0
 
 
-def test_shipped_recipe_td3_records_its_observation_and_the_snapshot_rule():
-    policy = load_policy("td3")
+@pytest.mark.parametrize("name", ["td3", "ddpg"])
+def test_shipped_recipe_policies_record_their_observation_and_the_snapshot_rule(name):
+    policy = load_policy(name)
+    assert policy.algorithm == name
     assert policy.obs_size == 13 and policy.meta["observation"] == "invariant_tau"
     assert policy.task_overrides == {"observation": "invariant_tau", "theta_d_max": 0.5236}
     ship = policy.meta["shipping"]
@@ -193,4 +195,5 @@ def test_shipped_recipe_td3_records_its_observation_and_the_snapshot_rule():
     assert ship["chosen"] == chosen["run"]
     for c in cands:  # each seed's checkpoint is its best on validation
         assert score_key(c) == min(score_key(k) for k in c["checkpoints"])
-    assert ship["retrain"].startswith("auvpf train --algo td3 --seed ")
+    assert ship["retrain"].startswith(f"auvpf train --algo {name} --seed ")
+    assert "--set agent.caps_temporal=2.0" in ship["retrain"]  # the recipe, not the paper
