@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "train": "auvpf.training.cli_train",
     "paper": "auvpf.evaluation.paper_cli",
     "ship": "auvpf.training.ship",
+    "robustness": "auvpf.evaluation.robustness_cli",
 }
 
 

@@ -182,18 +182,29 @@ def _kahan(s: Any, c: Any, x: Any) -> tuple[Any, Any]:
 
 
 @functools.lru_cache(maxsize=32)
-def _reset_fn(core: Any) -> Any:
+def _reset_fn(core: Any, with_levels: bool = False) -> Any:
     """The jitted reset of one run (one program per core, as the env's own reset)."""
+    if with_levels:
+        return jax.jit(lambda k, ov, lv: core.reset(jax.random.key(k), ov, lv))
     return jax.jit(lambda k, ov: core.reset(jax.random.key(k), ov))
 
 
-def _reset_states(core: Any, seeds: Sequence[int], overrides: np.ndarray) -> tuple[Any, Any]:
+def _reset_states(
+    core: Any, seeds: Sequence[int], overrides: np.ndarray, levels: Any = None
+) -> tuple[Any, Any]:
     """The reset state and observation of every run, stacked (NumPy).
 
     Each run is reset on its own by a single-run program with the key the env
     draws, as the Gymnasium env resets (a batched reset may round the LOS angles
-    of the first observation differently).
+    of the first observation differently). ``levels`` (a per-run pytree of the
+    disturbance levels, leading axis = runs) goes to the core's reset.
     """
+    if levels is not None:
+        reset = _reset_fn(core, True)
+        outs = [reset(np.int32(gym_reset_key(seed)), np.asarray(ov, np.float32),
+                      jax.tree_util.tree_map(lambda x, r=r: np.asarray(x[r], np.float32), levels))
+                for r, (seed, ov) in enumerate(zip(seeds, overrides, strict=True))]  # fmt: skip
+        return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *outs)
     reset = _reset_fn(core)
     outs = [reset(np.int32(gym_reset_key(seed)), np.asarray(ov, np.float32))
             for seed, ov in zip(seeds, overrides, strict=True)]  # fmt: skip
@@ -358,6 +369,7 @@ def simulate_group(
     chunk: int = CHUNK,
     waypoints: Sequence[np.ndarray] | None = None,
     log: Any = None,
+    levels: Any = None,
 ) -> list[list[LaneResult]]:
     """Run every member on every run of one core; returns ``results[member][run]``.
 
@@ -387,6 +399,9 @@ def simulate_group(
         trajectories); taken from the reset state when omitted.
     log : callable, optional
         Called with a line when the group starts and when it ends.
+    levels : DisturbanceLevels, optional
+        Per-run disturbance levels (each leaf of shape (runs,)), given to the core's
+        reset (:mod:`auvpf.tasks.disturbances`); the core's draws when omitted.
     """
     fns = tuple(fns)
     for fn in fns:
@@ -410,7 +425,7 @@ def simulate_group(
     ov = np.asarray(overrides, np.float32).reshape(n_r, 4)
     keep = [(int(m), int(r)) for m, r in keep]
     init, run_chunk = _compiled(core, ctrl, int(chunk), bool(spectral), bool(keep))
-    states, obs0 = _reset_states(core, seeds, ov)
+    states, obs0 = _reset_states(core, seeds, ov, levels)
     carry = init(stacked, states, obs0)
     keep_idx = jnp.asarray([m * n_r + r for m, r in keep] or [0], jnp.int32)
     limit = jnp.asarray(int(max_steps), jnp.int32)
@@ -649,6 +664,7 @@ def run_policies(
     spectral: bool = True,
     chunk: int = CHUNK,
     log: Any = None,
+    levels: Any = None,
 ) -> list[list[LaneResult]]:
     """Every policy on every run of ``scenario``: ``results[policy][run]``.
 
@@ -672,6 +688,9 @@ def run_policies(
         Steps per compiled scan call.
     log : callable, optional
         Called with a progress line per group.
+    levels : DisturbanceLevels, optional
+        Per-run disturbance levels (leaves of shape (runs,)) for the engine's lanes;
+        the Gymnasium loop refuses them.
     """
     from auvpf.control.functional import functional_controller
     from auvpf.evaluation.comparison import controller_task
@@ -690,6 +709,8 @@ def run_policies(
     for i, pol in enumerate(policies):
         conv = functional_controller(pol)
         if conv is None:
+            if levels is not None:
+                raise ValueError(f"policy {i}: per-run disturbance levels need the rollout engine")
             out[i] = _gym_runs(scenario, pol, keep_sets[i], spectral)
             continue
         entries.append((scenario.make_core(controller_task(pol)), conv[0]))
@@ -700,7 +721,8 @@ def run_policies(
         members = [(fns.index(entries[e][1]), params[e]) for e in idx]
         lanes = [(m, r) for m, e in enumerate(idx) for r in sorted(keep_sets[where[e]])]
         res = simulate_group(core, fns, members, seeds, overrides, scenario.max_steps,
-                             keep=lanes, spectral=spectral, chunk=chunk, log=log)  # fmt: skip
+                             keep=lanes, spectral=spectral, chunk=chunk, log=log,
+                             levels=levels)  # fmt: skip
         for m, e in enumerate(idx):
             out[where[e]] = res[m]
     return out  # type: ignore[return-value]

@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from auvpf.tasks.disturbances import DisturbanceConfig, disturbance_from_mapping
+
 __all__ = [
     "CONTROLLER_FIELDS",
     "ConfigError",
@@ -175,6 +177,13 @@ class TaskConfig:
     """Subtracted from the reward of the step that fails, so that ending an episode by
     failing is never better for a learner than going on (≈ the worst reward for ever,
     105 / (1 − γ) at γ = 0.99)."""
+    terminate_at_surface: bool = False
+    """End the episode as a failure ("surfaced") when the vehicle reaches z < 0. Off in
+    the paper's configuration (its simulator has no sea surface); docs/model.md."""
+    floor_depth: float = 0.0
+    """End the episode as a failure ("floor") when z exceeds this depth [m]; 0 = no floor."""
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    """Disturbance models (:mod:`auvpf.tasks.disturbances`); all off by default."""
 
     def __post_init__(self) -> None:
         for name in ("dt", "lookahead", "switch_radius"):
@@ -231,6 +240,21 @@ class TaskConfig:
             raise ConfigError(
                 f"task config: theta_d_max = {self.theta_d_max!r} must be in (0, pi/2] rad"
             )
+        if not isinstance(self.terminate_at_surface, bool):
+            raise ConfigError(
+                f"task config: terminate_at_surface = {self.terminate_at_surface!r} "
+                "must be true or false"
+            )
+        fd = self.floor_depth
+        if isinstance(fd, bool) or not isinstance(fd, int | float) or not (
+            math.isfinite(fd) and fd >= 0
+        ):
+            raise ConfigError(f"task config: floor_depth = {fd!r} must be a depth >= 0 m (0 = none)")
+        if not isinstance(self.disturbance, DisturbanceConfig):
+            raise ConfigError(
+                f"task config: disturbance = {self.disturbance!r} must be a DisturbanceConfig"
+            )
+        self.disturbance.check()
         from auvpf.tasks.observations import OBSERVATIONS
         from auvpf.tasks.paths import PATH_GENERATORS
 
@@ -291,7 +315,9 @@ def _build(cls: type, data: dict[str, Any], where: str) -> Any:
         if key not in known:
             raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
         sub = _NESTED.get(key)
-        if sub is not None:
+        if cls is TaskConfig and key == "disturbance":
+            value = disturbance_from_mapping(value, f"{where}.disturbance")
+        elif sub is not None:
             value = value if isinstance(value, sub) else _build(sub, value, f"{where}.{key}")
         elif isinstance(value, list):
             value = tuple(value)

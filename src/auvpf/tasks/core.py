@@ -30,6 +30,7 @@ from jax import Array
 
 from auvpf.guidance.los import distance_to_path, los_guidance, switch_waypoint, wrap_angle
 from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
+from auvpf.tasks import disturbances as _dist
 from auvpf.tasks.config import TaskConfig
 from auvpf.tasks.observations import Observation, get_observation
 from auvpf.tasks.paths import get_path_generator
@@ -50,7 +51,15 @@ KINDS = ("attitude", "path", "fixed", "paper")
 #: ``info["failure"]`` codes: why an episode ended as a failure (0 = it did not)
 FAILURE_NONFINITE = 1
 FAILURE_PITCH = 2
-FAILURE_REASONS = {0: "", FAILURE_NONFINITE: "non-finite state", FAILURE_PITCH: "pitch limit"}
+FAILURE_SURFACED = 3
+FAILURE_FLOOR = 4
+FAILURE_REASONS = {
+    0: "",
+    FAILURE_NONFINITE: "non-finite state",
+    FAILURE_PITCH: "pitch limit",
+    FAILURE_SURFACED: "surfaced",
+    FAILURE_FLOOR: "floor",
+}
 
 #: order of the entries of the ``overrides`` array of :meth:`TaskCore.reset`
 OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
@@ -84,6 +93,7 @@ class EnvState(NamedTuple):
     u_d: Array  # () desired surge speed [m/s]
     theta_target: Array  # () attitude task: desired pitch [rad]
     psi_target: Array  # () attitude task: desired heading [rad]
+    dist: Any = None  # DisturbanceState when a disturbance model is on (else None: no leaves)
 
 
 @dataclass(frozen=True)
@@ -134,11 +144,17 @@ class TaskCore:
         return len(self.fixed_waypoints)
 
     # ------------------------------------------------------------------ reset
-    def reset(self, key: Array, overrides: Array | None = None) -> tuple[EnvState, Array]:
+    def reset(
+        self, key: Array, overrides: Array | None = None, levels: Any = None
+    ) -> tuple[EnvState, Array]:
         """Start an episode; returns ``(state, obs)``.
 
         ``overrides`` is an optional (4,) array of [psi, theta, u, u_d]; a NaN
         entry is drawn as the task says, a finite one is used as given.
+        ``levels`` (a :class:`~auvpf.tasks.disturbances.DisturbanceLevels`) replaces
+        the configured draws of the disturbance models (NaN = drawn as configured).
+        The disturbances draw from ``fold_in(key, ...)``, so the other draws of a
+        reset are those of the same key without disturbances.
         """
         c = self.config
         k = jax.random.split(key, 8)
@@ -191,6 +207,8 @@ class TaskCore:
             theta_target=jnp.asarray(theta_t, f32),
             psi_target=jnp.asarray(psi_t, f32),
         )
+        if c.disturbance.active:
+            state = state._replace(dist=_dist.init_state(c.disturbance, key, c.dt, levels))
         return state, self.observe(state)
 
     # ------------------------------------------------------------------ guidance
@@ -213,10 +231,21 @@ class TaskCore:
     def _obs(self, s: EnvState, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
         return self.observation.fn(self, s, theta_e, psi_e, u_e)
 
+    def measured(self, s: EnvState) -> EnvState:
+        """The state as the controller's sensors report it (``s`` itself without noise)."""
+        if self.config.disturbance.noise is None:
+            return s
+        eta_m, nu_m = _dist.measure(self.config.disturbance, s.dist, s.eta, s.nu, s.steps)
+        return s._replace(eta=eta_m, nu=nu_m)
+
     def observe(self, s: EnvState) -> Array:
-        """The observation (``config.observation``; eq. 8 normalised by eq. 11 by default)."""
-        theta_e, psi_e, u_e, *_ = self._errors(s)
-        return self._obs(s, theta_e, psi_e, u_e)
+        """The observation (``config.observation``; eq. 8 normalised by eq. 11 by default).
+
+        With sensor noise it is computed from :meth:`measured` (the guidance errors too).
+        """
+        m = self.measured(s)
+        theta_e, psi_e, u_e, *_ = self._errors(m)
+        return self._obs(m, theta_e, psi_e, u_e)
 
     # ------------------------------------------------------------------ actions
     def action_to_tau(self, action: Array) -> Array:
@@ -244,7 +273,19 @@ class TaskCore:
         tau = self.filter_tau(s.tau, tau_cmd)
         # the current is static configuration; a zero current (the default) skips its terms
         current = jnp.asarray(c.current, jnp.float32) if any(c.current) else None
-        eta, nu = rk4_step(s.eta, s.nu, tau, self.vehicle, c.dt, current, c.substeps)
+        dc, d = c.disturbance, s.dist
+        tau_plant, mismatch = tau, None
+        if dc.active:  # disturbances (auvpf.tasks.disturbances); off: the nominal code
+            if dc.current is not None:
+                gm = _dist.current_vector(dc, d, s.eta[2])
+                current = gm if current is None else current + gm
+            if dc.mismatch is not None:
+                mismatch = d.mismatch
+            if dc.actuator is not None:
+                d, tau_plant = _dist.actuate(d, tau, c.dt)
+            d = _dist.advance(dc, d, s.steps, c.dt)
+        eta, nu = rk4_step(s.eta, s.nu, tau_plant, self.vehicle, c.dt, current, c.substeps,
+                           mismatch)  # fmt: skip
         if self.kind == "attitude":
             segment, reached = s.segment, jnp.asarray(False)
         else:
@@ -255,8 +296,13 @@ class TaskCore:
         ns = s._replace(
             eta=eta, nu=nu, tau=tau, time=s.time + c.dt, steps=s.steps + 1, segment=segment
         )
-        theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)
-        obs = self._obs(ns, theta_e, psi_e, u_e)
+        if dc.active:
+            ns = ns._replace(dist=d)
+        theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)  # true errors: reward, info
+        if dc.noise is None:
+            obs = self._obs(ns, theta_e, psi_e, u_e)
+        else:
+            obs = self.observe(ns)  # the controller's view: measured state and its errors
 
         # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
         w = c.reward
@@ -282,7 +328,13 @@ class TaskCore:
         # stores a NaN.
         finite = jnp.all(jnp.isfinite(eta)) & jnp.all(jnp.isfinite(nu))
         pitched = jnp.abs(eta[3]) > c.max_pitch
-        failure = jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, 0))
+        failure = jnp.zeros((), jnp.int32)
+        # optional boundaries (docs/model.md): the sea surface z < 0, a floor depth
+        if c.floor_depth > 0:
+            failure = jnp.where(eta[2] > c.floor_depth, FAILURE_FLOOR, failure)
+        if c.terminate_at_surface:
+            failure = jnp.where(eta[2] < 0.0, FAILURE_SURFACED, failure)
+        failure = jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, failure))
         failed = failure > 0
         reward = jnp.where(jnp.isfinite(reward), reward, 0.0) - jnp.where(
             failed, jnp.float32(c.failure_penalty), 0.0
@@ -318,6 +370,10 @@ class TaskCore:
             "failure": failure.astype(jnp.int32),
             "reward_terms": terms,
         }
+        if dc.active:
+            info["tau_plant"] = tau_plant
+            if dc.current is not None:
+                info["current"] = current
         return ns, obs, reward, terminated, truncated, info
 
 

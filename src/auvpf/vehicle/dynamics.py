@@ -64,7 +64,12 @@ def eta_dot(eta: Array, nu: Array) -> Array:
 
 
 def nu_dot(
-    eta: Array, nu: Array, tau: Array, p: VehicleParams, current: Array | None = None
+    eta: Array,
+    nu: Array,
+    tau: Array,
+    p: VehicleParams,
+    current: Array | None = None,
+    mismatch: Array | None = None,
 ) -> Array:
     """Body accelerations nu' = M^-1 (tau - C_RB nu - hydrodynamics - g) (paper eq. 1).
 
@@ -78,7 +83,25 @@ def nu_dot(
         Vehicle parameters.
     current
         Earth-frame current [V_x, V_y, V_z] in m/s, shape (..., 3); zero if None.
+    mismatch
+        Model mismatch of the plant, shape (..., 4): ``[d_added, d_damping, d_lift, dB]``:
+        every coefficient of the ``[added_mass]``, ``[damping]`` and ``[lift]`` sections
+        is multiplied by ``1 + d_section``, and the buoyancy is ``B + dB`` [N]. None is
+        the nominal model. Each scaled value is written ``c + c * d`` (and the mass
+        matrix's entries and determinants as their nominal value plus a correction); a
+        zero mismatch gives the nominal model bit for bit.
     """
+    return _nu_dot(eta, nu, tau, p, current, mismatch)
+
+
+def _nu_dot(
+    eta: Array,
+    nu: Array,
+    tau: Array,
+    p: VehicleParams,
+    current: Array | None,
+    mismatch: Array | None,
+) -> Array:
     m = p.mass
     W, B = p.weight, p.buoyancy
     th = eta[..., 3]
@@ -95,52 +118,99 @@ def nu_dot(
         dv_c = -(r * uc)
         dw_c = q * uc
     st, ct = jnp.sin(th), jnp.cos(th)
+    if mismatch is None:
+        P = p  # every coefficient as the vehicle file gives it
+    else:
+        P = _Scaled(p, mismatch[..., 0], mismatch[..., 1], mismatch[..., 2])
 
     # hydrodynamic forces and moments of the relative velocity (Prestero's combined terms)
     X_h = (
-        p.X_uu * ur * jnp.abs(ur)
-        + p.X_wq * wr * q
-        + p.X_qq * q * q
-        + p.X_vr * vr * r
-        + p.X_rr * r * r
+        P.X_uu * ur * jnp.abs(ur)
+        + P.X_wq * wr * q
+        + P.X_qq * q * q
+        + P.X_vr * vr * r
+        + P.X_rr * r * r
     )
-    Y_h = p.Y_vv * vr * jnp.abs(vr) + p.Y_rr * r * jnp.abs(r) + p.Y_uv * ur * vr + p.Y_ur * ur * r
-    Z_h = p.Z_ww * wr * jnp.abs(wr) + p.Z_qq * q * jnp.abs(q) + p.Z_uw * ur * wr + p.Z_uq * ur * q
-    M_h = p.M_ww * wr * jnp.abs(wr) + p.M_qq * q * jnp.abs(q) + p.M_uw * ur * wr + p.M_uq * ur * q
-    N_h = (p.N_vv * vr * jnp.abs(vr) + p.N_rr * r * jnp.abs(r)
-           + p.N_uv * ur * vr + p.N_ur * ur * r)  # fmt: skip
+    Y_h = P.Y_vv * vr * jnp.abs(vr) + P.Y_rr * r * jnp.abs(r) + P.Y_uv * ur * vr + P.Y_ur * ur * r
+    Z_h = P.Z_ww * wr * jnp.abs(wr) + P.Z_qq * q * jnp.abs(q) + P.Z_uw * ur * wr + P.Z_uq * ur * q
+    M_h = P.M_ww * wr * jnp.abs(wr) + P.M_qq * q * jnp.abs(q) + P.M_uw * ur * wr + P.M_uq * ur * q
+    N_h = (P.N_vv * vr * jnp.abs(vr) + P.N_rr * r * jnp.abs(r)
+           + P.N_uv * ur * vr + P.N_ur * ur * r)  # fmt: skip
 
     # restoring forces g(eta) (CB at the origin, CG at [0, 0, z_g]), moved to the right side
-    X_g = -(W - B) * st
-    Z_g = (W - B) * ct
+    net = W - B if mismatch is None else (W - B) - mismatch[..., 3]  # W - (B + dB)
+    X_g = -net * st
+    Z_g = net * ct
     M_g = -p.z_g * W * st
 
     # right-hand side: tau - C_RB(nu) nu + hydrodynamics - g + M_A nu_c'
-    f_u = tau[..., 0] + m * (v * r - w * q) + X_h + X_g - p.X_udot * du_c
-    f_v = -m * u * r + Y_h - p.Y_vdot * dv_c
-    f_w = m * u * q + Z_h + Z_g - p.Z_wdot * dw_c
-    f_q = tau[..., 1] + M_h + M_g - p.M_wdot * dw_c
-    f_r = tau[..., 2] + N_h - p.N_vdot * dv_c
+    f_u = tau[..., 0] + m * (v * r - w * q) + X_h + X_g - P.X_udot * du_c
+    f_v = -m * u * r + Y_h - P.Y_vdot * dv_c
+    f_w = m * u * q + Z_h + Z_g - P.Z_wdot * dw_c
+    f_q = tau[..., 1] + M_h + M_g - P.M_wdot * dw_c
+    f_r = tau[..., 2] + N_h - P.N_vdot * dv_c
 
     # M = M_RB + M_A is block diagonal: surge | (sway, yaw) | (heave, pitch)
-    u_dot = f_u / (m - p.X_udot)
-    a, b = m - p.Y_vdot, -p.Y_rdot  # sway row:  a v' + b r' = f_v
-    c, d = -p.N_vdot, p.I_z - p.N_rdot  # yaw row:   c v' + d r' = f_r
-    det_vr = a * d - b * c
-    v_dot = (d * f_v - b * f_r) / det_vr
-    r_dot = (a * f_r - c * f_v) / det_vr
-    a, b = m - p.Z_wdot, -p.Z_qdot  # heave row: a w' + b q' = f_w
-    c, d = -p.M_wdot, p.I_y - p.M_qdot  # pitch row: c w' + d q' = f_q
-    det_wq = a * d - b * c
-    w_dot = (d * f_w - b * f_q) / det_wq
-    q_dot = (a * f_q - c * f_w) / det_wq
+    if mismatch is None:
+        u_dot = f_u / (m - p.X_udot)
+        a, b = m - p.Y_vdot, -p.Y_rdot  # sway row:  a v' + b r' = f_v
+        c, d = -p.N_vdot, p.I_z - p.N_rdot  # yaw row:   c v' + d r' = f_r
+        det_vr = a * d - b * c
+        v_dot = (d * f_v - b * f_r) / det_vr
+        r_dot = (a * f_r - c * f_v) / det_vr
+        a, b = m - p.Z_wdot, -p.Z_qdot  # heave row: a w' + b q' = f_w
+        c, d = -p.M_wdot, p.I_y - p.M_qdot  # pitch row: c w' + d q' = f_q
+        det_wq = a * d - b * c
+        w_dot = (d * f_w - b * f_q) / det_wq
+        q_dot = (a * f_q - c * f_w) / det_wq
+        return jnp.stack([u_dot, v_dot, w_dot, q_dot, r_dot], axis=-1)
+    da = mismatch[..., 0]
+    u_dot = f_u / ((m - p.X_udot) + (-p.X_udot) * da)
+    v_dot, r_dot = _solve2(m - p.Y_vdot, -p.Y_rdot, -p.N_vdot, p.I_z - p.N_rdot,
+                           -p.Y_vdot, -p.Y_rdot, -p.N_vdot, -p.N_rdot, da, f_v, f_r)  # fmt: skip
+    w_dot, q_dot = _solve2(m - p.Z_wdot, -p.Z_qdot, -p.M_wdot, p.I_y - p.M_qdot,
+                           -p.Z_wdot, -p.Z_qdot, -p.M_wdot, -p.M_qdot, da, f_w, f_q)  # fmt: skip
     return jnp.stack([u_dot, v_dot, w_dot, q_dot, r_dot], axis=-1)
 
 
-def state_derivative(x: Array, tau: Array, p: VehicleParams, current: Array | None = None) -> Array:
+def _solve2(
+    a0: float, b0: float, c0: float, d0: float,
+    ka: float, kb: float, kc: float, kd: float,
+    da: Array, f1: Array, f2: Array,
+) -> tuple[Array, Array]:
+    """Solve [a b; c d] [x1 x2]^T = [f1 f2]^T with a = a0 + ka da (and so on).
+
+    The determinant is its nominal value (computed in Python, as the nominal model does)
+    plus a correction that is exactly zero when ``da`` is zero.
+    """  # fmt: skip
+    ea, eb, ec, ed = ka * da, kb * da, kc * da, kd * da
+    a, b, c, d = a0 + ea, b0 + eb, c0 + ec, d0 + ed
+    det = (a0 * d0 - b0 * c0) + (a0 * ed + ea * d0 + ea * ed - b0 * ec - eb * c0 - eb * ec)
+    return (d * f1 - b * f2) / det, (a * f2 - c * f1) / det
+
+
+class _Scaled:
+    """The coefficients of a vehicle with each section scaled by ``1 + d`` (``c + c d``)."""
+
+    def __init__(self, p: VehicleParams, d_added: Array, d_damping: Array, d_lift: Array) -> None:
+        from auvpf.vehicle.params import SECTIONS
+
+        for section, d in (("added_mass", d_added), ("damping", d_damping), ("lift", d_lift)):
+            for name in SECTIONS[section]:
+                c = getattr(p, name)
+                setattr(self, name, c + c * d)
+
+
+def state_derivative(
+    x: Array,
+    tau: Array,
+    p: VehicleParams,
+    current: Array | None = None,
+    mismatch: Array | None = None,
+) -> Array:
     """Derivative of the stacked state x = [eta, nu] (shape (..., 10))."""
     eta, nu = x[..., :5], x[..., 5:]
-    return jnp.concatenate([eta_dot(eta, nu), nu_dot(eta, nu, tau, p, current)], axis=-1)
+    return jnp.concatenate([eta_dot(eta, nu), nu_dot(eta, nu, tau, p, current, mismatch)], axis=-1)
 
 
 def wrap_angle(a: Array) -> Array:
@@ -156,20 +226,42 @@ def rk4_step(
     dt: float,
     current: Array | None = None,
     substeps: int = 1,
+    mismatch: Array | None = None,
 ) -> tuple[Array, Array]:
     """Advance (eta, nu) by ``dt`` seconds with classical RK4, tau held constant.
 
     ``substeps`` RK4 steps of ``dt / substeps`` are taken (an integer, unrolled).
     After the step psi is wrapped to (-pi, pi] and theta is kept inside
-    (-pi/2, pi/2) (SPEC 1).
+    (-pi/2, pi/2) (SPEC 1). ``mismatch`` is :func:`nu_dot`'s (None: the nominal model).
     """
+    if mismatch is not None:
+        # XLA compiles the nominal model's constant coefficients differently from traced
+        # ones (a division by a constant becomes a multiplication by its reciprocal, fused
+        # differently), so a zero mismatch selects the nominal step itself: bit for bit
+        nominal = rk4_step(eta, nu, tau, p, dt, current, substeps)
+        scaled = _rk4(eta, nu, tau, p, dt, current, substeps, mismatch)
+        zero = jnp.all(mismatch == 0.0, axis=-1, keepdims=True)
+        return jnp.where(zero, nominal[0], scaled[0]), jnp.where(zero, nominal[1], scaled[1])
+    return _rk4(eta, nu, tau, p, dt, current, substeps, None)
+
+
+def _rk4(
+    eta: Array,
+    nu: Array,
+    tau: Array,
+    p: VehicleParams,
+    dt: float,
+    current: Array | None,
+    substeps: int,
+    mismatch: Array | None,
+) -> tuple[Array, Array]:
     h = dt / substeps
     x = jnp.concatenate([eta, nu], axis=-1)
     for _ in range(substeps):
-        k1 = state_derivative(x, tau, p, current)
-        k2 = state_derivative(x + 0.5 * h * k1, tau, p, current)
-        k3 = state_derivative(x + 0.5 * h * k2, tau, p, current)
-        k4 = state_derivative(x + h * k3, tau, p, current)
+        k1 = state_derivative(x, tau, p, current, mismatch)
+        k2 = state_derivative(x + 0.5 * h * k1, tau, p, current, mismatch)
+        k3 = state_derivative(x + 0.5 * h * k2, tau, p, current, mismatch)
+        k4 = state_derivative(x + h * k3, tau, p, current, mismatch)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     th_lim = jnp.pi / 2 - THETA_MARGIN
     eta_new = jnp.concatenate(
