@@ -70,10 +70,15 @@ def test_gauss_markov_step_keeps_the_stationary_mean_variance_and_correlation():
 
 def test_current_keeps_its_mean_and_variance_over_a_long_run():
     """The core's current: mean speed 1.0 m/s, sigma 0.1 m/s, direction 30 deg +- 5 deg."""
-    gm = GaussMarkovCurrent(speed=(1.0, 1.0), direction_deg=(30.0, 30.0), speed_std=0.1,
-                            speed_time=20.0, direction_std_deg=5.0, direction_time=20.0)
-    core = make_core("fixed", TaskConfig(disturbance=DisturbanceConfig(current=gm)),
-                     waypoints=WP)
+    gm = GaussMarkovCurrent(
+        speed=(1.0, 1.0),
+        direction_deg=(30.0, 30.0),
+        speed_std=0.1,
+        speed_time=20.0,
+        direction_std_deg=5.0,
+        direction_time=20.0,
+    )
+    core = make_core("fixed", TaskConfig(disturbance=DisturbanceConfig(current=gm)), waypoints=WP)
     n_ep, n = 32, 3000  # 300 s each = 15 time constants: ~240 independent samples in all
     keys = jax.random.split(jax.random.key(7), n_ep)
     acts = _actions(n)
@@ -90,10 +95,10 @@ def test_current_keeps_its_mean_and_variance_over_a_long_run():
 
 
 def test_current_speed_stays_inside_its_limits_and_follows_the_depth_profile():
-    gm = GaussMarkovCurrent(speed=(0.5, 0.5), speed_std=1.0, speed_time=1.0,
-                            speed_limits=(0.2, 0.8), profile_depth=60.0)
-    core = make_core("fixed", TaskConfig(disturbance=DisturbanceConfig(current=gm)),
-                     waypoints=WP)
+    gm = GaussMarkovCurrent(
+        speed=(0.5, 0.5), speed_std=1.0, speed_time=1.0, speed_limits=(0.2, 0.8), profile_depth=60.0
+    )
+    core = make_core("fixed", TaskConfig(disturbance=DisturbanceConfig(current=gm)), waypoints=WP)
     _, (eta, _, _, info) = _rollout(core, jax.random.key(0), _actions(600))
     cur = np.asarray(info["current"], np.float64)
     speed = np.hypot(cur[:, 0], cur[:, 1])
@@ -109,8 +114,9 @@ def test_noise_changes_what_the_controller_sees_but_not_the_true_trajectory():
     acts = _actions(400)
     key = jax.random.key(11)
     clean = make_core("fixed", TaskConfig(), waypoints=WP)
-    noisy = make_core("fixed", TaskConfig(disturbance=DisturbanceConfig(noise=SensorNoise())),
-                      waypoints=WP)
+    noisy = make_core(
+        "fixed", TaskConfig(disturbance=DisturbanceConfig(noise=SensorNoise())), waypoints=WP
+    )
     obs0_c, (eta_c, nu_c, obs_c, info_c) = _rollout(clean, key, acts)
     obs0_n, (eta_n, nu_n, obs_n, info_n) = _rollout(noisy, key, acts)
     np.testing.assert_array_equal(np.asarray(eta_c), np.asarray(eta_n))
@@ -183,8 +189,9 @@ def test_mismatch_scales_the_coefficients_and_offsets_the_buoyancy():
 # ---------------------------------------------------------------------------- actuator
 def test_actuator_lag_is_a_first_order_step_response_and_dead_time_delays():
     T, dt = 0.5, 0.1
-    cfg = TaskConfig(disturbance=DisturbanceConfig(actuator=ActuatorModel(lag=(T, T),
-                                                                          dead_time=0.3)))
+    cfg = TaskConfig(
+        disturbance=DisturbanceConfig(actuator=ActuatorModel(lag=(T, T), dead_time=0.3))
+    )
     core = make_core("fixed", cfg, waypoints=WP)
     acts = jnp.tile(jnp.array([[1.0, 0.0, 0.0]], jnp.float32), (20, 1))
     _, (_, _, _, info) = _rollout(core, jax.random.key(0), acts)
@@ -238,9 +245,13 @@ def test_the_engine_reports_surfaced():
             return np.array([1.0, 0.6, 0.0], np.float32), None
 
     cfg = TaskConfig(terminate_at_surface=True)
-    sc = Scenario("shallow", "auvpf/PathFollowing-v0",
-                  {"waypoints": [[0.0, 0.0, 2.0], [300.0, 0.0, 2.0]], "config": cfg},
-                  (("r0", 0, {"psi": 0.0, "theta": 0.4, "u": 1.5, "u_d": 1.5}),), 60.0)
+    sc = Scenario(
+        "shallow",
+        "auvpf/PathFollowing-v0",
+        {"waypoints": [[0.0, 0.0, 2.0], [300.0, 0.0, 2.0]], "config": cfg},
+        (("r0", 0, {"psi": 0.0, "theta": 0.4, "u": 1.5, "u_d": 1.5}),),
+        60.0,
+    )
     (gym_res,), (pid_res,) = run_policies(sc, [Up(), load_pid()], spectral=False)
     assert gym_res.meta["failure"] == "surfaced" and not gym_res.metrics["completed"]
     assert pid_res.meta["failure"] in ("", "surfaced")  # the PID may dive in time
@@ -248,10 +259,12 @@ def test_the_engine_reports_surfaced():
 
 # ---------------------------------------------------------------------------- core contract
 def test_all_models_are_deterministic_per_key_and_vmap():
-    dc = DisturbanceConfig(current=GaussMarkovCurrent(speed=(0.1, 0.4)),
-                           noise=SensorNoise(scale=(0.5, 2.0)),
-                           mismatch=ModelMismatch(0.2, 3.0),
-                           actuator=ActuatorModel(lag=(0.1, 0.4), dead_time=0.2))
+    dc = DisturbanceConfig(
+        current=GaussMarkovCurrent(speed=(0.1, 0.4)),
+        noise=SensorNoise(scale=(0.5, 2.0)),
+        mismatch=ModelMismatch(0.2, 3.0),
+        actuator=ActuatorModel(lag=(0.1, 0.4), dead_time=0.2),
+    )
     core = make_core("fixed", TaskConfig(disturbance=dc), waypoints=WP)
     acts = _actions(200)
     a = _rollout(core, jax.random.key(4), acts)[1]

@@ -343,11 +343,10 @@ def _csv(rows: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> str:
 def draw_sweeps(rows: Sequence[Mapping[str, Any]], controllers: Sequence[str],
                 folder: Path) -> dict[str, str]:  # fmt: skip
     """One PNG per sweep (pooled ``all`` rows): completion rate and RMS against the level."""
+    import matplotlib as mpl
     from matplotlib.figure import Figure
 
     from auvpf.plotting.figures import STYLE
-
-    import matplotlib as mpl
 
     folder.mkdir(parents=True, exist_ok=True)
     colors = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown")

@@ -1,4 +1,4 @@
-"""``auvpf robustness --policy NAME=SPEC [--policy ...] --out DIR [--levels ...] [--scenario ...]``."""
+"""``auvpf robustness --policy NAME=SPEC [...] --out DIR [--levels ...] [--scenario ...]``."""
 
 from __future__ import annotations
 
@@ -75,10 +75,20 @@ def register(subparsers: Any) -> None:
     p.add_argument("--scenario", action="append", metavar="paper|part2|suite:val|suite:test",
                    help="a scenario of the path suite; repeat for more "
                         f"(default: {', '.join(DEFAULT_SCENARIOS)})")  # fmt: skip
-    p.add_argument("--paths", type=_paths, default=10, metavar="N",
-                   help="runs per scenario (paper: disturbance seeds 0..N-1; default 10)")
-    p.add_argument("--max-time", type=_max_time, default=3000.0, metavar="SECONDS",
-                   help="time limit of a run (default 3000 s)")
+    p.add_argument(
+        "--paths",
+        type=_paths,
+        default=10,
+        metavar="N",
+        help="runs per scenario (paper: disturbance seeds 0..N-1; default 10)",
+    )
+    p.add_argument(
+        "--max-time",
+        type=_max_time,
+        default=3000.0,
+        metavar="SECONDS",
+        help="time limit of a run (default 3000 s)",
+    )
     p.add_argument("--overwrite", action="store_true",
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip

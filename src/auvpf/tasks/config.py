@@ -246,10 +246,14 @@ class TaskConfig:
                 "must be true or false"
             )
         fd = self.floor_depth
-        if isinstance(fd, bool) or not isinstance(fd, int | float) or not (
-            math.isfinite(fd) and fd >= 0
+        if (
+            isinstance(fd, bool)
+            or not isinstance(fd, int | float)
+            or not (math.isfinite(fd) and fd >= 0)
         ):
-            raise ConfigError(f"task config: floor_depth = {fd!r} must be a depth >= 0 m (0 = none)")
+            raise ConfigError(
+                f"task config: floor_depth = {fd!r} must be a depth >= 0 m (0 = none)"
+            )
         if not isinstance(self.disturbance, DisturbanceConfig):
             raise ConfigError(
                 f"task config: disturbance = {self.disturbance!r} must be a DisturbanceConfig"

@@ -69,7 +69,9 @@ def _err(where: str, name: str, value: Any, why: str) -> ValueError:
 def _check_range(where: str, name: str, value: Any, lo: float, hi: float, unit: str) -> None:
     a, b = value
     if not (math.isfinite(a) and math.isfinite(b) and lo <= a <= b <= hi):
-        raise _err(where, name, tuple(value), f"must be a range {lo:g} <= min <= max <= {hi:g} {unit}")
+        raise _err(
+            where, name, tuple(value), f"must be a range {lo:g} <= min <= max <= {hi:g} {unit}"
+        )
 
 
 def _check_number(where: str, name: str, value: Any, lo: float, hi: float, unit: str) -> None:
@@ -321,7 +323,9 @@ def _level(levels: Any, name: str, drawn: Array) -> Array:
     return jnp.where(jnp.isnan(v), drawn, v)
 
 
-def init_state(dc: DisturbanceConfig, key: Array, dt: float, levels: Any = None) -> DisturbanceState:
+def init_state(
+    dc: DisturbanceConfig, key: Array, dt: float, levels: Any = None
+) -> DisturbanceState:
     """The disturbance state of a fresh episode, drawn from ``key`` (the reset's key)."""
     f32 = jnp.float32
     dkey = jax.random.fold_in(key, _RESET)

@@ -174,9 +174,17 @@ def _nu_dot(
 
 
 def _solve2(
-    a0: float, b0: float, c0: float, d0: float,
-    ka: float, kb: float, kc: float, kd: float,
-    da: Array, f1: Array, f2: Array,
+    a0: float,
+    b0: float,
+    c0: float,
+    d0: float,
+    ka: float,
+    kb: float,
+    kc: float,
+    kd: float,
+    da: Array,
+    f1: Array,
+    f2: Array,
 ) -> tuple[Array, Array]:
     """Solve [a b; c d] [x1 x2]^T = [f1 f2]^T with a = a0 + ka da (and so on).
 
