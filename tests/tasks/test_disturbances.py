@@ -319,3 +319,68 @@ def test_config_from_a_mapping_and_one_line_errors():
     with pytest.raises(ConfigError, match=r"floor_depth = -1"):
         TaskConfig(floor_depth=-1.0)
     assert not TaskConfig().disturbance.active
+
+
+# ---------------------------------------------------------------------------- randomisation
+def test_domain_randomisation_draws_each_range_per_episode():
+    dc = DisturbanceConfig(
+        current=GaussMarkovCurrent(speed=(0.1, 0.5), direction_deg=(-90.0, 90.0)),
+        noise=SensorNoise(scale=(0.5, 2.0)),
+        mismatch=ModelMismatch(0.3, 7.0),
+        actuator=ActuatorModel(lag=(0.0, 0.5)),
+    )
+    core = make_core("path", TaskConfig(disturbance=dc))
+    states, _ = jax.vmap(core.reset)(jax.random.split(jax.random.key(9), 400))
+    d = states.dist
+    speed, direction = np.asarray(d.current_mean).T
+    assert 0.1 <= speed.min() and speed.max() <= 0.5 and np.ptp(speed) > 0.35
+    assert -np.pi / 2 <= direction.min() and direction.max() <= np.pi / 2
+    scale = np.asarray(d.noise_scale)
+    assert 0.5 <= scale.min() and scale.max() <= 2.0 and np.ptp(scale) > 1.3
+    mis = np.asarray(d.mismatch)
+    assert np.abs(mis[:, :3]).max() <= 0.3 and np.abs(mis[:, 3]).max() <= 7.0
+    # uniform on (-0.3, 0.3): standard deviation 0.3 / sqrt(3)
+    assert mis[:, :3].std() == pytest.approx(0.3 / math.sqrt(3), rel=0.1)
+    lag = np.asarray(d.lag)
+    assert lag.min() >= 0.0 and lag.max() <= 0.5 and lag.mean() == pytest.approx(0.25, abs=0.03)
+
+
+def test_a_training_config_turns_randomisation_on_and_the_loop_can_reset_mid_scan():
+    from auvpf.agents.config import load_config, task_config
+
+    cfg = load_config("td3", overrides={"task": {"disturbance": {
+        "current": {"speed": [0.0, 0.5]}, "actuator": {"lag": [0.0, 0.5]}}}})  # fmt: skip
+    tc = task_config(cfg, cfg.part2)
+    assert tc.disturbance.current.speed == (0.0, 0.5) and tc.disturbance.noise is None
+    core = make_core("path", tc)
+
+    @jax.jit
+    def step_or_reset(s, key, done):  # what the trainer's step does at an episode's end
+        ns, obs, *_ = core.step(s, jnp.zeros(3))
+        return jax.lax.cond(done, lambda: core.reset(key), lambda: (ns, obs))
+
+    s, _ = core.reset(jax.random.key(0))
+    s1, _ = step_or_reset(s, jax.random.key(1), jnp.asarray(True))
+    s2, _ = step_or_reset(s, jax.random.key(1), jnp.asarray(False))
+    assert float(s1.dist.current_mean[0]) != float(s.dist.current_mean[0])
+    assert float(s2.dist.current_mean[0]) == float(s.dist.current_mean[0])
+
+
+def test_a_current_without_variation_is_the_constant_current():
+    """sigma = 0 and a fixed direction: the run of TaskConfig.current = the same vector."""
+    v, beta = 0.4, math.radians(-60.0)
+    gm = GaussMarkovCurrent(
+        speed=(v, v), direction_deg=(-60.0, -60.0), speed_std=0.0, direction_std_deg=0.0
+    )
+    const = make_core("fixed", TaskConfig(current=(v * math.cos(beta), v * math.sin(beta), 0.0)),
+                      waypoints=WP)  # fmt: skip
+    varying = make_core("fixed", TaskConfig(disturbance=DisturbanceConfig(current=gm)),
+                        waypoints=WP)  # fmt: skip
+    acts = _actions(300)
+    _, (eta_c, nu_c, _, _) = _rollout(const, jax.random.key(2), acts)
+    _, (eta_v, nu_v, _, _) = _rollout(varying, jax.random.key(2), acts)
+    np.testing.assert_allclose(np.asarray(eta_v), np.asarray(eta_c), rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(nu_v), np.asarray(nu_c), rtol=1e-5, atol=1e-5)
+    clean = make_core("fixed", TaskConfig(), waypoints=WP)
+    _, (eta_0, _, _, _) = _rollout(clean, jax.random.key(2), acts)
+    assert np.abs(np.asarray(eta_0) - np.asarray(eta_c))[:, :2].max() > 5.0  # it matters

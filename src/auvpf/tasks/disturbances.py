@@ -122,7 +122,7 @@ class GaussMarkovCurrent:
 #: sources: white noise and Gauss-Markov bias of [x, y, z, theta, psi] [m, m, m, rad, rad]
 #: and of [u, v, w, q, r] [m/s, m/s, m/s, rad/s, rad/s]
 NOMINAL_NOISE: dict[str, tuple[float, ...]] = {
-    "eta_noise": (0.5, 0.5, 0.05, math.radians(0.2), math.radians(0.5)),
+    "eta_noise": (0.05, 0.05, 0.02, math.radians(0.2), math.radians(0.5)),
     "eta_bias": (2.0, 2.0, 0.1, math.radians(0.2), math.radians(1.0)),
     "nu_noise": (0.005, 0.005, 0.005, math.radians(0.1), math.radians(0.1)),
     "nu_bias": (0.003, 0.003, 0.003, math.radians(0.02), math.radians(0.02)),
