@@ -373,13 +373,13 @@ def draw_sweeps(rows: Sequence[Mapping[str, Any]], controllers: Sequence[str],
                                     color=col, alpha=0.15, lw=0)  # fmt: skip
             unit, desc = SWEEPS[sweep]
             for ax in (ax_c, ax_r):
-                ax.set_xlabel(f"{desc} [{unit}]")
+                ax.set_xlabel(f"{sweep} level [{unit}]")
             ax_c.set_ylabel("completion rate")
             ax_c.set_ylim(-0.03, 1.03)
             ax_r.set_ylabel("path-error RMS [m]")
             ax_r.set_yscale("log")
             ax_c.legend(loc="lower left")
-            fig.suptitle(f"{sweep}: mean and 95 % bootstrap interval over the runs")
+            fig.suptitle(f"{sweep}: {desc} (mean, 95 % bootstrap interval over the runs)")
             path = folder / f"{sweep}.png"
             fig.savefig(path, dpi=130)
             out[sweep] = f"figures/{path.name}"
