@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "paper": "auvpf.evaluation.paper_cli",
     "ship": "auvpf.training.ship",
     "export": "auvpf.deploy.export_cli",
+    "sweep": "auvpf.sweep.cli",
 }
 
 

@@ -1,0 +1,172 @@
+"""``auvpf sweep``: a grid or a search over ``auvpf train`` configs, on Optuna.
+
+::
+
+    auvpf sweep sweep_caps.toml --out runs/caps                 # this machine, one worker
+    auvpf sweep sweep_caps.toml --out runs/caps --workers 2     # two workers, one per core
+    auvpf sweep sweep_caps.toml --out runs/caps                 # again: continues the study
+    auvpf sweep search.toml --out runs/s --storage postgresql://user:pw@db/auvpf
+    auvpf sweep search.toml --out runs/s --storage postgresql://user:pw@db/auvpf --worker-only
+
+Each trial is an ``auvpf train`` run in ``DIR/trials/<number>/seed_<s>/``, scored on
+the sweep file's validation scenario; the study lives in ``DIR/study.journal``
+(Optuna's journal file: no server) or in the ``--storage`` database, which
+workers on other machines join with ``--worker-only``. Rerunning the command
+(or ``--resume``) continues the study: finished trials are kept, a trial whose
+worker died is failed and retried. Outputs: ``results.csv``, ``results.md``,
+``sweep.png`` (docs/sweeps.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register", "run"]
+
+#: what makes a folder a sweep folder
+MARKER = "sweep.json"
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``sweep`` sub-command."""
+    p = subparsers.add_parser(
+        "sweep", help="a grid or search over training configs × seeds (Optuna)",
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter,
+    )  # fmt: skip
+    p.add_argument("file", type=Path, help="the sweep file (TOML; docs/sweeps.md)")
+    p.add_argument("--out", type=Path, required=True, help="sweep folder (created, or continued)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes on this machine (default 1)")  # fmt: skip
+    p.add_argument("--storage", metavar="URL",
+                   help="Optuna RDB URL shared by several machines (default: DIR/study.journal)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out (refused if it is not a sweep folder)")
+    p.add_argument("--worker-only", action="store_true",
+                   help="join a study started elsewhere (with --storage): run trials, no setup")
+    p.add_argument("--worker-index", type=int, default=0, help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+def _open_folder(args: argparse.Namespace, spec: Any) -> str | None:
+    """Check ``--out`` and record the sweep in it; returns the storage URL (None = journal)."""
+    from auvpf.storage import OutputError, atomic_write, check_output
+
+    out: Path = args.out
+    marker = out / MARKER
+    record = {"sweep": spec.describe(), "storage": args.storage}
+    if marker.is_file():
+        try:
+            old = json.loads(marker.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise OutputError(f"{marker}: corrupt ({exc})") from None
+        if old.get("sweep") != record["sweep"]:
+            diff = sorted(k for k in record["sweep"]
+                          if old.get("sweep", {}).get(k) != record["sweep"][k])  # fmt: skip
+            raise OutputError(
+                f"{out}: holds another sweep (sweep file {args.file} differs in "
+                f"{', '.join(diff) or 'its content'}); choose another --out"
+            )
+        url = args.storage if args.storage is not None else old.get("storage")
+        if old.get("storage") not in (None, url):
+            raise OutputError(f"{out}: its study is in {old['storage']}, not {url}")
+        return url
+    if args.resume:
+        raise FileNotFoundError(f"{out}: not a sweep folder ({MARKER} is missing); nothing "
+                                "to resume")  # fmt: skip
+    if out.is_dir() and any(os.scandir(out)):
+        raise OutputError(
+            f"{out}: the folder exists, is not empty and is not a sweep folder (no {MARKER}); "
+            "choose another --out (nothing in it is touched)"
+        )
+    check_output(out, overwrite=True)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(marker, json.dumps(record, indent=1) + "\n")
+    return args.storage
+
+
+def _cores() -> list[int]:
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return list(range(os.cpu_count() or 1))
+
+
+def _spawn_workers(args: argparse.Namespace, url: str | None) -> int:
+    """``--workers N``: N processes that each run the study's ``optimize`` loop."""
+    from auvpf.sweep.engine import worker_env
+
+    cores = _cores()
+    procs = []
+    for i in range(args.workers):
+        cmd = [sys.executable, "-m", "auvpf.cli", "sweep", str(args.file), "--out",
+               str(args.out), "--worker-only", "--worker-index", str(i)]  # fmt: skip
+        if url:
+            cmd += ["--storage", url]
+        core = cores[i] if args.workers <= len(cores) else None
+        pin = (lambda c=core: os.sched_setaffinity(0, {c})) if core is not None else None
+        procs.append(subprocess.Popen(cmd, env=worker_env(core), preexec_fn=pin))
+    return max(abs(p.wait()) for p in procs)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``auvpf sweep``."""
+    from auvpf.sweep import engine
+    from auvpf.sweep.spec import read_sweep
+
+    if args.workers < 1:
+        raise ValueError(f"--workers = {args.workers}: must be >= 1")
+    spec = read_sweep(args.file)  # every error before anything runs
+    engine._optuna()
+    url = _open_folder(args, spec)
+    out: Path = args.out
+    storage = engine.make_storage(out, url)
+    if args.worker_only:
+        study = engine.open_study(spec, storage, create=False, worker=args.worker_index)
+        engine.fail_dead_trials(study)
+        engine.optimize(spec, out, storage, worker=args.worker_index)
+        return 0
+
+    from auvpf.storage import RunLock
+
+    lock = RunLock(out, shlex.join(["auvpf", "sweep", *sys.argv[2:]])).acquire()
+    try:
+        study = engine.open_study(spec, storage, create=True)
+        for n in engine.fail_dead_trials(study):
+            print(f"auvpf sweep: trial {n} was killed mid-run: marked failed, retried",
+                  file=sys.stderr)  # fmt: skip
+        before = engine.count_budget(study)
+        if before >= spec.n_trials:
+            print(f"auvpf sweep: {out}: the study already holds its {spec.n_trials} trials",
+                  file=sys.stderr)  # fmt: skip
+        elif args.workers == 1:
+            engine.optimize(spec, out, storage)
+        else:
+            rc = _spawn_workers(args, url)
+            if rc:
+                print(f"auvpf sweep: a worker exited with status {rc}", file=sys.stderr)
+        from auvpf.sweep.results import write_results
+
+        rows = write_results(spec, study, out)
+    finally:
+        lock.release()
+    done = [r for r in rows if r["state"] == "COMPLETE"]
+    failed = [r for r in rows if r["state"] == "FAIL" and r["number"] not in
+              {x["retry_of"] for x in rows}]  # fmt: skip
+    if done:
+        best = min(done, key=lambda r: r["objective"])
+        vals = ", ".join(f"{p.key}={best[p.key]!r}" for p in spec.params)
+        print(f"best: trial {best['number']} ({vals}): completion "
+              f"{best['completion_rate']:.3f}, mean RMS {best['path_error_rms_m']:.3f} m")
+    print(f"{len(done)}/{spec.n_trials} trials complete; results in {out / 'results.md'}")
+    if failed:
+        print(f"auvpf sweep: {len(failed)} trial(s) failed (see {out / 'logs'})",
+              file=sys.stderr)  # fmt: skip
+        return 1
+    return 0
