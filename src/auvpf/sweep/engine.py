@@ -73,13 +73,17 @@ def make_storage(out: Path, url: str | None) -> Any:
         from optuna.storages.journal import JournalFileBackend
 
         return optuna.storages.JournalStorage(JournalFileBackend(str(out / JOURNAL_NAME)))
+    import warnings
+
     try:
-        return optuna.storages.RDBStorage(
-            url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
-            **{("heartbeat_stale_trial_callback" if hasattr(optuna.storages,
-               "RetryHeartbeatStaleTrialCallback") else "failed_trial_callback"):
-               _retry_callback()},
-        )  # fmt: skip
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            return optuna.storages.RDBStorage(
+                url, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                **{("heartbeat_stale_trial_callback" if hasattr(optuna.storages,
+                   "RetryHeartbeatStaleTrialCallback") else "failed_trial_callback"):
+                   _retry_callback()},
+            )  # fmt: skip
     except Exception as exc:  # a bad URL, a missing driver, no server: one line
         raise ValueError(f"--storage {url}: cannot open ({type(exc).__name__}: {exc})") from None
 
@@ -222,7 +226,7 @@ def score_trial(spec: SweepSpec, folders: list[Path]) -> dict[str, Any]:
         "chattering_index": float(np.mean(chat)),
         "per_seed": [{"seed": s, "completion_rate": x["completion_rate"],
                       "path_error_rms_m": x["path_error_rms_m"]}
-                     for s, x in zip(spec.seeds, scores, strict=True)],  # fmt: skip
+                     for s, x in zip(spec.seeds, scores, strict=True)],
     }
 
 

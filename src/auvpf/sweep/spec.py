@@ -162,7 +162,7 @@ class SweepSpec:
             "n_trials": self.n_trials,
             "sampler_seed": self.sampler_seed,
             "objective": {"scenario": self.scenario, "paths": self.paths,
-                          "max_time_s": self.max_time_s},  # fmt: skip
+                          "max_time_s": self.max_time_s},
         }
 
 
