@@ -50,7 +50,7 @@ def register(subparsers: Any) -> None:
                    help="continue the sweep in --out (refused if it is not a sweep folder)")
     p.add_argument("--worker-only", action="store_true",
                    help="join a study started elsewhere (with --storage): run trials, no setup")
-    p.add_argument("--worker-index", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--worker-index", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
@@ -60,7 +60,7 @@ def _open_folder(args: argparse.Namespace, spec: Any) -> str | None:
 
     out: Path = args.out
     marker = out / MARKER
-    record = {"sweep": spec.describe(), "storage": args.storage}
+    record = json.loads(json.dumps({"sweep": spec.describe(), "storage": args.storage}))
     if marker.is_file():
         try:
             old = json.loads(marker.read_text(encoding="utf-8"))
@@ -106,7 +106,7 @@ def _spawn_workers(args: argparse.Namespace, url: str | None) -> int:
     procs = []
     for i in range(args.workers):
         cmd = [sys.executable, "-m", "auvpf.cli", "sweep", str(args.file), "--out",
-               str(args.out), "--worker-only", "--worker-index", str(i)]  # fmt: skip
+               str(args.out), "--worker-index", str(i)]  # fmt: skip
         if url:
             cmd += ["--storage", url]
         core = cores[i] if args.workers <= len(cores) else None
@@ -127,10 +127,21 @@ def run(args: argparse.Namespace) -> int:
     url = _open_folder(args, spec)
     out: Path = args.out
     storage = engine.make_storage(out, url)
-    if args.worker_only:
-        study = engine.open_study(spec, storage, create=False, worker=args.worker_index)
-        engine.fail_dead_trials(study)
+    if args.worker_index is not None:  # one of the processes that --workers started
         engine.optimize(spec, out, storage, worker=args.worker_index)
+        return 0
+    if args.worker_only:  # another machine joins: its own workers, then its view of the results
+        study = engine.open_study(spec, storage, create=False)
+        engine.fail_dead_trials(study)
+        if args.workers == 1:
+            engine.optimize(spec, out, storage)
+        elif rc := _spawn_workers(args, url):
+            print(f"auvpf sweep: a worker exited with status {rc}", file=sys.stderr)
+        from auvpf.sweep.results import write_results
+
+        write_results(spec, study, out)
+        print(f"{engine.count_budget(study)}/{spec.n_trials} trials in the study; results in "
+              f"{out / 'results.md'}")  # fmt: skip
         return 0
 
     from auvpf.storage import RunLock
@@ -141,8 +152,7 @@ def run(args: argparse.Namespace) -> int:
         for n in engine.fail_dead_trials(study):
             print(f"auvpf sweep: trial {n} was killed mid-run: marked failed, retried",
                   file=sys.stderr)  # fmt: skip
-        before = engine.count_budget(study)
-        if before >= spec.n_trials:
+        if not engine.has_work(study, spec):
             print(f"auvpf sweep: {out}: the study already holds its {spec.n_trials} trials",
                   file=sys.stderr)  # fmt: skip
         elif args.workers == 1:

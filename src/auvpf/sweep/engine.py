@@ -129,6 +129,16 @@ def count_budget(study: Any) -> int:
     return sum(1 for t in trials if _counts(t, retried))
 
 
+def has_work(study: Any, spec: SweepSpec) -> bool:
+    """Whether a worker should start a trial: the study holds fewer than ``n_trials``, or a
+    retry of a killed trial waits."""
+    from optuna.trial import TrialState
+
+    if study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        return True
+    return count_budget(study) < spec.n_trials
+
+
 def _counts(t: Any, retried: set[int]) -> bool:
     if t.user_attrs.get("beyond_budget"):
         return False
@@ -299,7 +309,7 @@ def optimize(spec: SweepSpec, out: Path, storage: Any, worker: int = 0) -> None:
     """One worker: run trials until the study holds ``spec.n_trials`` (Optuna hands them out)."""
     study = open_study(spec, storage, create=False, worker=worker)
     objective = make_objective(spec, out)
-    while count_budget(study) < spec.n_trials:
+    while has_work(study, spec):
         # a waiting trial (a retry) is taken first; each optimize call runs one trial
         study.optimize(objective, n_trials=1, catch=(TrialError,))
 

@@ -154,11 +154,7 @@ class SweepSpec:
             "part": self.part,
             "fixed": self.fixed,
             "mode": self.mode,
-            "params": [
-                {k: v for k, v in vars(p).items() if v not in (None, (), False) or k == "key"}
-                | {"choices": list(p.choices)}
-                for p in self.params
-            ],
+            "params": [{**vars(p), "choices": list(p.choices)} for p in self.params],
             "n_trials": self.n_trials,
             "sampler_seed": self.sampler_seed,
             "objective": {"scenario": self.scenario, "paths": self.paths,
