@@ -102,6 +102,7 @@ def _plot(spec: SweepSpec, rows: list[dict[str, Any]]) -> bytes:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     done = [r for r in rows if r["objective"] is not None]
     n = 1 + len(spec.params)
@@ -109,6 +110,7 @@ def _plot(spec: SweepSpec, rows: list[dict[str, Any]]) -> bytes:
     ax = axes[0][0]
     ax.plot([r["number"] for r in done], [r["objective"] for r in done], "o-")
     ax.set_xlabel("trial")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_ylabel("objective (lower is better)")
     ax.set_title(f"{spec.name}: objective per trial")
     for ax, p in zip(axes[0][1:], spec.params, strict=True):
@@ -124,6 +126,9 @@ def _plot(spec: SweepSpec, rows: list[dict[str, Any]]) -> bytes:
                 ax.set_xscale("log")
         ax.set_xlabel(p.key)
         ax.set_title(f"objective per {p.key}")
+    for ax in axes[0]:
+        ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
