@@ -157,6 +157,7 @@ def test_an_existing_folder_that_is_not_a_sweep_is_refused(tmp_path, capsys):
     assert sorted(p.name for p in other.iterdir()) == ["sweep.json"]
 
 
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used")
 def test_a_trial_whose_worker_died_is_failed_and_retried_with_its_params(tmp_path):
     optuna = pytest.importorskip("optuna")
     from auvpf.sweep import engine
