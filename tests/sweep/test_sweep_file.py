@@ -155,6 +155,14 @@ def test_an_existing_folder_that_is_not_a_sweep_is_refused(tmp_path, capsys):
     assert main(["sweep", str(f), "--out", str(other)]) == 2
     assert "holds another sweep" in one_error(capsys)
     assert sorted(p.name for p in other.iterdir()) == ["sweep.json"]
+    # the same sweep, but its study is elsewhere: refused, not a second study
+    (other / "sweep.json").write_text(json.dumps({"sweep": read_sweep(f).describe(),
+                                                  "storage": "sqlite:///elsewhere.db"}))
+    # (without --storage a rerun uses the recorded one)
+    url = f"sqlite:///{tmp_path / 'another.db'}"
+    assert main(["sweep", str(f), "--out", str(other), "--storage", url]) == 2
+    assert f"its study is in sqlite:///elsewhere.db, not {url}" in one_error(capsys)
+    assert sorted(p.name for p in other.iterdir()) == ["sweep.json"]
 
 
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used")

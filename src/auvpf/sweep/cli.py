@@ -74,8 +74,9 @@ def _open_folder(args: argparse.Namespace, spec: Any) -> str | None:
                 f"{', '.join(diff) or 'its content'}); choose another --out"
             )
         url = args.storage if args.storage is not None else old.get("storage")
-        if old.get("storage") not in (None, url):
-            raise OutputError(f"{out}: its study is in {old['storage']}, not {url}")
+        if url != old.get("storage"):
+            where = old.get("storage") or out / "study.journal"
+            raise OutputError(f"{out}: its study is in {where}, not {url or 'the journal file'}")
         return url
     if args.resume:
         raise FileNotFoundError(f"{out}: not a sweep folder ({MARKER} is missing); nothing "

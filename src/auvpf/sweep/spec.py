@@ -328,12 +328,8 @@ def read_sweep(path: str | Path) -> SweepSpec:
         section, _, key = p.key.partition(".")
         values = list(p.choices) if p.choices else [p.low, p.high]
         for v in values:  # every value alone, on top of the fixed overrides
-            if section == "task":
-                _check(algo, config, {**fixed, "task": {**fixed.get("task", {}), key: v}}, err,
-                       f"[{mode}] {p.key} = {v!r}")  # fmt: skip
-            else:
-                ov = {**fixed, section: {**fixed.get(section, {}), key: v}}
-                _check(algo, config, ov, err, f"[{mode}] {p.key} = {v!r}")
+            ov = {**fixed, section: {**fixed.get(section, {}), key: v}}
+            _check(algo, config, ov, err, f"[{mode}] {p.key} = {v!r}")
 
     if mode == "grid":
         size = math.prod(len(p.choices) for p in params)
