@@ -20,6 +20,7 @@ worker died is failed and retried. Outputs: ``results.csv``, ``results.md``,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shlex
@@ -111,8 +112,11 @@ def _spawn_workers(args: argparse.Namespace, url: str | None) -> int:
         if url:
             cmd += ["--storage", url]
         core = cores[i] if args.workers <= len(cores) else None
-        pin = (lambda c=core: os.sched_setaffinity(0, {c})) if core is not None else None
-        procs.append(subprocess.Popen(cmd, env=worker_env(core), preexec_fn=pin))
+        proc = subprocess.Popen(cmd, env=worker_env(core))
+        if core is not None:  # pinned before it starts training (its children inherit it)
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(proc.pid, {core})
+        procs.append(proc)
     return max(abs(p.wait()) for p in procs)
 
 

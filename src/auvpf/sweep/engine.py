@@ -15,11 +15,8 @@
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -187,15 +184,30 @@ def fail_dead_trials(study: Any, stale_after_s: float = 120.0) -> list[int]:
     return failed
 
 
-def _pdeathsig() -> None:  # pragma: no cover - runs in the child
-    """The training child dies with its worker (Linux), so a killed trial stops training."""
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+#: runs ``auvpf train`` in a child that dies with its worker (Linux ``PR_SET_PDEATHSIG``), so
+#: a killed worker's training stops too; set in the child itself, not by a ``preexec_fn``
+#: (which is unsafe in a multithreaded parent such as one that has imported JAX)
+_LAUNCH = (
+    "import ctypes, os, signal, sys\n"
+    "try:\n"
+    "    ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGKILL)\n"
+    "except Exception:\n"
+    "    pass\n"
+    "if os.getppid() != int(sys.argv[1]):\n"
+    "    sys.exit(137)  # the worker died before the line above\n"
+    "from auvpf.cli import main\n"
+    "sys.exit(main(sys.argv[2:]))\n"
+)
+
+
+def launch_command(train: list[str]) -> list[str]:
+    """The child process's command line for ``train`` (``auvpf train ...`` words)."""
+    return [sys.executable, "-c", _LAUNCH, str(os.getpid()), *train[1:]]
 
 
 def train_command(spec: SweepSpec, values: dict[str, Any], out: Path) -> list[str]:
-    """The ``auvpf train`` command of one trial (a child process)."""
-    cmd = [sys.executable, "-m", "auvpf.cli", "train", "--quiet", "--algo", spec.algo]
+    """The ``auvpf train`` command of one trial (its words; :func:`launch_command` runs it)."""
+    cmd = ["auvpf", "train", "--quiet", "--algo", spec.algo]
     if spec.config is not None:
         cmd += ["--config", str(spec.config)]
     if spec.part:
@@ -253,13 +265,12 @@ def make_objective(spec: SweepSpec, out: Path) -> Any:
         folder = trial_dir(out, trial.number)
         cmd = train_command(spec, values, folder)
         trial.set_user_attr("folder", str(folder.relative_to(out)))
-        trial.set_user_attr("command", cmd[3:])
+        trial.set_user_attr("command", cmd)
         log = out / "logs" / f"trial_{trial.number}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         t0 = time.time()
         with open(log, "ab") as fh:
-            proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT,
-                                    preexec_fn=_pdeathsig)  # fmt: skip
+            proc = subprocess.Popen(launch_command(cmd), stdout=fh, stderr=subprocess.STDOUT)
             if fault_point("sweep-trial"):  # tests: the worker dies mid-training
                 crash()
             rc = proc.wait()
