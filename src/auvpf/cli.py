@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "ship": "auvpf.training.ship",
     "export": "auvpf.deploy.export_cli",
     "robustness": "auvpf.evaluation.robustness_cli",
+    "sweep": "auvpf.sweep.cli",
 }
 
 
