@@ -1,4 +1,4 @@
-"""3D LOS guidance, switching and track errors against hand computations (SPEC 3)."""
+"""3D LOS guidance, switching and track errors against hand computations (docs/model.md)."""
 
 from __future__ import annotations
 

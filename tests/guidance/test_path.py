@@ -22,7 +22,7 @@ def test_paper_path_is_table_3_start_then_table_4():
     np.testing.assert_array_equal(wp[0], [200, 0, 80])
     np.testing.assert_array_equal(wp[1], [100, 70, 45])
     np.testing.assert_array_equal(wp[-1], [320, 40, 40])
-    assert path_length(wp) == pytest.approx(1285.5, abs=0.5)  # SPEC 4: about 1,286 m
+    assert path_length(wp) == pytest.approx(1285.5, abs=0.5)  # docs/model.md: about 1,286 m
 
 
 @pytest.mark.parametrize("fmt", ["csv", "yaml", "json"])

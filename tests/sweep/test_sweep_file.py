@@ -103,9 +103,12 @@ def test_a_grid_and_a_search_space_read_back(tmp_path):
     assert hidden.decode("[16, 16]") == [16, 16]
     assert spec.overrides({"agent.caps_temporal": 2.0})["agent"] == {
         "buffer_size": 1000, "caps_temporal": 2.0}  # fmt: skip
-    f = write(tmp_path, BASE.replace("part = 1", "part = 1\nn_trials = 5\nsampler_seed = 3")
-              + "[search]\nagent.actor_lr = {type='float', low=1e-4, high=1e-2, log=true}\n"
-              "agent.weight_init = {type='categorical', choices=['pytorch', 'flax']}\n")
+    f = write(
+        tmp_path,
+        BASE.replace("part = 1", "part = 1\nn_trials = 5\nsampler_seed = 3")
+        + "[search]\nagent.actor_lr = {type='float', low=1e-4, high=1e-2, log=true}\n"
+        "agent.weight_init = {type='categorical', choices=['pytorch', 'flax']}\n",
+    )
     spec = read_sweep(f)
     assert spec.mode == "search" and spec.n_trials == 5 and spec.sampler_seed == 3
     lr = spec.params[0]
@@ -115,7 +118,7 @@ def test_a_grid_and_a_search_space_read_back(tmp_path):
 def test_the_shipped_sample_sweep_reads():
     from auvpf.agents.config import shipped_config
 
-    spec = read_sweep(shipped_config("recipe").parent / "sweep_caps.toml")
+    spec = read_sweep(shipped_config("recipe").parent.parent / "sweeps" / "sweep_caps.toml")
     assert spec.mode == "grid" and spec.seeds == (0, 1, 2)
     assert spec.config is not None and spec.config.name == "recipe.toml"
     assert {p.key for p in spec.params} == {"agent.caps_temporal", "agent.caps_spatial"}
@@ -156,8 +159,9 @@ def test_an_existing_folder_that_is_not_a_sweep_is_refused(tmp_path, capsys):
     assert "holds another sweep" in one_error(capsys)
     assert sorted(p.name for p in other.iterdir()) == ["sweep.json"]
     # the same sweep, but its study is elsewhere: refused, not a second study
-    (other / "sweep.json").write_text(json.dumps({"sweep": read_sweep(f).describe(),
-                                                  "storage": "sqlite:///elsewhere.db"}))
+    (other / "sweep.json").write_text(
+        json.dumps({"sweep": read_sweep(f).describe(), "storage": "sqlite:///elsewhere.db"})
+    )
     # (without --storage a rerun uses the recorded one)
     url = f"sqlite:///{tmp_path / 'another.db'}"
     assert main(["sweep", str(f), "--out", str(other), "--storage", url]) == 2

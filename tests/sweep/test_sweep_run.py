@@ -101,8 +101,10 @@ def test_a_grid_on_two_workers_sharing_one_storage(tmp_path, capsys):
 @pytest.mark.slow
 def test_a_search_killed_mid_trial_continues_to_its_count(tmp_path, capsys):
     f = tmp_path / "search.toml"
-    f.write_text("[sweep]\nseeds = [0]\npart = 1\nn_trials = 2\nsampler_seed = 7\n[search]\n"
-                 "agent.caps_temporal = { type = 'float', low = 0.0, high = 2.0 }\n" + TINY)
+    f.write_text(
+        "[sweep]\nseeds = [0]\npart = 1\nn_trials = 2\nsampler_seed = 7\n[search]\n"
+        "agent.caps_temporal = { type = 'float', low = 0.0, high = 2.0 }\n" + TINY
+    )
     out = tmp_path / "sweep"
     # the worker dies (SIGKILL) while the second trial trains: one trial done, one running
     env = {**os.environ, "AUVPF_FAULT": "sweep-trial=2"}

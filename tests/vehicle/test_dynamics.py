@@ -1,4 +1,4 @@
-"""Analytic checks of the 5-DOF dynamics, kinematics and RK4 (SPEC 1-2)."""
+"""Analytic checks of the 5-DOF dynamics, kinematics and RK4 (docs/model.md)."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def test_steady_surge_speed_is_root_of_thrust_equals_drag():
     assert tr[-1, 5] == pytest.approx(u_expected, rel=1e-3)
     tr = simulate([10.0, 0.0, 0.0], 200.0)
     assert tr[-1, 5] == pytest.approx(np.sqrt(10.0 / 1.62), rel=1e-3)
-    assert 2.4 < tr[-1, 5] < 2.6  # SPEC 2: full thrust gives u ~ 2.5 m/s
+    assert 2.4 < tr[-1, 5] < 2.6  # docs/model.md: full thrust gives u ~ 2.5 m/s
 
 
 def test_neutral_vehicle_at_rest_stays_at_rest():
@@ -103,7 +103,7 @@ def test_turn_radius_matches_spec_anchor():
     xy = tr[-600:, :2]
     centre = xy.mean(axis=0)
     radius = np.linalg.norm(xy - centre, axis=1).mean()
-    assert radius == pytest.approx(6.0, rel=0.10)  # SPEC 2: ~6 m
+    assert radius == pytest.approx(6.0, rel=0.10)  # docs/model.md: ~6 m
 
 
 def test_pitch_under_constant_torque_matches_static_balance_and_spec_peak():
@@ -112,7 +112,7 @@ def test_pitch_under_constant_torque_matches_static_balance_and_spec_peak():
     # the time-mean balances tau_q against the restoring moment z_g W sin(theta)
     balance = np.degrees(np.arcsin(2.0 / (P.z_g * P.weight)))
     assert np.degrees(theta.mean()) == pytest.approx(balance, rel=0.05)
-    # the pitch does not settle: it oscillates; SPEC's "~26 deg" is its peak
+    # the pitch does not settle: it oscillates; docs/model.md's "~26 deg" is its peak
     assert np.degrees(theta.max()) == pytest.approx(26.0, rel=0.10)
 
 

@@ -1,6 +1,6 @@
 """Typed configuration of the agents, the trainer and the two-part curriculum.
 
-The dataclasses hold the defaults (the paper's Table 1 and SPEC 5); a config
+The dataclasses hold the defaults (the paper's Table 1 and docs/model.md); a config
 file only overrides them. Resolution order, each step overriding the one
 before::
 
@@ -40,7 +40,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """TD3 / DDPG hyperparameters (paper Table 1, SPEC 5)."""
+    """TD3 / DDPG hyperparameters (paper Table 1, docs/model.md)."""
 
     algo: str = "td3"
     """Algorithm name written into the policy metadata: ``"td3"`` or ``"ddpg"``."""

@@ -47,7 +47,7 @@ import numpy as np
 
 __all__ = ["DEFAULT_OBS_MAX", "PID_OBS_NAMES", "Pid", "PidGains", "PidPolicy", "load_pid"]
 
-#: eq. (11) maxima in observation order [u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e] (SPEC 4)
+#: eq. (11) maxima in observation order [u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e] (docs/model.md)
 DEFAULT_OBS_MAX: tuple[float, ...] = (
     2.5, 0.5, 0.5, 0.5, 0.5, math.pi / 2, math.pi, math.pi, math.pi, 2.5,
 )  # fmt: skip
@@ -167,7 +167,7 @@ class PidPolicy:
         runs B controllers at once on a batch of observations of shape (B, 10)
         (used by the tuning procedure).
     tau_min, tau_max : sequence of 3 floats
-        Actuator limits of [τ_u, τ_q, τ_r] [N, N m, N m] (SPEC 2 defaults).
+        Actuator limits of [τ_u, τ_q, τ_r] [N, N m, N m] (docs/model.md defaults).
     obs_max : sequence of 10 floats
         The maxima that divide the observation (eq. 11).
     dt : float

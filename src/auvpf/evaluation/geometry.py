@@ -1,7 +1,7 @@
 """Path geometry for evaluation, in NumPy: distances, track errors, switching replay.
 
 These functions recompute, from the recorded positions and the waypoints
-alone, what the environment's guidance computes online (SPEC 3), with the
+alone, what the environment's guidance computes online (docs/model.md), with the
 guidance's own functions, so that the metrics depend on no controller's or
 environment's bookkeeping and can be checked on trajectories made by hand.
 The test suite checks them against the environment's own ``info`` values.

@@ -174,7 +174,7 @@ def compute_metrics(
     switch_radius : float
         R_T [m], for completion (eq. 17) and the active segment.
     tau_scale : 3 floats
-        Limits that normalise τ_u, τ_q, τ_r (SPEC 2: 10 N, 5 N m, 5 N m).
+        Limits that normalise τ_u, τ_q, τ_r (docs/model.md: 10 N, 5 N m, 5 N m).
     converge_radius : float
         The "converged" metrics start at the first row within this distance of the path [m].
     cutoff_hz : float

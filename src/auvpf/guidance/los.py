@@ -1,4 +1,4 @@
-"""3D line-of-sight guidance with waypoint switching (paper eqs. 4-7; SPEC 3).
+"""3D line-of-sight guidance with waypoint switching (paper eqs. 4-7; docs/model.md).
 
 The path is a padded array of waypoints ``wp`` of shape (W, 3) with ``n``
 valid rows; segment i runs from wp[i] to wp[i+1] (0 <= i <= n - 2). All
@@ -83,7 +83,7 @@ def los_guidance(pos: Array, wp: Array, i: Array, lookahead: float) -> Guidance:
     The LOS point is the projection of ``pos`` onto the segment's line moved
     ``lookahead`` metres further along it. In NED (z down) eq. (5) becomes
     theta_d = atan2(-(z_LOS - z), horizontal distance): a deeper LOS point
-    commands nose-down (SPEC 1).
+    commands nose-down (docs/model.md).
     """
     p0, p1 = _segment(wp, i)
     s, e, h, length = track_errors(pos, p0, p1)

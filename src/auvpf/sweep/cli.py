@@ -45,12 +45,21 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="sweep folder (created, or continued)")
     p.add_argument("--workers", type=int, default=1,
                    help="worker processes on this machine (default 1)")  # fmt: skip
-    p.add_argument("--storage", metavar="URL",
-                   help="Optuna RDB URL shared by several machines (default: DIR/study.journal)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the sweep in --out (refused if it is not a sweep folder)")
-    p.add_argument("--worker-only", action="store_true",
-                   help="join a study started elsewhere (with --storage): run trials, no setup")
+    p.add_argument(
+        "--storage",
+        metavar="URL",
+        help="Optuna RDB URL shared by several machines (default: DIR/study.journal)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep in --out (refused if it is not a sweep folder)",
+    )
+    p.add_argument(
+        "--worker-only",
+        action="store_true",
+        help="join a study started elsewhere (with --storage): run trials, no setup",
+    )
     p.add_argument("--worker-index", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
@@ -177,8 +186,10 @@ def run(args: argparse.Namespace) -> int:
     if done:
         best = min(done, key=lambda r: r["objective"])
         vals = ", ".join(f"{p.key}={best[p.key]!r}" for p in spec.params)
-        print(f"best: trial {best['number']} ({vals}): completion "
-              f"{best['completion_rate']:.3f}, mean RMS {best['path_error_rms_m']:.3f} m")
+        print(
+            f"best: trial {best['number']} ({vals}): completion "
+            f"{best['completion_rate']:.3f}, mean RMS {best['path_error_rms_m']:.3f} m"
+        )
     print(f"{len(done)}/{spec.n_trials} trials complete; results in {out / 'results.md'}")
     if failed:
         print(f"auvpf sweep: {len(failed)} trial(s) failed (see {out / 'logs'})",

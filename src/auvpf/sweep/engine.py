@@ -246,9 +246,14 @@ def score_trial(spec: SweepSpec, folders: list[Path]) -> dict[str, Any]:
         "completion_rate": cr,
         "path_error_rms_m": mean_rms,
         "chattering_index": float(np.mean(chat)),
-        "per_seed": [{"seed": s, "completion_rate": x["completion_rate"],
-                      "path_error_rms_m": x["path_error_rms_m"]}
-                     for s, x in zip(spec.seeds, scores, strict=True)],
+        "per_seed": [
+            {
+                "seed": s,
+                "completion_rate": x["completion_rate"],
+                "path_error_rms_m": x["path_error_rms_m"],
+            }
+            for s, x in zip(spec.seeds, scores, strict=True)
+        ],
     }
 
 

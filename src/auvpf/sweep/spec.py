@@ -157,8 +157,11 @@ class SweepSpec:
             "params": [{**vars(p), "choices": list(p.choices)} for p in self.params],
             "n_trials": self.n_trials,
             "sampler_seed": self.sampler_seed,
-            "objective": {"scenario": self.scenario, "paths": self.paths,
-                          "max_time_s": self.max_time_s},
+            "objective": {
+                "scenario": self.scenario,
+                "paths": self.paths,
+                "max_time_s": self.max_time_s,
+            },
         }
 
 
@@ -241,7 +244,8 @@ def _param(key: str, value: Any, mode: str, err: _Err) -> Param:
         v = value.get(end)
         ok = _int(v) if kind == "int" else isinstance(v, int | float) and not isinstance(v, bool)
         if not ok or not math.isfinite(v):
-            raise err(f"search {key}.{end} = {v!r}: expected {'an integer' if kind == 'int' else 'a number'}")  # noqa: E501
+            what = "an integer" if kind == "int" else "a number"
+            raise err(f"search {key}.{end} = {v!r}: expected {what}")
     low, high = value["low"], value["high"]
     if low > high:
         raise err(f"search {key}: low = {low!r} is above high = {high!r}")
@@ -250,8 +254,10 @@ def _param(key: str, value: Any, mode: str, err: _Err) -> Param:
         raise err(f"search {key}.log = {log!r}: expected true or false")
     step = value.get("step")
     if step is not None:
-        if (kind == "int" and not _int(step)) or isinstance(step, bool) or not (
-            isinstance(step, int | float) and step > 0
+        if (
+            (kind == "int" and not _int(step))
+            or isinstance(step, bool)
+            or not (isinstance(step, int | float) and step > 0)
         ):
             raise err(f"search {key}.step = {step!r}: expected a positive number")
         if log:
@@ -362,8 +368,10 @@ def read_sweep(path: str | Path) -> SweepSpec:
     if not _int(paths) or paths < 0:
         raise err(f"objective.paths = {paths!r}: expected an integer >= 0 (0 = the default)")
     max_time = obj.get("max_time_s", 3000.0)
-    if isinstance(max_time, bool) or not isinstance(max_time, int | float) or not (
-        0 < max_time <= 1e6
+    if (
+        isinstance(max_time, bool)
+        or not isinstance(max_time, int | float)
+        or not (0 < max_time <= 1e6)
     ):
         raise err(f"objective.max_time_s = {max_time!r}: expected a number in (0, 1e6]")
     from auvpf.training.ship import validation_scenario

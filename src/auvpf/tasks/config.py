@@ -1,7 +1,7 @@
-"""Typed configuration of the learning tasks (paper Tables 1-2, SPEC 4).
+"""Typed configuration of the learning tasks (paper Tables 1-2, docs/model.md).
 
 Every value is a frozen dataclass field with its default from the paper or
-SPEC; a configuration file or keyword only overrides. The objects are
+docs/model.md; a configuration file or keyword only overrides. The objects are
 hashable, so they can be static arguments of ``jax.jit``.
 """
 
@@ -65,7 +65,7 @@ class RewardWeights:
 
 @dataclass(frozen=True)
 class ObservationScale:
-    """Maxima that divide each observation (eq. 11); SPEC 4 defaults."""
+    """Maxima that divide each observation (eq. 11); docs/model.md defaults."""
 
     u: float = 2.5  # [m/s]
     v: float = 0.5  # [m/s]
@@ -146,7 +146,7 @@ class TaskConfig:
     switch_radius: float = 5.0
     """Waypoint switching radius R_T [m] (Table 1)."""
     along_track_switching: bool = False
-    """Also switch when the along-track position passes the segment's end (SPEC 3)."""
+    """Also switch when the along-track position passes the segment's end (docs/model.md)."""
     filter_time_constant: float = 0.2
     """First-order action filter time constant T_f [s] (eq. 13); 0 disables it."""
     filter_surge: bool = False

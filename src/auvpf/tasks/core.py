@@ -1,4 +1,4 @@
-"""The pure env core: explicit state, reset and step for every task (SPEC 4).
+"""The pure env core: explicit state, reset and step for every task (docs/model.md).
 
 A :class:`TaskCore` is a frozen, hashable description of a task (vehicle,
 configuration, kind of reset, fixed path). Its methods are pure functions of

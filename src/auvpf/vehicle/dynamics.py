@@ -10,7 +10,7 @@ frame). tau = [tau_u, tau_q, tau_r] enters surge, pitch and yaw only.
 
 The hydrodynamic terms use Prestero's (2001) *combined* coefficients, which
 already hold the added-mass Coriolis (Munk) terms; only the rigid-body
-Coriolis m(vr - wq), -m ur, m uq is added to them (SPEC 2). The centre of
+Coriolis m(vr - wq), -m ur, m uq is added to them (docs/model.md). The centre of
 gravity enters through the restoring moment -z_g W sin(theta) only; its
 inertial coupling (m z_g = 0.6 kg m) is neglected.
 
@@ -240,7 +240,7 @@ def rk4_step(
 
     ``substeps`` RK4 steps of ``dt / substeps`` are taken (an integer, unrolled).
     After the step psi is wrapped to (-pi, pi] and theta is kept inside
-    (-pi/2, pi/2) (SPEC 1). ``mismatch`` is :func:`nu_dot`'s (None: the nominal model).
+    (-pi/2, pi/2) (docs/model.md). ``mismatch`` is :func:`nu_dot`'s (None: the nominal model).
     """
     if mismatch is not None:
         # XLA compiles the nominal model's constant coefficients differently from traced
