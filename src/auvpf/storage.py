@@ -49,6 +49,7 @@ __all__ = [
     "describe_os_error",
     "fault_point",
     "fsync_dir",
+    "pid_alive",
     "remove_stale_temporaries",
     "staged_output",
 ]
@@ -161,7 +162,8 @@ def atomic_write(
     return path
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id runs on this machine (another user's counts)."""
     if pid <= 0:
         return False
     try:
@@ -214,7 +216,7 @@ def _staging_name(name: str) -> str:
 def _staging_owner_alive(dirname: str) -> bool:
     # .<name>.<pid>.<random>.auvpf-staging (mkdtemp's random part has no dots)
     parts = dirname[: -len(STAGING_SUFFIX)].split(".")
-    return len(parts) >= 3 and parts[-2].isdigit() and _pid_alive(int(parts[-2]))
+    return len(parts) >= 3 and parts[-2].isdigit() and pid_alive(int(parts[-2]))
 
 
 def make_staging(folder: Path, name: str) -> Path:
@@ -463,7 +465,7 @@ class RunLock:
         return not (
             old.get("host") == socket.gethostname()
             and isinstance(old.get("pid"), int)
-            and _pid_alive(old["pid"])
+            and pid_alive(old["pid"])
         )  # pragma: no cover
 
     def release(self) -> None:

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from auvpf.storage import pid_alive
 from auvpf.sweep.spec import SweepSpec, objective_value
 
 __all__ = ["TrialError", "count_budget", "make_storage", "open_study", "optimize", "trial_dir"]
@@ -142,16 +143,6 @@ def _counts(t: Any, retried: set[int]) -> bool:
     return not (t.state.name == "FAIL" and t.number in retried)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def fail_dead_trials(study: Any, stale_after_s: float = 120.0) -> list[int]:
     """Fail and retry the RUNNING trials of workers on this host that are gone.
 
@@ -172,7 +163,7 @@ def fail_dead_trials(study: Any, stale_after_s: float = 120.0) -> list[int]:
             start = t.datetime_start.timestamp() if t.datetime_start else now
             dead = now - start > stale_after_s
         else:
-            dead = who.get("host") == host and not _alive(int(who.get("pid", -1)))
+            dead = who.get("host") == host and not pid_alive(int(who.get("pid", -1)))
         if not dead:
             continue
         try:
