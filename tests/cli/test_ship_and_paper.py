@@ -173,11 +173,12 @@ def test_shipped_learned_policies_complete_the_paper_test_path(paper_run, name):
     assert metrics[name]["path_error_rms_m"] < 3.0
 
 
-def test_shipped_recipe_td3_completes_the_paper_test_path(paper_run):
+@pytest.mark.parametrize("name", ["td3", "ddpg"])
+def test_shipped_recipe_policies_complete_the_paper_test_path(paper_run, name):
     """The recipe's target on the test path (README Results): chosen on suite:val only."""
     _, metrics = paper_run
-    assert metrics["td3"]["completed"] is True
-    assert metrics["td3"]["path_error_rms_m"] < 3.0
+    assert metrics[name]["completed"] is True
+    assert metrics[name]["path_error_rms_m"] < 3.0
 
 
 @pytest.mark.parametrize("name", ["td3", "ddpg"])
