@@ -329,14 +329,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--init is supported by the jax backend only")
     inits = _init_dirs(args.init, seeds)
     if cfg.train.validate_every:  # a bad validation scenario stops before anything is written
-        from auvpf.evaluation.scenarios import make_scenario
+        from auvpf.training.validation import validation_scenario
 
-        t = cfg.train
-        try:
-            make_scenario(t.validate_scenario, seeds=t.validate_seeds or None,
-                          max_time_s=t.validate_max_time_s)  # fmt: skip
-        except (FileNotFoundError, ValueError) as exc:
-            raise ValueError(f"train.validate_scenario = {t.validate_scenario!r}: {exc}") from None
+        validation_scenario(cfg.train)
     out: Path = args.out
     plan = {
         "algo": args.algo,

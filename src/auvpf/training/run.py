@@ -48,7 +48,7 @@ from auvpf.training.loop import (
     next_part_carry,
     part_finished,
 )
-from auvpf.training.validation import ValidationLog, summary_row
+from auvpf.training.validation import ValidationLog, summary_row, validation_scenario
 
 __all__ = ["TrainingError", "make_agent", "make_part_core", "train_seeds"]
 
@@ -309,11 +309,7 @@ def _complete_part(
         if cfg.train.validate_every and core.kind != "attitude":
             vlog = ValidationLog(d / f"part{part}", part, step)
             if not vlog.done_at(step):
-                from auvpf.evaluation.scenarios import make_scenario
-
-                tcfg = cfg.train
-                scen = make_scenario(tcfg.validate_scenario, seeds=tcfg.validate_seeds or None,
-                                     max_time_s=tcfg.validate_max_time_s)  # fmt: skip
+                scen = validation_scenario(cfg.train)
                 _validate(cfg, core, part, scen, [(d, int(s), jax.device_get(c), vlog, None)],
                           quiet=True)  # fmt: skip
                 done.append(f"part{part}/validation.csv")
@@ -450,10 +446,7 @@ def _run_part(
     vlogs: list[ValidationLog] = []
     val_scenario = None
     if val_every:
-        from auvpf.evaluation.scenarios import make_scenario
-
-        val_scenario = make_scenario(tcfg.validate_scenario, seeds=tcfg.validate_seeds or None,
-                                     max_time_s=tcfg.validate_max_time_s)  # fmt: skip
+        val_scenario = validation_scenario(tcfg)
         vlogs = [
             ValidationLog(d / f"part{part}", part,
                           None if resume_step is None else int(resume_step[i]["global_step"]))

@@ -29,7 +29,13 @@ from typing import Any
 
 from auvpf.storage import atomic_write, crash, fault_point
 
-__all__ = ["VAL_COLUMNS", "ValidationLog", "summary_row", "validation_score_key"]
+__all__ = [
+    "VAL_COLUMNS",
+    "ValidationLog",
+    "summary_row",
+    "validation_scenario",
+    "validation_score_key",
+]
 
 #: columns of validation.csv, in order
 VAL_COLUMNS = (
@@ -49,9 +55,28 @@ VAL_COLUMNS = (
 
 
 def validation_score_key(row: dict[str, Any]) -> tuple[float, float]:
-    """Smaller is better: completion rate (descending), then mean path-error RMS."""
+    """:func:`auvpf.training.ship.score_key` of a row (written or not): smaller is better,
+    completion rate (descending), then mean path-error RMS; a row without a finite RMS
+    ranks last among its completion rate."""
+    from auvpf.training.ship import score_key
+
     rms = float(row["path_error_rms_m"]) if row["path_error_rms_m"] not in ("", None) else math.inf
-    return (-float(row["completion_rate"]), rms if math.isfinite(rms) else math.inf)
+    return score_key({"completion_rate": row["completion_rate"],
+                      "path_error_rms_m": rms if math.isfinite(rms) else math.inf})  # fmt: skip
+
+
+def validation_scenario(train: Any) -> Any:
+    """The scenario a run's periodic validation scores on (``train`` its TrainConfig).
+
+    Raises ValueError naming ``train.validate_scenario`` when it cannot be built.
+    """
+    from auvpf.evaluation.scenarios import make_scenario
+
+    try:
+        return make_scenario(train.validate_scenario, seeds=train.validate_seeds or None,
+                             max_time_s=train.validate_max_time_s)  # fmt: skip
+    except (FileNotFoundError, ValueError) as exc:
+        raise ValueError(f"train.validate_scenario = {train.validate_scenario!r}: {exc}") from None
 
 
 def _text(values: list[Any]) -> str:
