@@ -202,3 +202,21 @@ def test_policy_trained_with_other_observation_maxima_is_refused(short_path_file
     assert rc == 2
     assert "obs_max.u = 3.0" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_compare_says_why_each_run_ended(short_path_file, tmp_path):
+    # the PID completes the short path in about two minutes; 30 s is a time limit
+    out = tmp_path / "cmp"
+    rc = main(["compare", "pid=pid", "--scenario", str(short_path_file), "--seeds", "2",
+               "--max-time", "30", "--no-figures", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    entry = json.loads((out / "metrics.json").read_text())["controllers"]["pid"]
+    assert [r["ended"] for r in entry["runs"].values()] == ["time limit", "time limit"]
+    assert entry["ended"] == {"time limit": 2}
+    assert "| how runs ended | time limit 2 |" in (out / "report.md").read_text()
+    out2 = tmp_path / "cmp2"
+    assert main(["compare", "pid=pid", "--scenario", str(short_path_file),
+                 "--no-figures", "--out", str(out2)]) == 0  # fmt: skip
+    entry = json.loads((out2 / "metrics.json").read_text())["controllers"]["pid"]
+    assert entry["completed"] is True and entry["ended"] == {"completed": 1}
+    assert entry["runs"]["short"]["ended"] == "completed"

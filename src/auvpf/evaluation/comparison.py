@@ -198,9 +198,19 @@ def _json_safe(x: Any) -> Any:
     return x
 
 
+def ended_counts(runs: Any) -> dict[str, int]:
+    """How many runs ended which way (``completed``, ``pitch limit``, ``time limit``, ...)."""
+    counts: dict[str, int] = {}
+    for r in runs:
+        why = r.get("ended", "completed" if r.get("completed") else "ended")
+        counts[why] = counts.get(why, 0) + 1
+    return dict(sorted(counts.items()))
+
+
 def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     if len(runs) == 1:
         entry = dict(next(iter(runs.values())))
+        entry["ended"] = ended_counts(runs.values())
         entry["runs"] = runs
         return entry
     agg = aggregate_runs(list(runs.values()))
@@ -210,6 +220,7 @@ def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
             entry[key] = a["mean"]
     entry["completed"] = all(r["completed"] for r in runs.values())
     entry["completion_rate"] = agg["completed"]["mean"]
+    entry["ended"] = ended_counts(runs.values())
     entry["effort"] = {k: entry.get(f"effort_{k}") for k in ("tau_u", "tau_q", "tau_r")}
     entry["runs"] = runs
     entry["aggregate"] = agg
@@ -269,7 +280,7 @@ def run_comparison(
         ``controllers`` (name -> metrics; with several runs the means, plus
         ``runs`` and ``aggregate``).
     """
-    from auvpf.evaluation.engine import run_policies
+    from auvpf.evaluation.engine import ended_reason, run_policies
 
     if not controllers:
         raise ValueError("no controllers to evaluate")
@@ -295,7 +306,7 @@ def run_comparison(
     for (name, label, _), lanes in zip(flat, results, strict=True):
         for (scen_run, _, _), lane in zip(scenario.runs, lanes, strict=True):
             run_id = f"{label}-{scen_run}" if label else scen_run
-            m = lane.metrics
+            m = {**lane.metrics, "ended": ended_reason(lane.metrics, lane.meta)}
             by_ctrl[name][run_id] = m
             if lane.trajectory is not None:
                 lane.trajectory.meta.update(controller=name, scenario=scenario.name, run=run_id)

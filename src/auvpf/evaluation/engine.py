@@ -500,6 +500,16 @@ def _failure_reason(code: int) -> str:
     return FAILURE_REASONS.get(int(code), "unknown")
 
 
+def ended_reason(metrics: dict[str, Any], meta: dict[str, Any]) -> str:
+    """Why a run ended: ``completed``, a failure (``pitch limit``, ``surfaced``, ``floor``,
+    ``non-finite state``), ``time limit``, or ``ended`` (terminated otherwise)."""
+    if metrics["completed"]:
+        return "completed"
+    if meta.get("failure"):
+        return str(meta["failure"])
+    return "time limit" if meta.get("truncated") else "ended"
+
+
 def _lane_values(final: _Lane, m: int, r: int) -> dict[str, Any]:
     sums = final.sums[m, r].astype(np.float64) - final.comp[m, r].astype(np.float64)
     return {

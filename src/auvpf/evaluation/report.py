@@ -51,6 +51,10 @@ def metrics_table(controllers: Mapping[str, Mapping[str, Any]]) -> str:
     for key, label, fmt in METRIC_KEYS:
         cells = [_cell(controllers[n], key, fmt) for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if any(isinstance(controllers[n].get("ended"), Mapping) for n in names):
+        cells = ["; ".join(f"{k} {v}" for k, v in (controllers[n].get("ended") or {}).items())
+                 or "–" for n in names]  # fmt: skip
+        lines.append("| how runs ended | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -213,14 +213,6 @@ def _expand(scenario: Any, sweeps: Mapping[str, Sequence[float]]) -> tuple[Any, 
     return replace(scenario, env_kwargs=kwargs, runs=tuple(runs)), levels, labels
 
 
-def _ended(lane: Any) -> str:
-    if lane.metrics["completed"]:
-        return "completed"
-    if lane.meta.get("failure"):
-        return str(lane.meta["failure"])
-    return "time limit" if lane.meta.get("truncated") else "ended"
-
-
 def run_robustness(
     controllers: Mapping[str, Any],
     scenarios: Sequence[Any],
@@ -251,7 +243,7 @@ def run_robustness(
         controller) and ``runs`` (every run).
     """
     from auvpf.evaluation.comparison import check_compatible, controller_task
-    from auvpf.evaluation.engine import run_policies
+    from auvpf.evaluation.engine import ended_reason, run_policies
 
     if not controllers:
         raise ValueError("no controllers to evaluate")
@@ -272,7 +264,7 @@ def run_robustness(
         for name, lanes in zip(names, results, strict=True):
             for (sweep, level, run_id, seed), lane in zip(labels, lanes, strict=True):
                 m = lane.metrics
-                why = _ended(lane)
+                why = ended_reason(lane.metrics, lane.meta)
                 for scope in (sc.name, "all"):
                     key = (scope, sweep, level, name)
                     cell = cells.setdefault(key, _Cell(scope, sweep, level, name, [], [], []))

@@ -136,8 +136,8 @@ def stratified_bootstrap_ci(
 
 def _numbers(runs: Sequence[Mapping[str, Any]], key: str) -> np.ndarray | None:
     vals = [r.get(key) for r in runs]
-    if any(isinstance(v, Mapping) for v in vals):
-        return None
+    if any(isinstance(v, Mapping | str) for v in vals):
+        return None  # a nested table or a label (``ended``): not a number to aggregate
     if all(v is None for v in vals):
         return None
     return np.array([np.nan if v is None else float(v) for v in vals])

@@ -1,0 +1,188 @@
+"""The ablation's checkpoint choice, comparisons and table (docs/results/ablation/README.md).
+
+::
+
+    python docs/results/ablation/make_tables.py choose  RUNS RECIPE_RUNS  # chosen.json
+    python docs/results/ablation/make_tables.py compare OUT   # auvpf compare, 4 scenarios
+    python docs/results/ablation/make_tables.py table         # table.md (and stdout)
+    python docs/results/ablation/make_tables.py copy    RUNS  # small artefacts into git
+
+``RUNS`` holds the ablation's run folders ``<row>-s<seed>`` (``auvpf train ... --out
+RUNS/a-s0``); ``RECIPE_RUNS`` the recipe's 1.0 M runs ``td3-s<seed>`` (row E, whose
+snapshots at 300 k and 400 k steps are the row's checkpoints).
+
+The choice reads only the in-run validation on ``suite:val`` (``part2/validation.csv``)
+and uses ``auvpf ship``'s ranking (``auvpf.training.ship.score_key``); the test
+scenarios are scored afterwards and never read by it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROWS = {
+    "A": "paper",
+    "B": "+ paths in every direction",
+    "C": "+ heading-invariant observation",
+    "D": "+ applied torques in the observation",
+    "E": "+ CAPS (the recipe)",
+    "F": "E + domain randomisation",
+    "G": "E, CAPS x4",
+    "H": "E, smoothing reward x10",
+}
+SEEDS = (0, 1, 2)
+BUDGET = 400_000
+SCENARIOS = {  # name -> (auvpf compare scenario arguments)
+    "suite_val": ["--scenario", "suite:val", "--seeds", "50"],
+    "suite_test": ["--scenario", "suite:test", "--seeds", "100"],
+    "part2": ["--scenario", "part2", "--seeds", "100"],
+    "paper": ["--scenario", "paper"],
+}
+
+
+def _validation_rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return [r for r in csv.DictReader(fh) if int(r["global_step"]) <= BUDGET]
+
+
+def _best(rows: list[dict[str, str]]) -> dict[str, str]:
+    from auvpf.training.ship import score_key
+
+    def key(r: dict[str, str]) -> tuple[float, float]:
+        score = {k: float(r[k]) for k in ("completion_rate", "path_error_rms_m")}
+        return score_key(score)
+
+    return min(rows, key=key)  # the first of equals: the earlier step
+
+
+def choose(runs: Path, recipe: Path) -> None:
+    chosen: dict[str, list[dict[str, object]]] = {}
+    for row in ROWS:
+        entries = []
+        for seed in SEEDS:
+            if row == "E":
+                folder = recipe / f"td3-s{seed}"
+                # the recipe's runs predate in-run validation: their rows were scored
+                # from the snapshots afterwards (../recipe/validation_from_snapshots.py)
+                scored = HERE.parent / "recipe" / folder.name / "part2" / "validation.csv"
+                rows = _validation_rows(scored)
+                best = _best(rows)
+                step = int(best["global_step"])
+                policy = folder / "part2" / "snapshots" / f"step_{step:09d}.npz"
+            else:
+                folder = runs / f"{row.lower()}-s{seed}"
+                done = (folder / "run.json").is_file() and (
+                    folder / "part2" / "policy.npz"
+                ).is_file()
+                if not done:
+                    print(f"row {row} seed {seed}: {folder} has not finished; left out")
+                    continue
+                rows = _validation_rows(folder / "part2" / "validation.csv")
+                best = _best(rows)
+                step = int(best["global_step"])
+                policy = folder / "part2" / "policy_best.npz"
+            entries.append({
+                "seed": seed,
+                "step": step,
+                "policy": str(policy),
+                "val_completed": int(best["completed"]),
+                "val_runs": int(best["runs"]),
+                "val_path_error_rms_m": float(best["path_error_rms_m"]),
+                "val_chattering_index": float(best["chattering_index"]),
+                "validation": [{k: r[k] for k in ("global_step", "completed", "path_error_rms_m",
+                                                  "chattering_index")} for r in rows],
+            })  # fmt: skip
+        if entries:
+            chosen[row] = entries
+    (HERE / "chosen.json").write_text(json.dumps(chosen, indent=1) + "\n")
+    for row, entries in chosen.items():
+        print(row, [(e["seed"], e["step"], e["val_completed"], round(e["val_path_error_rms_m"], 3))
+                    for e in entries])  # fmt: skip
+
+
+def compare(out: Path) -> None:
+    chosen = json.loads((HERE / "chosen.json").read_text())
+    specs = [f"{row}={','.join(str(e['policy']) for e in es)}" for row, es in chosen.items()]
+    specs.append("pid=pid")
+    for name, scen in SCENARIOS.items():
+        dest = out / f"cmp_{name}"
+        cmd = ["auvpf", "compare", *specs, *scen, "--out", str(dest), "--overwrite", "--no-figures"]
+        print(" ".join([*cmd[:2], "<rows>", *cmd[2 + len(specs) :]]), flush=True)
+        subprocess.run(cmd, check=True)
+        shutil.copyfile(dest / "metrics.json", HERE / f"{name}_metrics.json")
+
+
+def _cell(agg: dict, key: str, fmt: str) -> str:
+    m = agg[key]
+    lo, hi = m["ci95"]
+    return f"{m['mean']:{fmt}} [{lo:{fmt}}, {hi:{fmt}}]"
+
+
+def table() -> str:
+    chosen = json.loads((HERE / "chosen.json").read_text())
+    heads = [f"{s}: completed | 3D RMS [m] | chattering [1/s]"
+             for s in ("suite:val", "suite:test", "Part II")]  # fmt: skip
+    lines = [
+        "| row | | seeds | checkpoints (k steps) | " + " | ".join(heads)
+        + " | paper path: completed, RMS [m], chattering |",
+        "|---|---|---|---|" + "---|" * 9 + "---|",
+    ]  # fmt: skip
+    metrics = {n: json.loads((HERE / f"{n}_metrics.json").read_text())["controllers"]
+               for n in SCENARIOS}  # fmt: skip
+    for row in [*chosen, "pid"]:
+        label = ROWS.get(row, "LOS + PID")
+        if row in chosen:
+            seeds = str(len(chosen[row]))
+            steps = ", ".join(str(e["step"] // 1000) for e in chosen[row])
+        else:
+            seeds, steps = "–", "–"
+        cells = [row if row != "pid" else "PID", label, seeds, steps]
+        for n in ("suite_val", "suite_test", "part2"):
+            agg = metrics[n][row]["aggregate"]
+            done = round(agg["completed"]["mean"] * agg["runs"])
+            cells += [f"{done}/{agg['runs']}", _cell(agg, "path_error_rms_m", ".3g"),
+                      _cell(agg, "chattering_index", ".3f")]  # fmt: skip
+        agg = metrics["paper"][row]["aggregate"]
+        done = round(agg["completed"]["mean"] * agg["runs"])
+        cells.append(f"{done}/{agg['runs']}, {agg['path_error_rms_m']['mean']:.3g}, "
+                     f"{agg['chattering_index']['mean']:.3f}")  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    text = "\n".join(lines) + "\n"
+    (HERE / "table.md").write_text(text)
+    return text
+
+
+def copy(runs: Path) -> None:
+    """Each run's small artefacts (no checkpoints, policies or trajectories) into git."""
+    chosen = json.loads((HERE / "chosen.json").read_text())
+    for row, entries in chosen.items():
+        if row == "E":
+            continue  # the recipe's runs are in ../recipe/
+        for e in entries:
+            src = runs / f"{row.lower()}-s{e['seed']}"
+            dst = HERE / src.name
+            for rel in ("episodes.csv", "config.json", "command.txt", "run.json",
+                        "part2/validation.csv"):  # fmt: skip
+                if (src / rel).is_file():
+                    (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(src / rel, dst / rel)
+
+
+if __name__ == "__main__":
+    what = sys.argv[1]
+    if what == "choose":
+        choose(Path(sys.argv[2]), Path(sys.argv[3]))
+    elif what == "compare":
+        compare(Path(sys.argv[2]))
+    elif what == "table":
+        print(table(), end="")
+    elif what == "copy":
+        copy(Path(sys.argv[2]))
+    else:
+        raise SystemExit(f"unknown step {what!r}: choose, compare, table or copy")
