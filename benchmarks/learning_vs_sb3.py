@@ -27,7 +27,7 @@ FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
 def config(algo: str, steps: int, max_steps: int):
-    from auvpf.agents.config import load_config
+    from auvpf.training.config import load_config
 
     return load_config(
         algo,
@@ -53,7 +53,7 @@ def worker(
         if backend == "jax":
             train_seeds(cfg, [folder], [s], [1], quiet=True)
         else:
-            from auvpf.agents.sb3 import train_sb3
+            from auvpf.training.sb3 import train_sb3
 
             train_sb3(cfg, folder, s, [1], quiet=True)
         ret = episode_returns(load_policy(folder).layers, core, n_eval, seed=10_000)

@@ -31,8 +31,8 @@ def worker(kind: str, steps: int) -> dict:
         import torch
         from stable_baselines3.common.callbacks import BaseCallback  # noqa: F401
 
-        from auvpf.agents.config import load_config
-        from auvpf.agents.sb3 import make_env, make_sb3_model
+        from auvpf.training.config import load_config
+        from auvpf.training.sb3 import make_env, make_sb3_model
 
         torch.set_num_threads(1)
         cfg = load_config("td3", overrides={"train": {"learning_starts": 1000}})
@@ -44,8 +44,8 @@ def worker(kind: str, steps: int) -> dict:
 
     import jax
 
-    from auvpf.agents.config import load_config
     from auvpf.agents.td3 import TD3
+    from auvpf.training.config import load_config
     from auvpf.training.loop import init_carry, make_chunk
     from auvpf.training.run import make_part_core
 

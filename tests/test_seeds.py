@@ -31,7 +31,8 @@ def test_the_scenarios_ship_and_tuning_use_the_split():
 
 
 def test_tuning_refuses_more_paths_than_its_range():
-    from auvpf.evaluation.tuning import tune_pid
+    from auvpf.control.tuning import tune_pid
+    from auvpf.evaluation.pid_cost import evaluate_gains
 
     with pytest.raises(ValueError, match=r"n_paths = 501: the tuning paths are reset seeds 0-499"):
-        tune_pid(n_paths=501)
+        tune_pid(evaluate_gains, n_paths=501)

@@ -7,7 +7,7 @@ nothing is chosen on the paths it is reported on:
 ============================  ============  =============================================
 range                         used by       for
 ============================  ============  =============================================
-``TUNING``       0 – 499      PID tuning    the gains (``auvpf.evaluation.tuning``: 0, 1, …)
+``TUNING``       0 – 499      PID tuning    the gains (``auvpf.control.tuning``: 0, 1, …)
 ``SHIP_VALIDATION`` 500 – 999 ``auvpf ship``  choosing the paper policies' seed (Part II)
 ``EVALUATION``  1000 – 1999   evaluation    ``compare`` / ``evaluate`` ``--scenario part2``
 ``SUITE_VAL``   2000 – 2049   ``suite:val``   every choice of the recipe (checkpoint, seed)

@@ -28,6 +28,7 @@ import contextlib
 import hashlib
 import json
 import os
+import shlex
 import shutil
 import signal
 import socket
@@ -44,12 +45,15 @@ __all__ = [
     "OutputError",
     "RunLock",
     "RunLockError",
+    "append_command",
     "atomic_write",
     "check_output",
     "describe_os_error",
     "fault_point",
     "fsync_dir",
+    "invoked_command",
     "pid_alive",
+    "read_commands",
     "remove_stale_temporaries",
     "staged_output",
 ]
@@ -58,6 +62,8 @@ __all__ = [
 LOCK_NAME = ".auvpf.lock"
 #: the list of files an output command wrote (relative path -> SHA-256)
 MANIFEST_NAME = ".auvpf-output.json"
+#: the command lines that wrote a run folder, one a line (appended by each start/resume)
+COMMAND_NAME = "command.txt"
 #: staging folders end with this; ``.<name>.<pid>.<random>`` + suffix
 STAGING_SUFFIX = ".auvpf-staging"
 #: temporary files of atomic writes end with this
@@ -160,6 +166,29 @@ def atomic_write(
     if sync:
         fsync_dir(path.parent)
     return path
+
+
+def invoked_command() -> str:
+    """This process's ``auvpf ...`` command line, shell-quoted (recorded in outputs)."""
+    return "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def append_command(folder: str | Path, line: str) -> Path:
+    """Append one command line to ``folder``'s :data:`COMMAND_NAME` (the run's history)."""
+    path = Path(folder) / COMMAND_NAME
+    with open(path, "a") as fh:
+        fh.write(line + "\n")
+    return path
+
+
+def read_commands(folder: str | Path, up: int = 0) -> list[str]:
+    """The command lines of :data:`COMMAND_NAME` in ``folder`` or, when it has none, in
+    the nearest of its ``up`` parents that has one; [] when none has."""
+    folder = Path(folder)
+    for d in [folder, *folder.parents[:up]]:
+        if (d / COMMAND_NAME).is_file():
+            return (d / COMMAND_NAME).read_text().splitlines()
+    return []
 
 
 def pid_alive(pid: int) -> bool:

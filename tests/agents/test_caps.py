@@ -9,9 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from auvpf.agents.config import ConfigError, load_config
 from auvpf.agents.replay import Batch
 from auvpf.agents.td3 import TD3, caps_terms
+from auvpf.training.config import ConfigError, load_config
 
 B = 32
 

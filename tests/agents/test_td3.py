@@ -9,9 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from auvpf.agents.config import AgentConfig, load_config
+from auvpf.agents.config import AgentConfig
 from auvpf.agents.replay import Batch, buffer_add, buffer_init
 from auvpf.agents.td3 import TD3
+from auvpf.training.config import load_config
 
 B = 16
 

@@ -88,7 +88,7 @@ def test_info_holds_the_documented_keys():
     env = gym.make("auvpf/PaperPath-v0")
     env.reset(seed=0)
     _, r, _, _, info = env.step(np.array([0.0, 0.0, 0.0], np.float32))
-    for key in ("eta", "nu", "tau", "waypoint_index", "cross_track_error", "reward_terms",
+    for key in ("eta", "nu", "tau", "waypoint_index", "path_error", "reward_terms",
                 "is_success", "psi_d", "theta_d", "along_track_error",
                 "horizontal_cross_track_error", "vertical_track_error", "action"):  # fmt: skip
         assert key in info

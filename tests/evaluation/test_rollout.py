@@ -9,7 +9,7 @@ from auvpf.control.pid import PidPolicy
 from auvpf.evaluation.metrics import compute_metrics, path_errors
 from auvpf.evaluation.rollout import rollout
 from auvpf.evaluation.scenarios import make_scenario, parse_current
-from auvpf.evaluation.trajectory import BASE_COLUMNS, load_run, save_run
+from auvpf.trajectory import BASE_COLUMNS, load_run, save_run
 
 
 def test_rollout_records_every_step_and_matches_the_env_geometry(short_path_file, tmp_path):

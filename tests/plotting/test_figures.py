@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvpf.evaluation.trajectory import BASE_COLUMNS, Trajectory
 from auvpf.plotting import (
     draw_test_figures,
     load_training_run,
@@ -15,6 +14,7 @@ from auvpf.plotting import (
     plot_training,
     read_episodes,
 )
+from auvpf.trajectory import BASE_COLUMNS, Trajectory
 
 
 def fake_run(offset: float) -> Trajectory:

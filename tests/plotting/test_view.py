@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from auvpf.cli import main
-from auvpf.evaluation.trajectory import load_run
 from auvpf.plotting import view as view_mod
 from auvpf.plotting.view import SKIPPED, decimate, read_view, write_view
+from auvpf.trajectory import load_run
 
 SHORT_PATH = "x,y,z\n0,0,20\n60,0,26\n60,40,26\n"
 SHOWN = ("time", "path_error", "tau_u", "tau_q", "tau_r")

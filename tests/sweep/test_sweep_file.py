@@ -116,7 +116,7 @@ def test_a_grid_and_a_search_space_read_back(tmp_path):
 
 
 def test_the_shipped_sample_sweep_reads():
-    from auvpf.agents.config import shipped_config
+    from auvpf.training.config import shipped_config
 
     spec = read_sweep(shipped_config("recipe").parent.parent / "sweeps" / "sweep_caps.toml")
     assert spec.mode == "grid" and spec.seeds == (0, 1, 2)

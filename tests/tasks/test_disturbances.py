@@ -122,7 +122,7 @@ def test_noise_changes_what_the_controller_sees_but_not_the_true_trajectory():
     np.testing.assert_array_equal(np.asarray(eta_c), np.asarray(eta_n))
     np.testing.assert_array_equal(np.asarray(nu_c), np.asarray(nu_n))
     # the metrics' inputs are the true errors
-    for k in ("psi_e", "theta_e", "u_e", "cross_track_error"):
+    for k in ("psi_e", "theta_e", "u_e", "path_error"):
         np.testing.assert_array_equal(np.asarray(info_c[k]), np.asarray(info_n[k]))
     assert not np.array_equal(np.asarray(obs0_c), np.asarray(obs0_n))
     # the surge entry (u / 2.5): noise 0.005 m/s plus a bias of sigma 0.003 m/s
@@ -346,7 +346,7 @@ def test_domain_randomisation_draws_each_range_per_episode():
 
 
 def test_a_training_config_turns_randomisation_on_and_the_loop_can_reset_mid_scan():
-    from auvpf.agents.config import load_config, task_config
+    from auvpf.training.config import load_config, task_config
 
     cfg = load_config("td3", overrides={"task": {"disturbance": {
         "current": {"speed": [0.0, 0.5]}, "actuator": {"lag": [0.0, 0.5]}}}})  # fmt: skip

@@ -11,9 +11,9 @@ import jax
 import numpy as np
 import pytest
 
-from auvpf.agents.config import load_config
 from auvpf.agents.td3 import TD3
 from auvpf.control.policy import load_policy
+from auvpf.training.config import load_config
 from auvpf.training.logs import actor_layers
 from auvpf.training.loop import init_carry
 from auvpf.training.quick_eval import episode_returns
@@ -54,7 +54,7 @@ def test_short_part_one_run_beats_the_untrained_policy(algo, tmp_path):
 @pytest.mark.slow
 def test_short_sb3_run_beats_the_untrained_policy(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from auvpf.agents.sb3 import make_env, make_sb3_model, sb3_actor_layers, train_sb3
+    from auvpf.training.sb3 import make_env, make_sb3_model, sb3_actor_layers, train_sb3
 
     cfg = load_config("ddpg", overrides={**SHORT, "part1": {"episodes": 30, "max_steps": 250}})
     core = make_part_core(cfg, 1)

@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from auvpf.agents.config import load_config
 from auvpf.agents.td3 import TD3
+from auvpf.training.config import load_config
 from auvpf.training.loop import init_carry, make_chunk, next_part_carry, part_finished
 
 

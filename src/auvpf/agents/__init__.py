@@ -1,14 +1,9 @@
-"""TD3 and DDPG agents in JAX (flax + optax), their config, and the SB3 reference backend."""
+"""TD3 and DDPG agents in JAX (flax + optax) and their hyperparameters (``[agent]``).
 
-from auvpf.agents.config import ALGO_PRESETS, AgentConfig, RunConfig, TrainConfig, load_config
+The run's whole config and the SB3 reference backend are :mod:`auvpf.training`'s.
+"""
+
+from auvpf.agents.config import ALGO_PRESETS, AgentConfig
 from auvpf.agents.td3 import TD3, AgentState
 
-__all__ = [
-    "ALGO_PRESETS",
-    "TD3",
-    "AgentConfig",
-    "AgentState",
-    "RunConfig",
-    "TrainConfig",
-    "load_config",
-]
+__all__ = ["ALGO_PRESETS", "TD3", "AgentConfig", "AgentState"]

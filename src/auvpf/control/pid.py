@@ -28,7 +28,7 @@ move while the unsaturated output is beyond a limit and the error would push
 it further; the integral term is also bounded by the actuator range's width. Every
 output is clipped to [τ_min, τ_max].
 
-The gains shipped as defaults come from :mod:`auvpf.evaluation.tuning` (a
+The gains shipped as defaults come from :mod:`auvpf.control.tuning` (a
 seeded random search followed by coordinate refinement on Part II random
 paths, never on the paper's test path); see docs/evaluation.md.
 """

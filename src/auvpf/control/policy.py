@@ -187,7 +187,9 @@ def available_policies() -> list[str]:
     return sorted(p.stem for p in _SHIPPED.glob("*.npz")) if _SHIPPED.is_dir() else []
 
 
-def _resolve(path: str | Path) -> tuple[Path, Path]:
+def resolve_policy_files(path: str | Path) -> tuple[Path, Path]:
+    """The ``(.npz, .json)`` files of a policy given as a file, a run folder or a shipped
+    name (the ``.npz`` is the name's guess; the ``.json`` names the real one)."""
     p = Path(path)
     if p.is_dir():
         if not (p / "policy.json").is_file():
@@ -221,7 +223,7 @@ def load_policy(path: str | Path) -> Policy:
         Naming the problem: missing, truncated or corrupt file, not an auvpf policy
         (foreign), or weights that do not match the metadata (mismatched).
     """
-    npz_guess, js = _resolve(path)
+    npz_guess, js = resolve_policy_files(path)
     try:
         meta = json.loads(js.read_text())
     except (ValueError, UnicodeDecodeError) as exc:

@@ -351,9 +351,9 @@ def build_onnx_model(policy: Policy, contract: dict[str, Any], precision: str = 
 
 
 def _policy_files(spec: str | Path) -> dict[str, Path]:
-    from auvpf.control.policy import _resolve
+    from auvpf.control.policy import resolve_policy_files
 
-    npz, js = _resolve(spec)
+    npz, js = resolve_policy_files(spec)
     meta_weights = json.loads(js.read_text()).get("weights")
     if meta_weights:
         npz = js.parent / meta_weights

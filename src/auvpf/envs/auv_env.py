@@ -77,7 +77,7 @@ _SPEC_DOC = """
     targeted waypoint in ``env.unwrapped.waypoints``, P0 = 0), ``theta_d``,
     ``psi_d``, ``u_d``, ``theta_e``, ``psi_e``, ``u_e``, ``along_track_error``,
     ``horizontal_cross_track_error``, ``vertical_track_error``,
-    ``cross_track_error`` (3D distance to the path, m), ``reward_terms``,
+    ``path_error`` (3D distance to the path, m), ``reward_terms``,
     ``is_success``.
 
     ## Version History

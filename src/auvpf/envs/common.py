@@ -108,7 +108,7 @@ STEP_LAYOUT: tuple[tuple[str, int], ...] = (
     ("tau", 3), ("action", 3), ("waypoint_index", 1), ("theta_d", 1), ("psi_d", 1),
     ("u_d", 1), ("theta_e", 1), ("psi_e", 1), ("u_e", 1), ("along_track_error", 1),
     ("horizontal_cross_track_error", 1), ("vertical_track_error", 1),
-    ("cross_track_error", 1), ("failure", 1),
+    ("path_error", 1), ("failure", 1),
 )  # fmt: skip
 TERM_NAMES = ("path_following", "smoothing", "linear", "theta_atan", "psi_atan", "u_atan",
               "tau_q", "tau_r")  # fmt: skip

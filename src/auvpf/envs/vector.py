@@ -40,7 +40,7 @@ def _compiled(core: TaskCore) -> dict[str, Any]:
         r = pick(0.0, r)
         term = pick(False, term)
         trunc = pick(False, trunc)
-        keep = {k: info[k] for k in ("eta", "nu", "tau", "waypoint_index", "cross_track_error",
+        keep = {k: info[k] for k in ("eta", "nu", "tau", "waypoint_index", "path_error",
                                       "is_success", "time")}  # fmt: skip
         keep["reward_terms"] = info["reward_terms"]
         return out_s, obs, r, term, trunc, keep

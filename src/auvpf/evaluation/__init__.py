@@ -14,7 +14,7 @@ from auvpf.evaluation.rollout import rollout
 from auvpf.evaluation.scenarios import Scenario, make_scenario
 from auvpf.evaluation.scoring import score_policies
 from auvpf.evaluation.stats import aggregate_runs, bootstrap_ci, iqm, stratified_bootstrap_ci
-from auvpf.evaluation.trajectory import Trajectory, load_run, save_run
+from auvpf.trajectory import Trajectory, load_run, save_run
 
 __all__ = [
     "PolicyGroup",

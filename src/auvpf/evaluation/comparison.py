@@ -40,7 +40,7 @@ from auvpf.evaluation.report import render_report
 from auvpf.evaluation.rollout import Policy
 from auvpf.evaluation.scenarios import Scenario
 from auvpf.evaluation.stats import aggregate_runs
-from auvpf.evaluation.trajectory import Trajectory, save_run
+from auvpf.trajectory import Trajectory, save_run
 
 __all__ = [
     "PolicyGroup",

@@ -24,7 +24,7 @@ only per-step values kept for every lane (8 bytes a step; ``spectral=False``
 drops them and the metric), and the sample interval is the median row
 interval of the run's own time column, as in ``compute_metrics``.
 
-Full trajectories (the columns of :class:`~auvpf.evaluation.trajectory.Trajectory`,
+Full trajectories (the columns of :class:`~auvpf.trajectory.Trajectory`,
 the same values the Gymnasium loop records) are kept only for the lanes asked
 for.
 
@@ -54,7 +54,7 @@ import numpy as np
 
 from auvpf.control.functional import ControllerFn, device_params
 from auvpf.evaluation.metrics import caps_smoothness, high_frequency_share
-from auvpf.evaluation.trajectory import BASE_COLUMNS, Trajectory
+from auvpf.trajectory import BASE_COLUMNS, Trajectory
 
 __all__ = [
     "CHUNK",
@@ -246,7 +246,7 @@ def _step_lane(
     live = c.alive
     pos = info["eta"][:3]
     t = info["time"]
-    d = info["cross_track_error"]
+    d = info["path_error"]
     tau = info["tau"]
     scale = jnp.asarray(core.vehicle.tau_scale, jnp.float32)
 
@@ -601,7 +601,7 @@ def _trajectory(
     for name in _SCALARS:
         cols[name] = wide[:, SLICES[name].start]
     cols["waypoint_index"] = np.round(cols["waypoint_index"])
-    cols["path_error"] = wide[:, SLICES["cross_track_error"].start]
+    cols["path_error"] = wide[:, SLICES["path_error"].start]
     cols["reward"] = wide[:, SLICES["reward"].start]
     columns = {k: cols[k] for k in BASE_COLUMNS}
     t0 = SLICES["reward_terms"].start

@@ -1,7 +1,7 @@
 """Path-following metrics of one recorded run (definitions in docs/evaluation.md).
 
 All metrics are functions of the trajectory table (see
-:mod:`auvpf.evaluation.trajectory`) and the waypoints. Path errors and
+:mod:`auvpf.trajectory`) and the waypoints. Path errors and
 completion are recomputed from the positions (:mod:`auvpf.evaluation.geometry`);
 the kinematic errors u_e, ψ_e, θ_e and the applied torques are read from the
 table.

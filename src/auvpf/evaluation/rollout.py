@@ -12,7 +12,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from auvpf.evaluation.trajectory import BASE_COLUMNS, Trajectory
+from auvpf.trajectory import BASE_COLUMNS, Trajectory
 
 __all__ = ["Policy", "rollout"]
 
@@ -91,7 +91,7 @@ def rollout(
                 rows[name].append(float(v))
         for name in _SCALARS:
             rows[name].append(float(info[name]))
-        rows["path_error"].append(float(info["cross_track_error"]))
+        rows["path_error"].append(float(info["path_error"]))
         rows["reward"].append(float(reward))
         for name, v in info.get("reward_terms", {}).items():
             term_rows.setdefault(f"reward_{name}", []).append(float(v))

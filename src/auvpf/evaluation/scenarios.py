@@ -7,7 +7,7 @@
     ``auvpf/PathFollowing-v0`` reset with seeds ``seed_start, seed_start + 1,
     …``: random P0 → WP1 → WP2 paths, initial attitude and desired speed as in
     Table 2. The default seeds start at 1000; the PID gains were tuned on
-    seeds below 1000 (:mod:`auvpf.evaluation.tuning`).
+    seeds below 1000 (:mod:`auvpf.control.tuning`).
 ``suite:val``, ``suite:test``
     ``auvpf/PathFollowing-v0`` with the ``multileg`` path generator
     (:mod:`auvpf.tasks.paths`: 3–8 legs of 50–250 m, turns up to ±150°,

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from auvpf.evaluation.trajectory import Trajectory
+from auvpf.trajectory import Trajectory
 
 __all__ = [
     "STYLE",

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from auvpf.evaluation.trajectory import Trajectory
+from auvpf.trajectory import Trajectory
 
 __all__ = ["SKIPPED", "build_view", "decimate", "plotly_available", "read_view", "write_view"]
 

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from auvpf.agents.config import ConfigError, load_config, shipped_config
+from auvpf.training.config import ConfigError, load_config, shipped_config
 
 __all__ = ["COMPLETION_WEIGHT", "Param", "SweepSpec", "objective_value", "read_sweep"]
 

@@ -365,7 +365,7 @@ class TaskCore:
             "along_track_error": along,
             "horizontal_cross_track_error": cross,
             "vertical_track_error": vert,
-            "cross_track_error": dist,
+            "path_error": dist,
             "is_success": reached,
             "failure": failure.astype(jnp.int32),
             "reward_terms": terms,

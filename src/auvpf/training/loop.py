@@ -30,9 +30,9 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from auvpf.agents.config import TrainConfig
 from auvpf.agents.replay import Batch, ReplayBuffer, buffer_add, buffer_init, buffer_sample
 from auvpf.agents.td3 import TD3, AgentState
+from auvpf.training.config import TrainConfig
 
 __all__ = [
     "NONFINITE",

@@ -27,7 +27,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from auvpf.agents.config import RunConfig, config_to_dict, task_config
 from auvpf.agents.td3 import TD3
 from auvpf.storage import crash, describe_os_error, fault_point
 from auvpf.training.checkpoint import (
@@ -39,6 +38,7 @@ from auvpf.training.checkpoint import (
     restore_checkpoint,
     save_checkpoint,
 )
+from auvpf.training.config import RunConfig, config_to_dict, task_config
 from auvpf.training.logs import EpisodeLog, actor_layers, export_policy, policy_metadata
 from auvpf.training.loop import (
     NONFINITE,
@@ -97,7 +97,8 @@ def _zeros(agent: TD3, core: Any) -> Carry:
     return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), _template(agent, core))
 
 
-def _load(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
+def load_trainer_state(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
+    """The trainer state (Carry) and metadata of ``folder``'s latest checkpoint."""
     return load_checkpoint(folder, _zeros(agent, core))
 
 
@@ -116,10 +117,11 @@ def _policy_meta(carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int) 
     )
 
 
-def _export(
+def export_actor(
     folder: Path, carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int,
     stem: str = "policy",
 ) -> None:  # fmt: skip
+    """Write the actor of ``carry`` as the policy ``folder/stem`` (with its metadata)."""
     meta = _policy_meta(carry, cfg, core, part, seed)
     export_policy(folder / stem, actor_layers(jax.device_get(carry.agent.actor)), meta)
 
@@ -257,7 +259,9 @@ def train_seeds(
         elif init:
             prev = make_part_core(cfg, 1 if part == 2 else 2)
             carries = [
-                next_part_carry(_load(Path(d), agent, prev)[0], core, cfg.train.keep_buffer)
+                next_part_carry(
+                    load_trainer_state(Path(d), agent, prev)[0], core, cfg.train.keep_buffer
+                )
                 for d in init
             ]
         else:
@@ -301,10 +305,10 @@ def _complete_part(
             save_checkpoint(d / f"part{part}", jax.device_get(c), m)
             done.append(f"part{part}/checkpoint.json")
         if not _policy_matches(d / f"part{part}", part, int(s), step):
-            _export(d / f"part{part}", c, cfg, core, part, int(s))
+            export_actor(d / f"part{part}", c, cfg, core, part, int(s))
             done.append(f"part{part}/policy.json")
         if last and not _policy_matches(d, part, int(s), step):
-            _export(d, c, cfg, core, part, int(s))
+            export_actor(d, c, cfg, core, part, int(s))
             done.append("policy.json")
         if cfg.train.validate_every and core.kind != "attitude":
             vlog = ValidationLog(d / f"part{part}", part, step)
@@ -350,7 +354,7 @@ def _validate(
     for (d, seed, c, vlog, elog), score in zip(todo, scores, strict=True):
         row = summary_row(part, int(c.global_step), int(c.episode), score, secs)
         if vlog.is_better(row):  # the policy first: a kill leaves no best row without it
-            _export(d / f"part{part}", c, cfg, core, part, seed, "policy_best")
+            export_actor(d / f"part{part}", c, cfg, core, part, seed, "policy_best")
         vlog.add(row)
         if elog is not None:
             elog.scalars({
@@ -555,7 +559,7 @@ def _run_part(
                     for i, d in enumerate(seed_dirs):
                         ci = _slice(host, i if n > 1 else None)
                         name = f"step_{int(ci.global_step):09d}"
-                        _export(d / f"part{part}" / "snapshots", ci, cfg, core, part,
+                        export_actor(d / f"part{part}" / "snapshots", ci, cfg, core, part,
                                 int(seeds[i]), name)  # fmt: skip
 
                 guarded(snapshots)
@@ -579,8 +583,8 @@ def _run_part(
         def exports() -> None:
             for i, d in enumerate(seed_dirs):
                 ci = _slice(host, i if n > 1 else None)
-                _export(d / f"part{part}", ci, cfg, core, part, int(seeds[i]))
-                _export(d, ci, cfg, core, part, int(seeds[i]))
+                export_actor(d / f"part{part}", ci, cfg, core, part, int(seeds[i]))
+                export_actor(d, ci, cfg, core, part, int(seeds[i]))
 
         guarded(exports)
         if val_every:

@@ -22,9 +22,9 @@ seeds are then ranked by the same score and the median one is shipped.
 
 from __future__ import annotations
 
-import argparse
 import json
 import shlex
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +35,9 @@ from auvpf import seeds
 __all__ = [
     "VALIDATION_SEED_START",
     "median_index",
-    "register",
     "retrain_command",
-    "run",
+    "score_key",
+    "ship_policy",
     "validation_scenario",
     "validation_scores",
 ]
@@ -52,9 +52,9 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
     For a run stopped before its final policy was written (a budget shorter
     than the protocol); returns the folder holding the exported policy.
     """
-    from auvpf.agents.config import config_from_dict
     from auvpf.training.checkpoint import read_checkpoint_meta
-    from auvpf.training.run import _export, _load, make_agent, make_part_core
+    from auvpf.training.config import config_from_dict
+    from auvpf.training.run import export_actor, load_trainer_state, make_agent, make_part_core
 
     seed_dir = Path(seed_dir)
     cfg_file, run_file = _run_files(seed_dir)
@@ -62,8 +62,8 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
     meta = read_checkpoint_meta(seed_dir)
     part = int(meta["part"])
     core = make_part_core(cfg, part)
-    carry, _ = _load(seed_dir, make_agent(cfg), core)
-    _export(seed_dir / "latest", carry, cfg, core, part, _seed_of(seed_dir, run_file))
+    carry, _ = load_trainer_state(seed_dir, make_agent(cfg), core)
+    export_actor(seed_dir / "latest", carry, cfg, core, part, _seed_of(seed_dir, run_file))
     return seed_dir / "latest"
 
 
@@ -89,7 +89,7 @@ def retrain_command(seed_dir: str | Path, out: str | None = None) -> str:
     from the algorithm preset becomes a ``--set`` override, so the command holds
     even where the run was started under other defaults or resumed by hand.
     """
-    from auvpf.agents.config import config_from_dict, config_to_dict, load_config
+    from auvpf.training.config import config_from_dict, config_to_dict, load_config
 
     seed_dir = Path(seed_dir)
     if seed_dir.name == "latest":
@@ -231,20 +231,35 @@ def median_index(scores: list[Any]) -> int:
     return int(order[(len(scores) - 1) // 2])
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``auvpf ship``."""
+def ship_policy(
+    name: str,
+    runs: Sequence[str],
+    out_dir: str | Path,
+    *,
+    validation: int | None = None,
+    scenario: str = "part2",
+    max_time: float = 3000.0,
+    snapshots: bool = False,
+    from_checkpoint: bool = False,
+    command: str = "",
+    say: Callable[[str], Any] = print,
+) -> Path:
+    """Choose one policy among ``runs`` by the module docstring's rule and save it as
+    ``out_dir/name`` with the choice under ``shipping`` in its metadata; returns the
+    written ``.json``. ``command`` is recorded as the shipping command line, ``say``
+    gets one line per candidate and one for the result."""
     from auvpf.control.policy import load_policy, save_policy
-    from auvpf.evaluation.compare_cli import invoked_command
+    from auvpf.storage import read_commands
 
-    scen = validation_scenario(args.scenario, args.validation, args.max_time)
-    if args.snapshots and args.from_checkpoint:
+    scen = validation_scenario(scenario, validation, max_time)
+    if snapshots and from_checkpoint:
         raise ValueError("--snapshots chooses among a finished run's snapshots; it does not "
                          "combine with --from-checkpoint")  # fmt: skip
-    runs = _candidates(args.runs, args.from_checkpoint)
+    folders = _candidates(list(runs), from_checkpoint)
     table: list[dict[str, Any]] = []
-    chosen_files: list[Path] = list(runs)
-    if args.snapshots:
-        cands = [snapshot_candidates(folder) for folder in runs]
+    chosen_files: list[Path] = list(folders)
+    if snapshots:
+        cands = [snapshot_candidates(folder) for folder in folders]
         flat = [f for c in cands for f in c]
         all_scores = _scores([load_policy(f) for f in flat], scen)
         scores, i = [], 0
@@ -257,25 +272,17 @@ def run(args: argparse.Namespace) -> int:
             scores.append(sc[best])
             snapshot_tables.append([{"policy": str(f), **x} for f, x in zip(c, sc, strict=True)])
     else:
-        scores = _scores([load_policy(folder) for folder in runs], scen)
-    for k, (folder, score) in enumerate(zip(runs, scores, strict=True)):
-        cmd_file = next(
-            (
-                d / "command.txt"
-                for d in (folder, folder.parent, folder.parent.parent)
-                if (d / "command.txt").is_file()
-            ),
-            folder / "command.txt",
-        )
-        commands = cmd_file.read_text().splitlines() if cmd_file.is_file() else []
+        scores = _scores([load_policy(folder) for folder in folders], scen)
+    for k, (folder, score) in enumerate(zip(folders, scores, strict=True)):
+        commands = read_commands(folder, up=2)
         row = {"run": str(folder), "policy": str(chosen_files[k]), **score,
                "retrain": retrain_command(folder), "commands": commands}  # fmt: skip
-        if args.snapshots:
+        if snapshots:
             row["checkpoints"] = snapshot_tables[k]
         table.append(row)
-        print(f"{folder}: path error RMS {score['path_error_rms_m']:.3f} m, "
+        say(f"{folder}: path error RMS {score['path_error_rms_m']:.3f} m, "
               f"completed {score['completion_rate']:.0%} of {len(scen.runs)} paths")  # fmt: skip
-    if args.snapshots:
+    if snapshots:
         chosen = table[median_index([score_key(t) for t in table])]
         rule = (f"per seed the snapshot or final policy with the highest completion rate, then "
                 f"the lowest mean 3D path-error RMS, on {_describe(scen)}; then the median of "
@@ -287,44 +294,14 @@ def run(args: argparse.Namespace) -> int:
     policy = load_policy(chosen["policy"])
     meta = {k: v for k, v in policy.meta.items() if k not in _META_DROP}
     meta["shipping"] = {
-        "name": args.name,
+        "name": name,
         "rule": rule,
         "chosen": chosen["run"],
         "retrain": chosen["retrain"],
         "commands": chosen["commands"],
         "candidates": table,
-        "command": invoked_command(),
+        "command": command,
     }
-    target = save_policy(Path(args.out_dir) / args.name, policy.layers, meta)
-    print(f"shipped {chosen['run']} as {args.name}: {target}")
-    return 0
-
-
-def register(subparsers: Any) -> None:
-    """Add the ``ship`` sub-command."""
-    default_dir = Path(__file__).resolve().parent.parent / "data" / "policies"
-    p = subparsers.add_parser(
-        "ship", help="choose the median seed on Part II validation paths and ship its policy",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
-    )  # fmt: skip
-    p.add_argument("name", help="shipped name, e.g. td3-paper")
-    p.add_argument("runs", nargs="+", help="run folders (a multi-seed folder counts each seed)")
-    p.add_argument("--validation", type=int, default=None, metavar="N",
-                   help="number of validation paths (default: 20 Part II paths, or the "
-                        "whole suite)")  # fmt: skip
-    p.add_argument("--scenario", default="part2", metavar="part2|suite:val",
-                   help="validation paths: Part II random paths from reset seed 500 "
-                        "(default) or the validation suite's multi-leg paths")  # fmt: skip
-    p.add_argument("--max-time", type=float, default=3000.0, metavar="SECONDS",
-                   help="time limit of each validation run (default 3000 s)")  # fmt: skip
-    p.add_argument("--out-dir", default=str(default_dir),
-                   help="where the shipped policies live (default: the package's)")  # fmt: skip
-    p.add_argument("--snapshots", action="store_true",
-                   help="choose each seed's best snapshot or final policy first (the recipe's "
-                        "rule; docs/agents.md)")  # fmt: skip
-    p.add_argument(
-        "--from-checkpoint",
-        action="store_true",
-        help="use each seed's latest checkpoint (a run stopped before its end)",
-    )
-    p.set_defaults(func=run)
+    target = save_policy(Path(out_dir) / name, policy.layers, meta)
+    say(f"shipped {chosen['run']} as {name}: {target}")
+    return target

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from auvpf.control.pid import PidGains
-from auvpf.evaluation.tuning import START_GAINS, W_INCOMPLETE, evaluate_gains, tune_pid
+from auvpf.control.tuning import START_GAINS, W_INCOMPLETE, tune_pid
+from auvpf.evaluation.pid_cost import evaluate_gains
 
 
 def test_cost_penalises_gains_that_never_finish_the_path():
@@ -17,7 +18,7 @@ def test_cost_penalises_gains_that_never_finish_the_path():
 
 def test_tuning_is_reproducible_and_reports_the_costs_of_what_it_returns():
     kw = {"seed": 3, "n_paths": 1, "n_random": 2, "rounds": 1, "max_time_s": 30.0}
-    a, b = tune_pid(**kw), tune_pid(**kw)
+    a, b = tune_pid(evaluate_gains, **kw), tune_pid(evaluate_gains, **kw)
     assert a.gains == b.gains and a.cost == b.cost
     assert a.to_dict()["settings"]["path_seeds"] == [0]
     # the reported costs are those of the returned and the start gains, evaluated afresh

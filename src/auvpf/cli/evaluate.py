@@ -6,12 +6,11 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from auvpf.evaluation.compare_cli import (
-    _log,
-    _print_summary,
+from auvpf.cli.common import (
     add_scenario_arguments,
     add_trajectory_argument,
-    invoked_command,
+    log,
+    print_summary,
     scenario_from_args,
 )
 from auvpf.evaluation.comparison import resolve_policy, run_comparison
@@ -21,7 +20,7 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf evaluate``."""
-    from auvpf.storage import check_output
+    from auvpf.storage import check_output, invoked_command
 
     check_output(args.out, args.overwrite)  # before any computing
     scenario = scenario_from_args(args)
@@ -34,8 +33,8 @@ def run(args: argparse.Namespace) -> int:
         name = Path(args.policy).stem or "policy"
     metrics = run_comparison({name: policy}, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
-                             log=_log, save_trajectories=args.save_trajectories)  # fmt: skip
-    _print_summary(metrics, args.out)
+                             log=log, save_trajectories=args.save_trajectories)  # fmt: skip
+    print_summary(metrics, args.out)
     from auvpf.evaluation.checks import report_non_finite
 
     return report_non_finite(metrics, "evaluate")

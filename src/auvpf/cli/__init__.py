@@ -1,6 +1,8 @@
 """Command-line interface: ``auvpf <command> ...``.
 
-Each command lives in its own module, which exposes ``register(subparsers)``;
+Each command lives in its own module of this package (``auvpf.cli.<command>``,
+with ``-`` as ``_``; options that several share are in :mod:`auvpf.cli.common`),
+which exposes ``register(subparsers)``;
 the module adds one sub-parser and sets ``func`` (a callable taking the parsed
 arguments and returning an exit code). Modules are imported lazily only for
 the command that runs, so ``auvpf simulate`` never imports the trainer.
@@ -16,16 +18,17 @@ from collections.abc import Sequence
 
 #: command name -> module that registers it
 COMMANDS: dict[str, str] = {
-    "simulate": "auvpf.evaluation.simulate_cli",
-    "evaluate": "auvpf.evaluation.evaluate_cli",
-    "compare": "auvpf.evaluation.compare_cli",
-    "plot-training": "auvpf.evaluation.plot_training_cli",
-    "train": "auvpf.training.cli_train",
-    "paper": "auvpf.evaluation.paper_cli",
-    "ship": "auvpf.training.ship",
-    "export": "auvpf.deploy.export_cli",
-    "robustness": "auvpf.evaluation.robustness_cli",
-    "sweep": "auvpf.sweep.cli",
+    "simulate": "auvpf.cli.simulate",
+    "evaluate": "auvpf.cli.evaluate",
+    "compare": "auvpf.cli.compare",
+    "plot-training": "auvpf.cli.plot_training",
+    "train": "auvpf.cli.train",
+    "paper": "auvpf.cli.paper",
+    "ship": "auvpf.cli.ship",
+    "export": "auvpf.cli.export",
+    "robustness": "auvpf.cli.robustness",
+    "sweep": "auvpf.cli.sweep",
+    "tune-pid": "auvpf.cli.tune_pid",
 }
 
 
@@ -99,7 +102,3 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         print(f"auvpf {args.command}: error: {describe_os_error(exc)}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

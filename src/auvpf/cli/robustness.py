@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 __all__ = ["register", "run"]
@@ -11,16 +10,12 @@ __all__ = ["register", "run"]
 DEFAULT_SCENARIOS = ("paper", "part2", "suite:val")
 
 
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr)
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf robustness``."""
-    from auvpf.evaluation.compare_cli import invoked_command
+    from auvpf.cli.common import log
     from auvpf.evaluation.comparison import parse_named_policy, resolve_policy
     from auvpf.evaluation.robustness import parse_levels, run_robustness, suite_scenarios
-    from auvpf.storage import check_output
+    from auvpf.storage import check_output, invoked_command
 
     check_output(args.out, args.overwrite)  # before any computing
     if not args.policy:
@@ -34,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     scenarios = suite_scenarios(args.scenario or DEFAULT_SCENARIOS, args.paths, args.max_time)
     controllers = {name: resolve_policy(spec) for name, spec in pairs}
     result = run_robustness(controllers, scenarios, sweeps, args.out, overwrite=args.overwrite,
-                            command=invoked_command(), log=_log)  # fmt: skip
+                            command=invoked_command(), log=log)  # fmt: skip
     for r in result["rows"]:
         if r["scenario"] == "all":
             print(f"{r['sweep']}={r['level']:g} {r['controller']}: completed "
@@ -56,7 +51,7 @@ def _paths(text: str) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``robustness`` sub-command."""
-    from auvpf.evaluation.compare_cli import _max_time
+    from auvpf.cli.common import parse_max_time
 
     p = subparsers.add_parser(
         "robustness",
@@ -84,7 +79,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--max-time",
-        type=_max_time,
+        type=parse_max_time,
         default=3000.0,
         metavar="SECONDS",
         help="time limit of a run (default 3000 s)",

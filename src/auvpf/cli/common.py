@@ -1,20 +1,19 @@
-"""``auvpf compare NAME=PATH|pid ... --scenario paper|part2|FILE --out DIR``."""
+"""Options and output helpers shared by several commands (``evaluate``, ``compare``, ...)."""
 
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 from typing import Any
 
-from auvpf.evaluation.comparison import parse_named_policy, resolve_controller, run_comparison
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
 __all__ = [
     "add_scenario_arguments",
     "add_trajectory_argument",
-    "register",
-    "run",
+    "log",
+    "parse_max_time",
+    "print_summary",
     "scenario_from_args",
 ]
 
@@ -31,7 +30,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                         "the PID was tuned on seeds below 1000)")  # fmt: skip
     p.add_argument("--current", default=None, metavar="VX,VY,VZ",
                    help="constant ocean current in the earth frame [m/s]")  # fmt: skip
-    p.add_argument("--max-time", type=_max_time, default=3000.0, metavar="SECONDS",
+    p.add_argument("--max-time", type=parse_max_time, default=3000.0, metavar="SECONDS",
                    help="time limit of a run (default 3000 s)")  # fmt: skip
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true",
@@ -40,7 +39,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
 
 
-def _max_time(text: str) -> float:
+def parse_max_time(text: str) -> float:
     """``--max-time``: a number of seconds, at least one control step (0.1 s)."""
     try:
         value = float(text)
@@ -59,29 +58,9 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
                          current=parse_current(args.current), max_time_s=args.max_time)  # fmt: skip
 
 
-def _log(msg: str) -> None:
+def log(msg: str) -> None:
+    """A progress line on stderr (stdout carries the results)."""
     print(msg, file=sys.stderr)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``auvpf compare``."""
-    from auvpf.storage import check_output
-
-    check_output(args.out, args.overwrite)  # before any computing
-    pairs = [parse_named_policy(t) for t in args.controllers]
-    names = [n for n, _ in pairs]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise ValueError(f"controller name {dup[0]!r} is given twice")
-    scenario = scenario_from_args(args)
-    controllers = {name: resolve_controller(spec) for name, spec in pairs}
-    metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
-                             figures=not args.no_figures, command=invoked_command(),
-                             log=_log, save_trajectories=args.save_trajectories)  # fmt: skip
-    _print_summary(metrics, args.out)
-    from auvpf.evaluation.checks import report_non_finite
-
-    return report_non_finite(metrics, "compare")
 
 
 def add_trajectory_argument(p: argparse.ArgumentParser) -> None:
@@ -91,12 +70,8 @@ def add_trajectory_argument(p: argparse.ArgumentParser) -> None:
                         "figures draw)")  # fmt: skip
 
 
-def invoked_command() -> str:
-    """This process's ``auvpf ...`` command line, shell-quoted (recorded in outputs)."""
-    return "auvpf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-
-
-def _print_summary(metrics: dict[str, Any], out: str) -> None:
+def print_summary(metrics: dict[str, Any], out: str) -> None:
+    """One line per controller of ``metrics.json``, then where the outputs are."""
     for name, m in metrics["controllers"].items():
         rms = m.get("path_error_rms_m")
         t = m.get("completion_time_s")
@@ -104,19 +79,3 @@ def _print_summary(metrics: dict[str, Any], out: str) -> None:
               f"{'n/a' if rms is None else f'{rms:.3f} m'} completion time="
               f"{'n/a' if t is None else f'{t:.1f} s'}")  # fmt: skip
     print(f"wrote {out}/metrics.json, {out}/report.md")
-
-
-def register(subparsers: Any) -> None:
-    """Add the ``compare`` sub-command."""
-    p = subparsers.add_parser(
-        "compare", help="compare controllers on a scenario (metrics.json, report.md, figures)",
-        description="Run several controllers on the same scenario and write metrics.json "
-                    "(one entry per name), Figs. 7-10 and report.md with a metrics table.",
-    )  # fmt: skip
-    p.add_argument("controllers", nargs="+", metavar="NAME=PATH|pid",
-                   help="a controller: a saved policy, 'pid' or 'pid:GAINS.json'; "
-                        "PATH1,PATH2,... pools several policies (e.g. seeds) into one entry, "
-                        "whose mean and interval are then across policies and runs")  # fmt: skip
-    add_scenario_arguments(p)
-    add_trajectory_argument(p)
-    p.set_defaults(func=run)

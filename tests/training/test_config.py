@@ -7,8 +7,8 @@ import inspect
 
 import pytest
 
-from auvpf.agents import config as config_mod
-from auvpf.agents.config import (
+from auvpf.training import config as config_mod
+from auvpf.training.config import (
     AgentConfig,
     ConfigError,
     RunConfig,

@@ -99,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
     from auvpf.evaluation.checks import DIVERGED_HINT
     from auvpf.evaluation.rollout import rollout
     from auvpf.evaluation.scenarios import parse_current
-    from auvpf.evaluation.trajectory import save_run
     from auvpf.storage import check_output, staged_output
+    from auvpf.trajectory import save_run
 
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")

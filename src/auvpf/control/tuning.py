@@ -22,33 +22,32 @@ than the desired speed; the chattering term from bang-bang gains)
 
 with each run lasting until the last waypoint is reached or ``max_time_s``
 (the terms are the metrics of docs/evaluation.md; a run that fails, e.g. by
-pitching past the limit, has not completed). All candidates × paths run as
-one batch of the rollout engine (:mod:`auvpf.evaluation.engine`) with the
+pitching past the limit, has not completed). This module is the search; the
+runs are priced by the ``evaluate`` it is given (the layering: ``control`` is
+below ``evaluation``, so it never imports the rollout engine).
+:func:`auvpf.evaluation.pid_cost.evaluate_gains` runs all candidates × paths
+as one batch of the rollout engine (:mod:`auvpf.evaluation.engine`) with the
 PID's JAX function, whose runs are those of the shipped
 :class:`~auvpf.control.pid.PidPolicy` in the Gymnasium env (the engine's
 equivalence tests), so the result is the same controller that
 ``auvpf evaluate --policy pid`` runs. Run
-``python -m auvpf.evaluation.tuning --seed 0 --out gains.json``.
+``auvpf tune-pid --seed 0 --out gains.json``.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from auvpf.control.pid import PidGains, PidPolicy
+from auvpf.control.pid import PidGains
 from auvpf.seeds import TUNING
 
-__all__ = ["GAIN_RANGES", "START_GAINS", "TuningResult", "evaluate_gains", "main", "tune_pid"]
+__all__ = ["GAIN_RANGES", "START_GAINS", "Evaluate", "TuningResult", "run_cost", "tune_pid"]
 
 #: log-uniform search ranges of the random phase (gain name -> (low, high))
 GAIN_RANGES: dict[str, tuple[float, float]] = {
@@ -74,6 +73,20 @@ W_SPEED = 5.0  # cost weight of the RMS surge-speed error [s]
 W_CHATTER = 10.0  # cost weight of the chattering index [s]
 W_INCOMPLETE = 20.0  # cost of a run that does not reach the last waypoint [m]
 
+#: what :func:`tune_pid` calls to price candidates: ``evaluate(gains, path_seeds,
+#: max_time_s=...)`` -> the cost J of each gain set (shape ``(len(gains),)``)
+Evaluate = Callable[..., np.ndarray]
+
+
+def run_cost(metrics: Mapping[str, Any]) -> float:
+    """The cost J (module docstring) of one run, from its metrics (docs/evaluation.md)."""
+    return float(
+        metrics["path_error_rms_m"]
+        + W_SPEED * metrics["u_e_rms_mps"]
+        + W_CHATTER * metrics["chattering_index"]
+        + W_INCOMPLETE * (not metrics["completed"])
+    )
+
 
 @dataclass
 class TuningResult:
@@ -96,59 +109,6 @@ class TuningResult:
         }
 
 
-def evaluate_gains(
-    gains: Sequence[PidGains],
-    path_seeds: Sequence[int] = tuple(range(8)),
-    *,
-    max_time_s: float = 900.0,
-    current: Any = None,
-    _cache: dict[str, Any] | None = None,
-) -> np.ndarray:
-    """Cost J (module docstring) of each gain set, averaged over the Part II paths.
-
-    Parameters
-    ----------
-    gains : sequence of PidGains
-        Candidates, run side by side.
-    path_seeds : sequence of int
-        Reset seeds of the Part II paths (``auvpf/PathFollowing-v0``).
-    max_time_s : float
-        Time limit of each run [s].
-    current : 3 floats, optional
-        A constant earth-frame current [m/s].
-
-    Returns
-    -------
-    ndarray, shape (len(gains),)
-    """
-    from auvpf.control.functional import pid_fn, pid_params
-    from auvpf.envs.common import build_core
-    from auvpf.evaluation.engine import simulate_group
-
-    if not gains:
-        raise ValueError("evaluate_gains needs at least one gain set")
-    cache = _cache if _cache is not None else {}
-    key = ("core", None if current is None else tuple(current))
-    if key not in cache:
-        cache[key] = build_core("path", current=current)
-    core = cache[key]
-    pid = PidPolicy(dt=core.dt)
-    fn = pid_fn(pid.tau_min, pid.tau_max, pid.obs_max, core.dt)
-    seeds = [int(s) for s in path_seeds]
-    results = simulate_group(
-        core, [fn], [(0, pid_params(g)) for g in gains], seeds,
-        np.full((len(seeds), 4), np.nan, np.float32), round(max_time_s / core.dt),
-        spectral=False,
-    )  # fmt: skip
-    cost = np.array([
-        [m.metrics["path_error_rms_m"] + W_SPEED * m.metrics["u_e_rms_mps"]
-         + W_CHATTER * m.metrics["chattering_index"]
-         + W_INCOMPLETE * (not m.metrics["completed"]) for m in row]
-        for row in results
-    ])  # fmt: skip
-    return cost.mean(axis=1)
-
-
 def _sample(rng: np.random.Generator, start: PidGains) -> PidGains:
     vals = {k: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
             for k, (lo, hi) in GAIN_RANGES.items()}  # fmt: skip
@@ -156,6 +116,7 @@ def _sample(rng: np.random.Generator, start: PidGains) -> PidGains:
 
 
 def tune_pid(
+    evaluate: Evaluate,
     *,
     seed: int = 0,
     n_paths: int = 16,
@@ -169,6 +130,9 @@ def tune_pid(
 
     Parameters
     ----------
+    evaluate : callable
+        Prices the candidates (:data:`Evaluate`); the rollout engine's is
+        :func:`auvpf.evaluation.pid_cost.evaluate_gains`.
     seed : int
         Seed of the random search (the path seeds are 0 … n_paths − 1).
     n_paths : int
@@ -196,11 +160,10 @@ def tune_pid(
             f"{TUNING.start}-{TUNING.stop - 1} (auvpf.seeds), so 1 to {len(TUNING)}"
         )
     seeds = tuple(TUNING[:n_paths])
-    cache: dict[str, Any] = {}
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     cands = [start] + [_sample(rng, start) for _ in range(n_random)]
-    costs = evaluate_gains(cands, seeds, max_time_s=max_time_s, _cache=cache)
+    costs = evaluate(cands, seeds, max_time_s=max_time_s)
     start_cost = float(costs[0])
     i = int(np.argmin(costs))
     best, best_cost = cands[i], float(costs[i])
@@ -213,7 +176,7 @@ def tune_pid(
         for k in GAIN_RANGES:
             v = getattr(best, k)
             moves += [replace(best, **{k: v * factor}), replace(best, **{k: v / factor})]
-        costs = evaluate_gains(moves, seeds, max_time_s=max_time_s, _cache=cache)
+        costs = evaluate(moves, seeds, max_time_s=max_time_s)
         j = int(np.argmin(costs))
         if costs[j] < best_cost:
             best, best_cost = moves[j], float(costs[j])
@@ -228,30 +191,3 @@ def tune_pid(
                 "start": start.to_dict()}  # fmt: skip
     rounded = PidGains(**{k: float(f"{v:.4g}") for k, v in best.to_dict().items()})
     return TuningResult(rounded, best_cost, start_cost, history, settings)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m auvpf.evaluation.tuning [--seed N] [--paths N] [--out FILE]``."""
-    p = argparse.ArgumentParser(
-        prog="python -m auvpf.evaluation.tuning",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random search (default 0)")
-    p.add_argument("--paths", type=int, default=16, help="Part II paths, seeds 0..N-1 (default 16)")
-    p.add_argument("--random", type=int, default=48, help="random candidates (default 48)")
-    p.add_argument("--rounds", type=int, default=24, help="pattern-search rounds (default 24)")
-    p.add_argument("--max-time", type=float, default=900.0, help="run time limit [s]")
-    p.add_argument("--out", type=Path, help="write the result as JSON here")
-    a = p.parse_args(argv)
-    res = tune_pid(seed=a.seed, n_paths=a.paths, n_random=a.random, rounds=a.rounds,
-                   max_time_s=a.max_time, log=lambda m: print(m, file=sys.stderr))  # fmt: skip
-    text = json.dumps(res.to_dict(), indent=2)
-    if a.out:
-        a.out.write_text(text + "\n", encoding="utf-8")
-    print(text)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

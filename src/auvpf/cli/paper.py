@@ -45,10 +45,9 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
     from auvpf.control.policy import available_policies
-    from auvpf.evaluation.compare_cli import invoked_command
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
     from auvpf.evaluation.scenarios import make_scenario
-    from auvpf.storage import check_output
+    from auvpf.storage import check_output, invoked_command
 
     check_output(args.out, args.overwrite)  # before any computing
     shipped = set(available_policies())

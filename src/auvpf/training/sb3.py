@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from auvpf.agents.config import RunConfig, config_to_dict, task_config
+from auvpf.training.config import RunConfig, config_to_dict, task_config
 
 __all__ = ["make_sb3_model", "sb3_actor_layers", "train_sb3"]
 

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from auvpf.evaluation.comparison import staged_output
+from auvpf.storage import staged_output
 
 __all__ = ["register", "run"]
 

@@ -139,7 +139,7 @@ START_NAMES = {"config.json", "command.txt"}
 
 
 def _read_json(path: Path) -> Any:
-    from auvpf.agents.config import ConfigError
+    from auvpf.training.config import ConfigError
 
     try:
         return json.loads(path.read_text(encoding="utf-8"))
@@ -150,7 +150,7 @@ def _read_json(path: Path) -> Any:
 
 
 def _read_plan(out: Path) -> dict[str, Any]:
-    from auvpf.agents.config import ConfigError
+    from auvpf.training.config import ConfigError
 
     plan = _read_json(out / "run.json")
     ok = (
@@ -265,8 +265,8 @@ def _lock_run(out: Path, command: str) -> Any:
 
 
 def _write_run(out: Path, cfg: Any, plan: dict[str, Any]) -> None:
-    from auvpf.agents.config import config_to_dict
     from auvpf.storage import atomic_write
+    from auvpf.training.config import config_to_dict
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "config.json", json.dumps(config_to_dict(cfg), indent=1) + "\n")
@@ -274,8 +274,9 @@ def _write_run(out: Path, cfg: Any, plan: dict[str, Any]) -> None:
 
 
 def _log_command(out: Path, args: argparse.Namespace) -> None:
-    with open(out / "command.txt", "a") as fh:
-        fh.write(command_line(args) + "\n")
+    from auvpf.storage import append_command
+
+    append_command(out, command_line(args))
 
 
 def _cores() -> list[int]:
@@ -309,7 +310,7 @@ def _spawn(commands: list[list[str]]) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``auvpf train``."""
-    from auvpf.agents.config import load_config
+    from auvpf.training.config import load_config
 
     if args.resume is not None:
         lock = _lock_run(args.resume, command_line(args))
@@ -346,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
         _log_command(out, args)
         _write_run(out, cfg, plan)
         if args.backend == "sb3":
-            from auvpf.agents.sb3 import train_sb3
+            from auvpf.training.sb3 import train_sb3
 
             for s, d in zip(seeds, _seed_dirs(out, seeds), strict=True):
                 train_sb3(cfg, d, s, parts)
@@ -376,8 +377,8 @@ def _child_command(args: argparse.Namespace, out: Path, seed: int) -> list[str]:
 
 
 def _resume(args: argparse.Namespace) -> int:
-    from auvpf.agents.config import config_from_dict
     from auvpf.storage import remove_stale_temporaries
+    from auvpf.training.config import config_from_dict
 
     out = args.resume
     if not (out / "run.json").is_file():

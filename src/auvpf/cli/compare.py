@@ -1,0 +1,54 @@
+"""``auvpf compare NAME=PATH|pid ... --scenario paper|part2|FILE --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from auvpf.cli.common import (
+    add_scenario_arguments,
+    add_trajectory_argument,
+    log,
+    print_summary,
+    scenario_from_args,
+)
+from auvpf.evaluation.comparison import parse_named_policy, resolve_controller, run_comparison
+
+__all__ = ["register", "run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf compare``."""
+    from auvpf.storage import check_output, invoked_command
+
+    check_output(args.out, args.overwrite)  # before any computing
+    pairs = [parse_named_policy(t) for t in args.controllers]
+    names = [n for n, _ in pairs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"controller name {dup[0]!r} is given twice")
+    scenario = scenario_from_args(args)
+    controllers = {name: resolve_controller(spec) for name, spec in pairs}
+    metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
+                             figures=not args.no_figures, command=invoked_command(),
+                             log=log, save_trajectories=args.save_trajectories)  # fmt: skip
+    print_summary(metrics, args.out)
+    from auvpf.evaluation.checks import report_non_finite
+
+    return report_non_finite(metrics, "compare")
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``compare`` sub-command."""
+    p = subparsers.add_parser(
+        "compare", help="compare controllers on a scenario (metrics.json, report.md, figures)",
+        description="Run several controllers on the same scenario and write metrics.json "
+                    "(one entry per name), Figs. 7-10 and report.md with a metrics table.",
+    )  # fmt: skip
+    p.add_argument("controllers", nargs="+", metavar="NAME=PATH|pid",
+                   help="a controller: a saved policy, 'pid' or 'pid:GAINS.json'; "
+                        "PATH1,PATH2,... pools several policies (e.g. seeds) into one entry, "
+                        "whose mean and interval are then across policies and runs")  # fmt: skip
+    add_scenario_arguments(p)
+    add_trajectory_argument(p)
+    p.set_defaults(func=run)

@@ -1,0 +1,63 @@
+"""``auvpf ship NAME RUN... [--snapshots] [--out-dir DIR]``: ship one trained policy.
+
+The rule and its scoring are :mod:`auvpf.training.ship`'s; this module reads
+the options and records the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from auvpf.training import ship
+
+__all__ = ["register", "run"]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf ship``."""
+    from auvpf.storage import invoked_command
+
+    ship.ship_policy(
+        args.name,
+        args.runs,
+        args.out_dir,
+        validation=args.validation,
+        scenario=args.scenario,
+        max_time=args.max_time,
+        snapshots=args.snapshots,
+        from_checkpoint=args.from_checkpoint,
+        command=invoked_command(),
+    )
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``ship`` sub-command."""
+    default_dir = Path(__file__).resolve().parent.parent / "data" / "policies"
+    p = subparsers.add_parser(
+        "ship", help="choose the median seed on Part II validation paths and ship its policy",
+        description=ship.__doc__.split("\n\n")[1] if ship.__doc__ else None,
+    )  # fmt: skip
+    p.add_argument("name", help="shipped name, e.g. td3-paper")
+    p.add_argument("runs", nargs="+", help="run folders (a multi-seed folder counts each seed)")
+    p.add_argument("--validation", type=int, default=None, metavar="N",
+                   help="number of validation paths (default: 20 Part II paths, or the "
+                        "whole suite)")  # fmt: skip
+    p.add_argument("--scenario", default="part2", metavar="part2|suite:val",
+                   help="validation paths: Part II random paths from reset seed 500 "
+                        "(default) or the validation suite's multi-leg paths")  # fmt: skip
+    p.add_argument("--max-time", type=float, default=3000.0, metavar="SECONDS",
+                   help="time limit of each validation run (default 3000 s)")  # fmt: skip
+    p.add_argument("--out-dir", default=str(default_dir),
+                   help="where the shipped policies live (default: the package's)")  # fmt: skip
+    p.add_argument("--snapshots", action="store_true",
+                   help="choose each seed's best snapshot or final policy first (the recipe's "
+                        "rule; docs/agents.md)")  # fmt: skip
+    p.add_argument(
+        "--from-checkpoint",
+        action="store_true",
+        help="use each seed's latest checkpoint (a run stopped before its end)",
+    )
+    p.set_defaults(func=run)

@@ -1,0 +1,346 @@
+"""Typed configuration of a training run: the trainer, the two-part curriculum, and the
+agent's section (:class:`auvpf.agents.config.AgentConfig`) with the task's.
+
+The dataclasses hold the defaults (the paper's Table 1 and docs/model.md); a config
+file only overrides them. Resolution order, each step overriding the one
+before::
+
+    dataclass defaults -> algorithm preset (ALGO_PRESETS) -> config file -> command line
+
+A config file (TOML or YAML) has up to four sections, ``[agent]``, ``[train]``,
+``[part1]`` and ``[part2]``, whose keys are the fields below. An unknown
+section or key is an error that names the key and the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from auvpf.agents.config import AGENT_RANGES, ALGO_PRESETS, INT_MAX, AgentConfig, Range
+from auvpf.tasks.config import ConfigError  # one error class for every config
+
+__all__ = [
+    "ConfigError",
+    "PartConfig",
+    "RunConfig",
+    "TrainConfig",
+    "config_from_dict",
+    "config_to_dict",
+    "load_config",
+    "shipped_config",
+    "task_config",
+]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How the trainer collects, updates, logs and checkpoints."""
+
+    learning_starts: int = 10_000
+    """Warm-up: uniformly random actions and no updates while the buffer holds fewer transitions."""
+    train_freq: int = 1
+    """Gradient updates happen every ``train_freq`` environment steps."""
+    gradient_steps: int = 1
+    """Gradient updates each time they happen (1 with train_freq 1 = the paper's one per step)."""
+    chunk_steps: int = 1_000
+    """Environment steps per jitted chunk (``lax.scan``); logging happens between chunks."""
+    checkpoint_every: int = 50_000
+    """A checkpoint is written after the chunk that crosses each multiple of this many steps."""
+    keep_buffer: bool = True
+    """Part II starts with Part I's replay buffer (True) or an empty one that warms up again."""
+    tensorboard: bool = True
+    """Write TensorBoard events when ``tensorboardX`` is installed."""
+    progress: bool = True
+    """Show a tqdm progress bar (steps/s, episode, average reward, time left)."""
+    snapshot_every: int = 0
+    """Every this many environment steps (at the chunk that crosses each multiple) the
+    actor is also exported to ``part<N>/snapshots/step_<global step>.{npz,json}``, for
+    choosing a checkpoint on validation paths afterwards; 0 = no snapshots."""
+    validate_every: int = 0
+    """Every this many environment steps (at the chunk that crosses each multiple) and at
+    the end of a path-following part, the actor is scored on ``validate_scenario`` with
+    the rollout engine: ``part<N>/validation.csv``, TensorBoard ``part<N>/val_*`` and the
+    best actor so far in ``part<N>/policy_best`` (:mod:`auvpf.training.validation`);
+    0 = no validation."""
+    validate_scenario: str = "suite:val"
+    """Where the periodic validation scores the actor: a scenario name or file
+    (:func:`auvpf.evaluation.make_scenario`); never a test suite."""
+    validate_seeds: int = 0
+    """Runs of a named validation scenario that takes a count (0 = its default)."""
+    validate_max_time_s: float = 3000.0
+    """Time limit of each validation run [s] (the test protocol's 3,000 s by default)."""
+
+
+@dataclass(frozen=True)
+class PartConfig:
+    """One part of the curriculum: which task core and how long."""
+
+    task: str = "attitude"
+    """Task core (:func:`auvpf.tasks.make_core`): ``"attitude"`` (Part I) or ``"path"``."""
+    episodes: int = 300
+    """Episodes in this part (Part I 300, Part II 700)."""
+    total_steps: int = 0
+    """Optional budget of environment steps for this part; 0 = no limit beyond ``episodes``."""
+    max_steps: int = 0
+    """Episode step limit (truncation); 0 = the core's default (3500 = T_end 350 s at 0.1 s)."""
+
+
+def _part2() -> PartConfig:
+    return PartConfig(task="path", episodes=700)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything a training run needs, resolved."""
+
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    """Agent hyperparameters."""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """Trainer settings."""
+    part1: PartConfig = field(default_factory=PartConfig)
+    """Part I: attitude and speed tracking."""
+    part2: PartConfig = field(default_factory=_part2)
+    """Part II: path following, starting from Part I's networks."""
+    task: dict[str, Any] = field(default_factory=dict)
+    """Overrides of :class:`auvpf.tasks.TaskConfig` for both parts (e.g. ``reward``, ``dt``)."""
+
+
+_SECTIONS = {"agent": AgentConfig, "train": TrainConfig, "part1": PartConfig, "part2": PartConfig}
+_ALL_SECTIONS = [*_SECTIONS, "task"]
+
+
+def _coerce(cls: type, name: str, value: Any, where: str) -> Any:
+    fld = next(f for f in dataclasses.fields(cls) if f.name == name)
+    default = getattr(cls(), name)
+
+    def is_int(v: Any) -> bool:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return False
+        return isinstance(v, int) or (math.isfinite(v) and int(v) == v)
+
+    if isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or not all(is_int(v) for v in value):
+            raise ConfigError(f"{where}: '{name}' must be a list of integers, got {value!r}")
+        return tuple(int(v) for v in value)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: '{name}' must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        if not is_int(value):
+            raise ConfigError(f"{where}: '{name}' must be an integer, got {value!r}")
+        return int(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: '{name}' must be a number, got {value!r}")
+        return float(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"{where}: '{name}' must be a string, got {value!r} ({fld.type})")
+    return value
+
+
+class _Text:
+    """Allowed values of a free text field: a non-empty string."""
+
+    def __contains__(self, value: Any) -> bool:
+        return isinstance(value, str) and bool(value.strip())
+
+    def __str__(self) -> str:
+        return "a non-empty string (a scenario name such as 'suite:val', or a file)"
+
+
+_INT_MAX = INT_MAX
+_PART_RANGES = {
+    "episodes": Range(1, _INT_MAX),
+    "total_steps": Range(0, _INT_MAX),
+    "max_steps": Range(0, _INT_MAX),
+}
+#: section -> field -> allowed values (a Range, or a tuple of choices); every field has one
+FIELD_RANGES: dict[str, dict[str, Any]] = {
+    "agent": AGENT_RANGES,
+    "train": {
+        "learning_starts": Range(0, _INT_MAX),
+        "train_freq": Range(1, _INT_MAX),
+        "gradient_steps": Range(0, 10_000),
+        "chunk_steps": Range(1, _INT_MAX),
+        "checkpoint_every": Range(1, _INT_MAX),
+        "keep_buffer": (True, False),
+        "tensorboard": (True, False),
+        "progress": (True, False),
+        "snapshot_every": Range(0, _INT_MAX),
+        "validate_every": Range(0, _INT_MAX),
+        "validate_scenario": _Text(),
+        "validate_seeds": Range(0, 100_000),
+        "validate_max_time_s": Range(0, 1e6, lo_open=True),
+    },
+    "part1": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
+    "part2": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
+}
+
+
+def _check_field(section: str, name: str, value: Any, where: str | None = None) -> None:
+    """Raise ConfigError naming ``section.name``, its value and its range if it is out."""
+    allowed = FIELD_RANGES[section][name]
+    at = f"{where}: " if where else ""
+    if isinstance(allowed, tuple):
+        if value not in allowed or (isinstance(value, bool) != isinstance(allowed[0], bool)):
+            choices = " or ".join(repr(c) for c in allowed)
+            raise ConfigError(f"{at}{section}.{name} = {value!r}: expected {choices}")
+        return
+    if isinstance(value, tuple):  # layer widths
+        if not value:
+            raise ConfigError(f"{at}{section}.{name} = []: needs at least one hidden layer")
+        for v in value:
+            if v not in allowed:
+                raise ConfigError(
+                    f"{at}{section}.{name} = {list(value)!r}: every width must be {allowed}"
+                )
+        return
+    if value not in allowed:
+        raise ConfigError(f"{at}{section}.{name} = {value!r} is out of range: must be {allowed}")
+
+
+def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
+    for section, values in overrides.items():
+        if section not in _ALL_SECTIONS:
+            raise ConfigError(
+                f"{where}: unknown section '{section}' (expected one of {sorted(_ALL_SECTIONS)})"
+            )
+        if not isinstance(values, dict):
+            raise ConfigError(f"{where}: section '{section}' must be a table of keys")
+        if section == "task":
+            from auvpf.tasks import from_mapping
+
+            merged = {**cfg.task, **values}
+            try:
+                from_mapping(merged, where=f"{where}: [task]")
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(str(exc)) from exc
+            cfg = dataclasses.replace(cfg, task=json.loads(json.dumps(merged)))
+            continue
+        cls = _SECTIONS[section]
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key in values:
+            if key not in names:
+                raise ConfigError(
+                    f"{where}: unknown key '{section}.{key}' (known keys: {sorted(names)})"
+                )
+        current = getattr(cfg, section)
+        changes = {k: _coerce(cls, k, v, where) for k, v in values.items()}
+        for k, v in changes.items():
+            _check_field(section, k, v, where)
+        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(current, **changes)})
+    return cfg
+
+
+def _read_file(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    text = path.read_text()
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            data = yaml.safe_load(text) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    elif path.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ConfigError(f"{path}: not valid JSON: {exc}") from exc
+    else:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections at the top level")
+    return data
+
+
+def shipped_config(name: str = "paper") -> Path:
+    """Path of a config file shipped in ``auvpf/data/configs/`` (``"paper"`` = Table 1)."""
+    path = Path(__file__).resolve().parent.parent / "data" / "configs" / f"{name}.toml"
+    if not path.is_file():
+        names = sorted(p.stem for p in path.parent.glob("*.toml"))
+        raise FileNotFoundError(f"no shipped config '{name}' (available: {names})")
+    return path
+
+
+def load_config(
+    algo: str = "td3",
+    path: str | Path | None = None,
+    overrides: dict[str, dict[str, Any]] | None = None,
+) -> RunConfig:
+    """Resolve a :class:`RunConfig`: defaults, then the algorithm preset, file and overrides.
+
+    Parameters
+    ----------
+    algo : {"td3", "ddpg"}
+        Algorithm preset applied on top of the defaults.
+    path : str or Path, optional
+        TOML (``.toml``) or YAML (``.yaml``/``.yml``) file of overrides.
+    overrides : dict, optional
+        ``{section: {key: value}}`` applied last (the command line).
+
+    Returns
+    -------
+    RunConfig
+
+    Raises
+    ------
+    ConfigError
+        On an unknown algorithm, section or key (naming the key and the file).
+    """
+    if algo not in ALGO_PRESETS:
+        raise ConfigError(f"unknown algorithm '{algo}' (expected one of {sorted(ALGO_PRESETS)})")
+    cfg = _apply(RunConfig(), {"agent": ALGO_PRESETS[algo]}, f"preset '{algo}'")
+    if path is not None:
+        cfg = _apply(cfg, _read_file(Path(path)), str(path))
+    if overrides:
+        cfg = _apply(cfg, overrides, "command line")
+    _validate(cfg)
+    return cfg
+
+
+def _validate(cfg: RunConfig) -> None:
+    """Every field in its range (:data:`FIELD_RANGES`), and the fields that depend on each
+    other consistent; the error names the field, its value and what is allowed."""
+    for section, fields in FIELD_RANGES.items():
+        sub = getattr(cfg, section)
+        for name in fields:
+            _check_field(section, name, getattr(sub, name))
+    a = cfg.agent
+    if a.buffer_size < a.batch_size:
+        raise ConfigError(
+            f"agent.buffer_size = {a.buffer_size} must be >= agent.batch_size = {a.batch_size}"
+        )
+
+
+def config_to_dict(cfg: RunConfig) -> dict[str, Any]:
+    """Plain-data (JSON-ready) form of a :class:`RunConfig`."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def config_from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
+    """Inverse of :func:`config_to_dict` (validated like a file)."""
+    cfg = _apply(RunConfig(), data, where)
+    _validate(cfg)
+    return cfg
+
+
+def task_config(cfg: RunConfig, part: PartConfig) -> Any:
+    """The :class:`auvpf.tasks.TaskConfig` of one part: ``cfg.task`` plus the part's max_steps."""
+    from auvpf.tasks import from_mapping
+
+    data = dict(cfg.task)
+    if part.max_steps:
+        data["max_steps"] = part.max_steps
+    return from_mapping(data, where="task config")
