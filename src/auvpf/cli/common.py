@@ -11,6 +11,7 @@ from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_cu
 __all__ = [
     "add_scenario_arguments",
     "add_trajectory_argument",
+    "add_vehicle_argument",
     "log",
     "parse_max_time",
     "print_summary",
@@ -32,11 +33,20 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help="constant ocean current in the earth frame [m/s]")  # fmt: skip
     p.add_argument("--max-time", type=parse_max_time, default=3000.0, metavar="SECONDS",
                    help="time limit of a run (default 3000 s)")  # fmt: skip
+    add_vehicle_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true",
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
+
+
+def add_vehicle_argument(p: argparse.ArgumentParser) -> None:
+    """``--vehicle NAME|FILE`` (``simulate``, ``evaluate``, ``compare``, ``tune-pid``)."""
+    p.add_argument("--vehicle", default=None, metavar="NAME|FILE",
+                   help="the vehicle: a shipped name or a parameter TOML (default "
+                        "remus100); the PID takes its limits, a policy trained for other "
+                        "limits is refused")  # fmt: skip
 
 
 def parse_max_time(text: str) -> float:
@@ -55,7 +65,8 @@ def parse_max_time(text: str) -> float:
 def scenario_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~auvpf.evaluation.scenarios.Scenario` the options describe."""
     return make_scenario(args.scenario, seeds=args.seeds, seed_start=args.seed_start,
-                         current=parse_current(args.current), max_time_s=args.max_time)  # fmt: skip
+                         current=parse_current(args.current), max_time_s=args.max_time,
+                         vehicle=args.vehicle)  # fmt: skip
 
 
 def log(msg: str) -> None:

@@ -12,7 +12,12 @@ from auvpf.cli.common import (
     print_summary,
     scenario_from_args,
 )
-from auvpf.evaluation.comparison import parse_named_policy, resolve_controller, run_comparison
+from auvpf.evaluation.comparison import (
+    fit_pid,
+    parse_named_policy,
+    resolve_controller,
+    run_comparison,
+)
 
 __all__ = ["register", "run"]
 
@@ -28,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     if dup:
         raise ValueError(f"controller name {dup[0]!r} is given twice")
     scenario = scenario_from_args(args)
-    controllers = {name: resolve_controller(spec) for name, spec in pairs}
+    controllers = {name: fit_pid(resolve_controller(spec), scenario) for name, spec in pairs}
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
                              log=log, save_trajectories=args.save_trajectories)  # fmt: skip

@@ -13,7 +13,7 @@ from auvpf.cli.common import (
     print_summary,
     scenario_from_args,
 )
-from auvpf.evaluation.comparison import resolve_policy, run_comparison
+from auvpf.evaluation.comparison import fit_pid, resolve_policy, run_comparison
 
 __all__ = ["register", "run"]
 
@@ -24,7 +24,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_output(args.out, args.overwrite)  # before any computing
     scenario = scenario_from_args(args)
-    policy = resolve_policy(args.policy)
+    policy = fit_pid(resolve_policy(args.policy), scenario)
     if args.name:
         name = args.name
     elif args.policy == "pid" or args.policy.startswith("pid:"):

@@ -82,6 +82,9 @@ def register(sub: Any) -> None:
         help="reset seed (random initial attitude of a path file's scenario)",
     )
     p.add_argument("--current", default=None, help="ocean current VX,VY,VZ [m/s]")
+    p.add_argument("--vehicle", default=None, metavar="NAME|FILE",
+                   help="the vehicle: a shipped name or a parameter TOML "
+                        "(default remus100)")  # fmt: skip
     p.add_argument("--out", default="runs/simulate", help="output folder")
     p.add_argument(
         "--overwrite",
@@ -108,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
     kwargs: dict[str, Any] = {}
     if args.current is not None:
         kwargs["current"] = parse_current(args.current)
+    if args.vehicle is not None:
+        kwargs["vehicle"] = args.vehicle
     if args.scenario == "paper":
         env_id = "auvpf/PaperPath-v0"
     else:
@@ -118,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
     env = gym.make(env_id, max_episode_steps=args.steps, **kwargs)
     action = ZERO_ACTION if args.controller == "zero" else args.action
     traj = rollout(ConstantController(action), env, seed=args.seed,
-                   meta={"controller": args.controller, "scenario": args.scenario})  # fmt: skip
+                   meta={"controller": args.controller, "scenario": args.scenario,
+                         **({"vehicle": args.vehicle} if args.vehicle else {})})  # fmt: skip
     with staged_output(out, overwrite=args.overwrite) as tmp:  # never partial
         save_run(traj, tmp)
     last = {k: float(traj[k][-1]) for k in ("time", "x", "y", "z", "path_error")}

@@ -45,6 +45,7 @@ from auvpf.trajectory import Trajectory, save_run
 __all__ = [
     "PolicyGroup",
     "check_compatible",
+    "fit_pid",
     "parse_named_policy",
     "resolve_policy",
     "run_comparison",
@@ -150,6 +151,22 @@ def controller_task(policy: Any) -> dict[str, Any]:
     return dict(getattr(policy, "task_overrides", None) or {})
 
 
+def fit_pid(controller: Any, scenario: Any) -> Any:
+    """The PID of ``controller`` (or of a group's members) rebuilt for a scenario with its
+    own vehicle (:meth:`~auvpf.control.pid.PidPolicy.for_core`: its limits, same gains);
+    anything else, and every controller of a scenario on the default vehicle, unchanged."""
+    from auvpf.control.pid import PidPolicy
+
+    if "vehicle" not in scenario.env_kwargs:
+        return controller
+    if isinstance(controller, PolicyGroup):
+        members = [fit_pid(m, scenario) for m in controller.members]
+        return PolicyGroup(members, controller.specs)
+    if isinstance(controller, PidPolicy):
+        return PidPolicy.for_core(scenario.make_core(controller_task(controller)), controller.gains)
+    return controller
+
+
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
     or a PID whose observation maxima, torque limits or Δt differ from the env's.
@@ -169,6 +186,19 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
         if why is not None:
             raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")
         return
+    limits = (getattr(policy, "meta", None) or {}).get("action_limits")
+    if core is not None and isinstance(limits, Mapping):
+        for key in ("tau_min", "tau_max"):
+            want = [float(v) for v in getattr(core.vehicle, key)]
+            got = limits.get(key)
+            if got is not None and (
+                len(got) != len(want)
+                or any(abs(float(g) - w) > 1e-6 for g, w in zip(got, want, strict=True))
+            ):
+                raise ValueError(
+                    f"controller {name}: trained for {key} = {list(got)}, but the scenario's "
+                    f"vehicle has {key} = {want} (retrain it for this vehicle)"
+                )
     size = getattr(policy, "obs_size", None)
     if core is not None and isinstance(size, int) and size != core.obs_size:
         raise ValueError(

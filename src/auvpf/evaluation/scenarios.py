@@ -71,7 +71,7 @@ class Scenario:
     env_id: str
     """Registered Gymnasium id."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of ``gymnasium.make`` (``waypoints``, ``current``)."""
+    """Keyword arguments of ``gymnasium.make`` (``waypoints``, ``current``, ``vehicle``)."""
     runs: tuple[tuple[str, int | None, dict[str, float] | None], ...] = ()
     """(run id, reset seed, reset options) of every run."""
     max_time_s: float = 3000.0
@@ -139,6 +139,8 @@ class Scenario:
         }
         if "waypoints" in self.env_kwargs:
             out["path_file"] = str(self.env_kwargs["waypoints"])
+        if "vehicle" in self.env_kwargs:
+            out["vehicle"] = str(self.env_kwargs["vehicle"])
         return out
 
 
@@ -163,6 +165,7 @@ def make_scenario(
     seed_start: int = PART2_SEED_START,
     current: tuple[float, float, float] | None = None,
     max_time_s: float = 3000.0,
+    vehicle: str | Path | None = None,
 ) -> Scenario:
     """Build a :class:`Scenario` from ``paper``, ``part2`` or a path file.
 
@@ -179,6 +182,8 @@ def make_scenario(
         Constant current [V_x, V_y, V_z] [m/s].
     max_time_s : float
         Time limit of each run [s].
+    vehicle : str or Path, optional
+        The vehicle (a shipped name or a parameter file; default ``remus100``).
 
     Raises
     ------
@@ -193,6 +198,8 @@ def make_scenario(
         raise ValueError(f"max_time_s must be positive, got {max_time_s}")
     cur = tuple(float(c) for c in (current or (0.0, 0.0, 0.0)))
     kwargs: dict[str, Any] = {"current": cur} if any(cur) else {}
+    if vehicle is not None:
+        kwargs["vehicle"] = str(vehicle)
     name = str(spec)
     if name == "paper":
         if seeds not in (None, 1):
