@@ -151,3 +151,26 @@ def test_every_field_has_a_range():
         assert set(config_mod.FIELD_RANGES[section]) == {f.name for f in dataclasses.fields(cls)}
     for algo in ("td3", "ddpg"):  # the defaults and presets are inside them
         load_config(algo)
+
+
+def test_the_shipped_recipes_resolve_to_what_they_say():
+    from auvpf.tasks.disturbances import GaussMarkovCurrent
+    from auvpf.training.config import task_config
+
+    recipe = load_config("td3", shipped_config("recipe"))
+    dr = load_config("td3", shipped_config("recipe_dr"))
+    for cfg in (recipe, dr):  # Part I 200 k + Part II 800 k = 1.0 M, the budget they state
+        assert (cfg.part1.total_steps, cfg.part2.total_steps) == (200_000, 800_000)
+        assert (cfg.agent.caps_temporal, cfg.agent.caps_spatial) == (2.0, 1.0)
+        assert cfg.train.validate_every == 100_000
+    part2 = task_config(recipe, recipe.part2)
+    assert part2.observation == "invariant_tau" and part2.max_steps == 2000
+    assert not part2.disturbance.active  # the recipe itself is nominal
+    d = task_config(dr, dr.part1).disturbance  # randomised in both parts
+    assert d == task_config(dr, dr.part2).disturbance
+    assert isinstance(d.current, GaussMarkovCurrent) and d.current.speed == (0.0, 0.5)
+    assert d.noise.scale == (0.0, 2.0) and d.actuator.lag == (0.0, 0.5)
+    assert (d.mismatch.scale, d.mismatch.buoyancy_offset) == (0.3, 7.0)
+    # apart from the disturbances, recipe_dr is the recipe
+    same = dataclasses.replace(task_config(dr, dr.part2), disturbance=part2.disturbance)
+    assert same == part2

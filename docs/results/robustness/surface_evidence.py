@@ -13,7 +13,7 @@ import sys
 import jax
 import numpy as np
 
-from auvpf.agents.config import load_config, shipped_config, task_config
+from auvpf.training.config import load_config, shipped_config, task_config
 from auvpf.control.functional import functional_controller
 from auvpf.evaluation.comparison import controller_task, resolve_policy
 from auvpf.evaluation.engine import simulate_group
