@@ -143,7 +143,9 @@ def test_core_steps_a_batch_with_vmap():
 def test_config_rejects_unknown_keys_and_bad_values():
     with pytest.raises(ConfigError, match="unknown key 'lookahed'"):
         from_mapping({"lookahed": 4.0})
-    with pytest.raises(ConfigError, match=r"reward: unknown key 'k4'"):
+    with pytest.raises(
+        ConfigError, match=r"task config: unknown key 'reward\.k4' \(known keys: k_pf"
+    ):
         from_mapping({"reward": {"k4": 1.0}})
     with pytest.raises(ConfigError, match=r"lookahead = -1\.0 must be a positive"):
         TaskConfig(lookahead=-1.0)

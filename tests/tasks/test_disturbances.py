@@ -312,7 +312,7 @@ def test_config_from_a_mapping_and_one_line_errors():
     assert from_mapping(cfg.to_dict()) == cfg  # JSON round trip (config.json)
     with pytest.raises(ConfigError, match=r"disturbance\.current: speed = \(0\.0, 5\.0\)"):
         from_mapping({"disturbance": {"current": {"speed": [0.0, 5.0]}}})
-    with pytest.raises(ConfigError, match=r"unknown model 'wind'"):
+    with pytest.raises(ConfigError, match=r"unknown key 'disturbance\.wind' \(known keys: current"):
         from_mapping({"disturbance": {"wind": {}}})
     with pytest.raises(ConfigError, match=r"disturbance\.mismatch: scale = 1\.5"):
         from_mapping({"disturbance": {"mismatch": {"scale": 1.5}}})

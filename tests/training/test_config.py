@@ -60,7 +60,7 @@ def test_file_overrides_and_command_line_overrides_it(tmp_path):
     [
         ("[agent]\nbatch = 64\n", r"c\.toml: unknown key 'agent\.batch'"),
         ("[agnet]\nbatch_size = 64\n", r"c\.toml: unknown section 'agnet'"),
-        ("[agent]\nbatch_size = 'big'\n", r"c\.toml: 'batch_size' must be an integer"),
+        ("[agent]\nbatch_size = 'big'\n", r"c\.toml: agent\.batch_size must be an integer, got 'b"),
         ("[task]\nmax_step = 3\n", r"c\.toml.*unknown key 'max_step'"),
     ],
 )
@@ -139,9 +139,11 @@ def test_range_errors_in_a_file_name_the_file(tmp_path):
 def test_dependent_fields_and_non_integers_are_refused():
     with pytest.raises(ConfigError, match=r"agent\.buffer_size = 64 must be >= agent\.batch_size"):
         load_config("td3", overrides={"agent": {"buffer_size": 64}})
-    with pytest.raises(ConfigError, match=r"'actor_hidden' must be a list of integers"):
+    with pytest.raises(
+        ConfigError, match=r"agent\.actor_hidden must be a list of integers, got \[0"
+    ):
         load_config("td3", overrides={"agent": {"actor_hidden": [0.5]}})
-    with pytest.raises(ConfigError, match=r"'chunk_steps' must be an integer, got nan"):
+    with pytest.raises(ConfigError, match=r"train\.chunk_steps must be an integer, got nan"):
         load_config("td3", overrides={"train": {"chunk_steps": float("nan")}})
 
 

@@ -68,15 +68,17 @@ def test_impossible_values_are_rejected_naming_file_field_value(tmp_path, sectio
 def test_unknown_and_missing_fields_are_rejected(tmp_path):
     data = REMUS.to_dict()
     data["damping"]["X_uuu"] = 1.0
-    with pytest.raises(VehicleParamsError, match=r"unknown field damping\.X_uuu"):
+    with pytest.raises(
+        VehicleParamsError, match=r"a\.toml: unknown key 'damping\.X_uuu' \(known keys: X_"
+    ):
         load_vehicle(write_toml(tmp_path, data, "a.toml"))
     data = REMUS.to_dict()
     del data["lift"]["M_uw"]
-    with pytest.raises(VehicleParamsError, match=r"missing field lift\.M_uw"):
+    with pytest.raises(VehicleParamsError, match=r"b\.toml: missing key 'lift\.M_uw'"):
         load_vehicle(write_toml(tmp_path, data, "b.toml"))
     data = REMUS.to_dict()
     del data["limits"]
-    with pytest.raises(VehicleParamsError, match=r"missing section \[limits\]"):
+    with pytest.raises(VehicleParamsError, match=r"c\.toml: missing table 'limits'"):
         load_vehicle(write_toml(tmp_path, data, "c.toml"))
 
 

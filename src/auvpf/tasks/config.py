@@ -12,7 +12,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from auvpf.tasks.disturbances import DisturbanceConfig, disturbance_from_mapping
+from auvpf.mapping import ConfigError, dataclass_from_mapping
+from auvpf.tasks.disturbances import DisturbanceConfig
 
 __all__ = [
     "CONTROLLER_FIELDS",
@@ -27,10 +28,6 @@ __all__ = [
 #: task fields that belong to the controller (its input and its guidance), not to the
 #: scenario: an evaluation builds each learned controller's env with its own values
 CONTROLLER_FIELDS = ("observation", "theta_d_max")
-
-
-class ConfigError(ValueError):
-    """An unknown key or an invalid value in a task configuration."""
 
 
 #: physical range of a start surge speed u [m/s] (the REMUS 100 cruises at 1.5 m/s and
@@ -303,32 +300,10 @@ def check_current(current: Any, name: str = "task config: current") -> None:
         )
 
 
-_NESTED: dict[str, type] = {
-    "reward": RewardWeights,
-    "obs_max": ObservationScale,
-    "paths": PathConfig,
-}
+def from_mapping(data: Any, where: str = "task config") -> TaskConfig:
+    """Build a :class:`TaskConfig` from a (possibly nested) mapping, refusing unknown keys.
 
-
-def _build(cls: type, data: dict[str, Any], where: str) -> Any:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
-    known = {f.name: f for f in fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        if key not in known:
-            raise ConfigError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
-        sub = _NESTED.get(key)
-        if cls is TaskConfig and key == "disturbance":
-            value = disturbance_from_mapping(value, f"{where}.disturbance")
-        elif sub is not None:
-            value = value if isinstance(value, sub) else _build(sub, value, f"{where}.{key}")
-        elif isinstance(value, list):
-            value = tuple(value)
-        kwargs[key] = value
-    return cls(**kwargs)
-
-
-def from_mapping(data: dict[str, Any], where: str = "task config") -> TaskConfig:
-    """Build a :class:`TaskConfig` from a (possibly nested) mapping, refusing unknown keys."""
-    return _build(TaskConfig, data, where)
+    The nested tables ``reward``, ``obs_max``, ``paths`` and ``disturbance.<model>`` are
+    parsed by :func:`auvpf.mapping.dataclass_from_mapping` like the top level; an
+    error names ``where`` and the dotted key (``reward.k4``)."""
+    return dataclass_from_mapping(TaskConfig, data, where)

@@ -45,6 +45,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from auvpf.mapping import ConfigError, dataclass_from_mapping
+
 __all__ = [
     "NOMINAL_NOISE",
     "ActuatorModel",
@@ -61,8 +63,6 @@ __all__ = [
 
 
 def _err(where: str, name: str, value: Any, why: str) -> ValueError:
-    from auvpf.tasks.config import ConfigError
-
     return ConfigError(f"{where}: {name} = {value!r} {why}")
 
 
@@ -225,30 +225,16 @@ class DisturbanceConfig:
             model.check(f"{where}.{f.name}")
 
 
-def disturbance_from_mapping(data: Any, where: str = "task config: disturbance") -> Any:
-    """A :class:`DisturbanceConfig` from a mapping (``[task.disturbance.<model>]`` tables)."""
-    from auvpf.tasks.config import ConfigError
+def disturbance_from_mapping(
+    data: Any, where: str = "task config", table: str = "disturbance"
+) -> DisturbanceConfig:
+    """A :class:`DisturbanceConfig` from a mapping (``[task.disturbance.<model>]`` tables).
 
-    if isinstance(data, DisturbanceConfig):
-        return data
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        if key not in _MODELS:
-            raise ConfigError(f"{where}: unknown model {key!r} (known: {', '.join(_MODELS)})")
-        cls = _MODELS[key]
-        if value is None or isinstance(value, cls):
-            kwargs[key] = value
-            continue
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}.{key}: expected a table, got {type(value).__name__}")
-        known = {f.name for f in fields(cls)}
-        for k in value:
-            if k not in known:
-                raise ConfigError(f"{where}.{key}: unknown key {k!r} (known: {', '.join(known)})")
-        kwargs[key] = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
-    return DisturbanceConfig(**kwargs)
+    An unknown model or key, or a value of the wrong type, is a one-line
+    :class:`~auvpf.mapping.ConfigError` naming ``where`` and the dotted key
+    (``disturbance.current.speed``); the ranges are checked by :meth:`DisturbanceConfig.check`.
+    """
+    return dataclass_from_mapping(DisturbanceConfig, data, where, table=table)
 
 
 # ---------------------------------------------------------------------------- state

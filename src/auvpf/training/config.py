@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from auvpf.agents.config import AGENT_RANGES, ALGO_PRESETS, INT_MAX, AgentConfig, Range
-from auvpf.tasks.config import ConfigError  # one error class for every config
+from auvpf.mapping import ConfigError, dataclass_from_mapping  # one error class for every config
 
 __all__ = [
     "ConfigError",
@@ -115,36 +114,6 @@ _SECTIONS = {"agent": AgentConfig, "train": TrainConfig, "part1": PartConfig, "p
 _ALL_SECTIONS = [*_SECTIONS, "task"]
 
 
-def _coerce(cls: type, name: str, value: Any, where: str) -> Any:
-    fld = next(f for f in dataclasses.fields(cls) if f.name == name)
-    default = getattr(cls(), name)
-
-    def is_int(v: Any) -> bool:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            return False
-        return isinstance(v, int) or (math.isfinite(v) and int(v) == v)
-
-    if isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or not all(is_int(v) for v in value):
-            raise ConfigError(f"{where}: '{name}' must be a list of integers, got {value!r}")
-        return tuple(int(v) for v in value)
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: '{name}' must be true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if not is_int(value):
-            raise ConfigError(f"{where}: '{name}' must be an integer, got {value!r}")
-        return int(value)
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: '{name}' must be a number, got {value!r}")
-        return float(value)
-    if not isinstance(value, str):
-        raise ConfigError(f"{where}: '{name}' must be a string, got {value!r} ({fld.type})")
-    return value
-
-
 class _Text:
     """Allowed values of a free text field: a non-empty string."""
 
@@ -224,18 +193,13 @@ def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
                 raise ConfigError(str(exc)) from exc
             cfg = dataclasses.replace(cfg, task=json.loads(json.dumps(merged)))
             continue
-        cls = _SECTIONS[section]
-        names = {f.name for f in dataclasses.fields(cls)}
-        for key in values:
-            if key not in names:
-                raise ConfigError(
-                    f"{where}: unknown key '{section}.{key}' (known keys: {sorted(names)})"
-                )
         current = getattr(cfg, section)
-        changes = {k: _coerce(cls, k, v, where) for k, v in values.items()}
-        for k, v in changes.items():
-            _check_field(section, k, v, where)
-        cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(current, **changes)})
+        merged = {f.name: getattr(current, f.name) for f in dataclasses.fields(current)}
+        merged.update(values)  # an unknown key stays in, and the parser refuses it
+        parsed = dataclass_from_mapping(_SECTIONS[section], merged, where, table=section)
+        for k in values:
+            _check_field(section, k, getattr(parsed, k), where)
+        cfg = dataclasses.replace(cfg, **{section: parsed})
     return cfg
 
 

@@ -18,11 +18,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from auvpf.mapping import ConfigError, dataclass_from_mapping
+
 __all__ = ["VehicleParams", "VehicleParamsError", "available_vehicles", "load_vehicle"]
 
 
-class VehicleParamsError(ValueError):
-    """A vehicle parameter file or value is invalid."""
+class VehicleParamsError(ConfigError):
+    """A vehicle parameter file or value is invalid (a :class:`~auvpf.mapping.ConfigError`)."""
 
 
 #: section name -> field names (the file layout); the order is the dataclass order
@@ -38,6 +40,19 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     ),
     "limits": ("tau_u_min", "tau_u_max", "tau_q_min", "tau_q_max", "tau_r_min", "tau_r_max"),
 }  # fmt: skip
+
+
+#: the file layout as dataclasses (one per section, every field a required number),
+#: parsed by :func:`auvpf.mapping.dataclass_from_mapping`
+_SECTION_TYPES: dict[str, type] = {
+    section: dataclasses.make_dataclass(f"_{section}", [(n, float) for n in names], frozen=True)
+    for section, names in SECTIONS.items()
+}
+_VehicleFile = dataclasses.make_dataclass(
+    "_VehicleFile",
+    [*_SECTION_TYPES.items(), ("name", str | None, dataclasses.field(default=None))],
+    frozen=True,
+)
 
 
 #: added-mass derivatives of each axis on itself: <= 0 (the fluid adds mass)
@@ -145,37 +160,14 @@ class VehicleParams:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> VehicleParams:
         """Build from the file layout, rejecting missing and unknown fields."""
-        if not isinstance(data, dict):
-            raise VehicleParamsError(
-                f"{source}: expected a table of sections, got {type(data).__name__}"
-            )
-        known = set(SECTIONS) | {"name"}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise VehicleParamsError(
-                f"{source}: unknown section or field {unknown[0]!r} (known: {sorted(known)})"
-            )
-        values: dict[str, Any] = {"name": str(data.get("name", Path(source).stem))}
-        for section, names in SECTIONS.items():
-            table = data.get(section)
-            if table is None:
-                raise VehicleParamsError(f"{source}: missing section [{section}]")
-            if not isinstance(table, dict):
-                raise VehicleParamsError(f"{source}: [{section}] must be a table")
-            extra = sorted(set(table) - set(names))
-            if extra:
-                raise VehicleParamsError(
-                    f"{source}: unknown field {section}.{extra[0]} (known: {', '.join(names)})"
-                )
-            for n in names:
-                if n not in table:
-                    raise VehicleParamsError(f"{source}: missing field {section}.{n}")
-                v = table[n]
-                if isinstance(v, bool) or not isinstance(v, int | float):
-                    raise VehicleParamsError(
-                        f"{source}: field {section}.{n} must be a number, got {v!r}"
-                    )
-                values[n] = float(v)
+        try:
+            parsed = dataclass_from_mapping(_VehicleFile, data, source)
+        except ConfigError as exc:
+            raise VehicleParamsError(str(exc)) from None
+        name = parsed.name if parsed.name is not None else Path(source).stem
+        values: dict[str, Any] = {"name": name}
+        for section in SECTIONS:
+            values.update(dataclasses.asdict(getattr(parsed, section)))
         try:
             return cls(**values)
         except VehicleParamsError as exc:

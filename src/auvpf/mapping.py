@@ -1,0 +1,201 @@
+"""Frozen dataclasses from plain mappings (TOML, YAML, JSON): the one parser of every config.
+
+:func:`dataclass_from_mapping` turns a mapping into an instance of a dataclass,
+checking what the dataclass's annotations say and nothing more: unknown keys,
+missing required keys, the basic type of each value (bool, int, float, str, a
+tuple and its items, a nested dataclass as a nested table, ``X | None``). Lists
+become tuples for tuple fields, an integral float (``5.0``) becomes an int for an
+int field, an int becomes a float for a float field. The domain's own checks
+(ranges, fields that depend on each other) stay with the dataclass or its parser.
+
+Every error is one :class:`ConfigError` line naming where (a file, ``command
+line``, ...), the key as a dotted path from the top table (``agent.batch_size``)
+and the value::
+
+    c.toml: unknown key 'agent.batch' (known keys: algo, actor_lr, ...)
+    c.toml: agent.batch_size must be an integer, got 'big'
+    v.toml: missing table 'limits'
+
+This module sits in the lowest layer (it imports nothing from auvpf), so that the
+vehicle loader and the task, training and sweep configs all share it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import numbers
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, TypeVar
+
+__all__ = ["ConfigError", "dataclass_from_mapping"]
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """An unknown key or an invalid value in a configuration (any auvpf config or file)."""
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _qual(table: str, key: str) -> str:
+    return f"{table}.{key}" if table else key
+
+
+def dataclass_from_mapping(cls: type[T], data: Any, where: str, *, table: str = "") -> T:
+    """An instance of the dataclass ``cls`` from the mapping ``data``.
+
+    Parameters
+    ----------
+    cls
+        A dataclass; its fields' annotations say what each key takes.
+    data
+        A mapping of field names to values, or an instance of ``cls`` (returned as is).
+    where
+        Where the mapping comes from (a file's path, ``"command line"``): the start
+        of every error.
+    table
+        The dotted name of this mapping inside the file (``"agent"``), so that an
+        error names ``agent.batch_size``; empty for the top level.
+
+    Raises
+    ------
+    ConfigError
+        An unknown key (the error lists the known ones), a missing required key, or
+        a value of the wrong type (the error names the key and the value). Errors of
+        the dataclass's own checks (``__post_init__``) pass through unchanged.
+    """
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        what = f"{table} must be a table" if table else "expected a table"
+        raise ConfigError(f"{where}: {what}, got {data!r}")
+    fields = [f for f in dataclasses.fields(cls) if f.init]  # type: ignore[arg-type]
+    known = [f.name for f in fields]
+    hints = _hints(cls)
+    for key in data:
+        if key not in known:
+            raise ConfigError(
+                f"{where}: unknown key {_qual(table, str(key))!r} (known keys: {', '.join(known)})"
+            )
+    kwargs: dict[str, Any] = {}
+    for f in fields:
+        if f.name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                what = "table" if dataclasses.is_dataclass(hints.get(f.name)) else "key"
+                raise ConfigError(f"{where}: missing {what} {_qual(table, f.name)!r}")
+            continue
+        kwargs[f.name] = _convert(hints.get(f.name, Any), data[f.name], where, _qual(table, f.name))
+    return cls(**kwargs)
+
+
+def _is_int(v: Any) -> bool:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        return False
+    return isinstance(v, numbers.Integral) or (math.isfinite(v) and int(v) == v)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _describe(tp: Any) -> str:
+    """What a value of type ``tp`` must be, in words ("an integer", "a list of 3 numbers")."""
+    if tp is bool:
+        return "true or false"
+    if tp is int:
+        return "an integer"
+    if tp is float:
+        return "a number"
+    if tp is str:
+        return "a string"
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is tuple:
+        plural = {bool: "true/false values", int: "integers", float: "numbers", str: "strings"}
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {plural.get(args[0], 'values')}"
+        if args and len(set(args)) == 1:
+            return f"a list of {len(args)} {plural.get(args[0], 'values')}"
+        return f"a list of {len(args)} values"
+    if origin in (dict, Mapping):
+        return "a table"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join("none" if a is type(None) else _describe(a) for a in args)
+    return getattr(tp, "__name__", str(tp))
+
+
+class _Wrong(Exception):
+    """A value that does not fit its annotation (turned into one ConfigError line)."""
+
+
+def _convert(tp: Any, value: Any, where: str, qual: str) -> Any:
+    try:
+        return _fit(tp, value, where, qual)
+    except _Wrong:
+        raise ConfigError(f"{where}: {qual} must be {_describe(tp)}, got {value!r}") from None
+
+
+def _fit(tp: Any, value: Any, where: str, qual: str) -> Any:
+    if tp is Any:
+        return value
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise _Wrong
+        return dataclass_from_mapping(tp, value, where, table=qual)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise _Wrong
+        return value
+    if tp is int:
+        if not _is_int(value):
+            raise _Wrong
+        return int(value)
+    if tp is float:
+        if not _is_number(value):
+            raise _Wrong
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise _Wrong
+        return value
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _fit(a, value, where, qual)
+            except _Wrong:
+                continue
+        raise _Wrong
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise _Wrong
+        if len(args) == 2 and args[1] is Ellipsis:
+            items = [args[0]] * len(value)
+        elif args:
+            if len(value) != len(args):
+                raise _Wrong
+            items = list(args)
+        else:
+            return tuple(value)
+        return tuple(_fit(a, v, where, f"{qual}[{i}]") for i, (a, v) in
+                     enumerate(zip(items, value, strict=True)))  # fmt: skip
+    if origin in (dict, Mapping):
+        if not isinstance(value, Mapping):
+            raise _Wrong
+        return dict(value)
+    return value  # an annotation this helper does not check (left to the dataclass)
