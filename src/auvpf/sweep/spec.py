@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from auvpf.mapping import dataclass_from_mapping
 from auvpf.training.config import ConfigError, load_config, shipped_config
 
 __all__ = ["COMPLETION_WEIGHT", "Param", "SweepSpec", "objective_value", "read_sweep"]
@@ -53,13 +54,33 @@ COMPLETION_WEIGHT = 1e6
 MAX_GRID = 10_000
 
 _TOP = {"sweep", "set", "grid", "search", "objective"}
-_SWEEP_KEYS = {"algo", "config", "seeds", "part", "n_trials", "sampler_seed", "name"}
-_OBJ_KEYS = {"scenario", "paths", "max_time_s"}
 _DIST_KEYS = {
     "float": {"type", "low", "high", "log", "step"},
     "int": {"type", "low", "high", "log", "step"},
     "categorical": {"type", "choices"},
 }
+
+
+@dataclass(frozen=True)
+class _SweepTable:
+    """The ``[sweep]`` table as written (types only; the values are checked in read_sweep)."""
+
+    algo: str = "td3"
+    config: str | None = None
+    seeds: tuple[int, ...] = (0,)
+    part: int = 0
+    n_trials: int | None = None
+    sampler_seed: int = 0
+    name: str | None = None
+
+
+@dataclass(frozen=True)
+class _ObjectiveTable:
+    """The ``[objective]`` table as written."""
+
+    scenario: str = "suite:val"
+    paths: int = 0
+    max_time_s: float = 3000.0
 
 
 def objective_value(completion_rate: float, mean_rms: float) -> float:
@@ -289,29 +310,28 @@ def read_sweep(path: str | Path) -> SweepSpec:
     unknown = sorted(set(data) - _TOP)
     if unknown:
         raise err(f"unknown table [{unknown[0]}] (expected {sorted(_TOP)})")
-    head = data.get("sweep", {})
-    if not isinstance(head, dict):
-        raise err("[sweep] must be a table")
-    extra = sorted(set(head) - _SWEEP_KEYS)
-    if extra:
-        raise err(f"unknown key sweep.{extra[0]} (known: {sorted(_SWEEP_KEYS)})")
-    algo = head.get("algo", "td3")
+    # the two plain tables: unknown keys and value types (one line naming the file and key)
+    head = dataclass_from_mapping(_SweepTable, data.get("sweep", {}), str(path), table="sweep")
+    obj = dataclass_from_mapping(
+        _ObjectiveTable, data.get("objective", {}), str(path), table="objective"
+    )
+    algo = head.algo
     if algo not in ("td3", "ddpg"):
         raise err(f"sweep.algo = {algo!r}: expected 'td3' or 'ddpg'")
-    config = _config_path(head.get("config"), path.parent, err)
-    seeds = head.get("seeds", [0])
-    if not isinstance(seeds, list) or not seeds or not all(_int(s) and s >= 0 for s in seeds):
+    config = _config_path(head.config, path.parent, err)
+    seeds = list(head.seeds)
+    if not seeds or not all(s >= 0 for s in seeds):
         raise err(f"sweep.seeds = {seeds!r}: expected a non-empty list of integers >= 0")
     if len(set(seeds)) != len(seeds):
         raise err(f"sweep.seeds = {seeds!r}: a seed appears twice")
-    part = head.get("part", 0)
-    if part not in (0, 1, 2) or not _int(part):
+    part = head.part
+    if part not in (0, 1, 2):
         raise err(f"sweep.part = {part!r}: expected 0 (both parts), 1 or 2")
-    name = head.get("name", path.stem)
-    if not isinstance(name, str) or not name.strip():
+    name = head.name if head.name is not None else path.stem
+    if not name.strip():
         raise err(f"sweep.name = {name!r}: expected a non-empty string")
-    sampler_seed = head.get("sampler_seed", 0)
-    if not _int(sampler_seed) or sampler_seed < 0:
+    sampler_seed = head.sampler_seed
+    if sampler_seed < 0:
         raise err(f"sweep.sampler_seed = {sampler_seed!r}: expected an integer >= 0")
 
     fixed_flat = _flat(data.get("set", {}), "set", err)
@@ -348,31 +368,19 @@ def read_sweep(path: str | Path) -> SweepSpec:
                 s, _, n = k.partition(".")
                 ov.setdefault(s, {})[n] = v
             _check(algo, config, ov, err, f"[grid] combination {values}")
-        n_trials = head.get("n_trials", size)
+        n_trials = head.n_trials if head.n_trials is not None else size
         if n_trials != size:
             raise err(f"sweep.n_trials = {n_trials!r}: a grid runs its {size} combinations "
                       "once (leave n_trials out)")  # fmt: skip
     else:
-        n_trials = head.get("n_trials")
-        if not _int(n_trials) or n_trials < 1:
+        n_trials = head.n_trials
+        if n_trials is None or n_trials < 1:
             raise err(f"sweep.n_trials = {n_trials!r}: a search needs n_trials, an integer >= 1")
 
-    obj = data.get("objective", {})
-    if not isinstance(obj, dict):
-        raise err("[objective] must be a table")
-    extra = sorted(set(obj) - _OBJ_KEYS)
-    if extra:
-        raise err(f"unknown key objective.{extra[0]} (known: {sorted(_OBJ_KEYS)})")
-    scenario = obj.get("scenario", "suite:val")
-    paths = obj.get("paths", 0)
-    if not _int(paths) or paths < 0:
+    scenario, paths, max_time = obj.scenario, obj.paths, obj.max_time_s
+    if paths < 0:
         raise err(f"objective.paths = {paths!r}: expected an integer >= 0 (0 = the default)")
-    max_time = obj.get("max_time_s", 3000.0)
-    if (
-        isinstance(max_time, bool)
-        or not isinstance(max_time, int | float)
-        or not (0 < max_time <= 1e6)
-    ):
+    if not (0 < max_time <= 1e6):
         raise err(f"objective.max_time_s = {max_time!r}: expected a number in (0, 1e6]")
     from auvpf.training.ship import validation_scenario
 
