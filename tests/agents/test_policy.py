@@ -131,3 +131,27 @@ def test_policy_module_runs_without_jax(exported):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "ok"
+
+
+def test_a_failed_save_leaves_the_old_policy_and_no_temporary_file(tmp_path, monkeypatch):
+    import os
+
+    small = [(np.ones((10, 3), np.float32), np.zeros(3, np.float32))]
+    save_policy(tmp_path / "policy", small, {"algorithm": "td3"})
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    real = os.replace
+
+    def replace(src, dst):  # the weights are renamed into place; the metadata's rename fails
+        if str(dst).endswith(".json"):
+            raise OSError(28, "No space left on device", str(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(OSError, match="No space left"):
+        save_policy(tmp_path / "policy", [(2 * w, b) for w, b in small], {"algorithm": "td3"})
+    monkeypatch.undo()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before)  # no policy.*.tmp
+    assert (tmp_path / "policy.json").read_bytes() == before["policy.json"]
+    assert (tmp_path / "policy.npz").read_bytes() != before["policy.npz"]  # new weights ...
+    with pytest.raises(PolicyError, match="SHA-256 does not match"):  # ... the old .json refuses
+        load_policy(tmp_path / "policy.npz")

@@ -133,7 +133,10 @@ RUN_NAMES = (
     "checkpoint.prev.json", "policy.npz", "policy.json", "part1", "part2", "tb", "latest",
 )  # fmt: skip
 #: the files of a run folder that are written through a temporary ``<name>.tmp``
-OWN_FILES = ("checkpoint*.npz", "checkpoint*.json", "episodes.csv", "config.json", "run.json")
+OWN_FILES = (
+    "checkpoint*.npz", "checkpoint*.json", "episodes.csv", "config.json", "run.json",
+    "policy*.npz", "policy*.json", "step_*.npz", "step_*.json",  # exported actors
+)  # fmt: skip
 #: what an interrupted start leaves (no run.json yet): replaced by the next start
 START_NAMES = {"config.json", "command.txt"}
 

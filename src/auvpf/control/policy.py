@@ -147,12 +147,25 @@ def policy_from_layers(layers: Sequence[tuple[Any, Any]], meta: dict[str, Any]) 
     return Policy(layers, {**meta, "network": _network_meta(layers, meta)})
 
 
-def save_policy(path: str | Path, layers: Sequence[tuple[Any, Any]], meta: dict[str, Any]) -> Path:
+def save_policy(
+    path: str | Path,
+    layers: Sequence[tuple[Any, Any]],
+    meta: dict[str, Any],
+    *,
+    fault: str | None = None,
+) -> Path:
     """Write ``<stem>.npz`` and ``<stem>.json`` (atomically); returns the ``.json`` path.
 
     ``meta`` should hold at least ``algorithm``; ``format``, ``version``, ``network``
-    shape and the checksum are filled in here.
+    shape and the checksum are filled in here. Each file goes through
+    :func:`auvpf.storage.atomic_write` (a temporary file, ``fsync``, ``os.replace``),
+    the weights first: a crash leaves each file old or new, never partial, and a
+    crash between the two leaves a ``.json`` whose checksum does not match the new
+    weights, which :func:`load_policy` refuses. ``fault`` names the fault points
+    ``<fault>-npz-*`` and ``<fault>-json-*`` (:func:`auvpf.storage.fault_point`).
     """
+    from auvpf.storage import atomic_write
+
     path = Path(path)
     stem = path.with_suffix("") if path.suffix in (".npz", ".json") else path
     stem.parent.mkdir(parents=True, exist_ok=True)
@@ -172,13 +185,8 @@ def save_policy(path: str | Path, layers: Sequence[tuple[Any, Any]], meta: dict[
         "weights": stem.name + ".npz",
         "sha256": hashlib.sha256(blob).hexdigest(),
     }
-    for target, data in (
-        (stem.with_suffix(".npz"), blob),
-        (stem.with_suffix(".json"), (json.dumps(full, indent=1) + "\n").encode()),
-    ):
-        tmp = target.with_name(target.name + ".tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, target)
+    for ext, data in ((".npz", blob), (".json", json.dumps(full, indent=1) + "\n")):
+        atomic_write(stem.with_suffix(ext), data, fault=f"{fault}-{ext[1:]}" if fault else None)
     return stem.with_suffix(".json")
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import os
-import shutil
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -267,28 +266,16 @@ def policy_metadata(
 
 
 def export_policy(stem: str | Path, layers: Any, meta: dict[str, Any]) -> Path:
-    """:func:`auvpf.control.policy.save_policy`, made durable; returns the ``.json`` path.
+    """:func:`auvpf.control.policy.save_policy` with the run's fault points; returns the
+    ``.json`` path.
 
-    Both files are written in a staging folder beside ``stem``, ``fsync``'ed, and
-    renamed into place, weights first; the folder is ``fsync``'ed last. A kill in
+    Both files are written by :func:`auvpf.storage.atomic_write` (``fsync``'ed and
+    renamed into place, weights first; the folder is ``fsync``'ed after each). A kill in
     between leaves a ``.json`` whose checksum does not match the new weights, which
-    :func:`~auvpf.control.policy.load_policy` refuses and ``--resume`` rewrites.
+    :func:`~auvpf.control.policy.load_policy` refuses and ``--resume`` rewrites; a kill
+    during a write leaves a ``<file>.tmp`` that ``--resume`` removes. Fault points:
+    ``policy-npz-write``, ``policy-npz-commit``, ``policy-json-write``, ``policy-json-commit``.
     """
     from auvpf.control.policy import save_policy
-    from auvpf.storage import fsync_dir, fsync_file, make_staging
 
-    stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    stage = make_staging(stem.parent, stem.name)
-    try:
-        save_policy(stage / stem.name, layers, meta)
-        for ext in (".npz", ".json"):
-            staged = stage / (stem.name + ext)
-            fsync_file(staged)
-            if fault_point(f"policy{ext.replace('.', '-')}-commit"):
-                crash()
-            os.replace(staged, stem.parent / (stem.name + ext))
-        fsync_dir(stem.parent)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return stem.parent / (stem.name + ".json")
+    return save_policy(stem, layers, meta, fault="policy")
