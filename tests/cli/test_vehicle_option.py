@@ -1,5 +1,5 @@
-"""``--vehicle FILE`` end to end: ``simulate``, ``evaluate``, ``compare`` and ``tune-pid``
-run the given vehicle, the PID takes its limits, a policy trained for others is refused."""
+"""``--vehicle FILE`` end to end: ``train``, ``simulate``, ``evaluate``, ``compare`` and
+``tune-pid`` run the given vehicle, the PID takes its limits, a policy trained for others is refused."""
 
 from __future__ import annotations
 
@@ -84,3 +84,34 @@ def test_tune_pid_prices_the_gains_on_the_given_vehicle(tmp_path, weak_vehicle, 
     nominal = json.loads(capsys.readouterr().out)
     assert "vehicle" not in nominal["settings"]
     assert weak["start_cost"] != pytest.approx(nominal["start_cost"], rel=1e-6)
+
+
+def test_train_runs_the_vehicle_records_its_limits_and_resumes_with_it(
+    tmp_path, weak_vehicle, capsys
+):
+    tiny = ["--set", "agent.actor_hidden=[16]", "--set", "agent.critic_hidden=[16]",
+            "--set", "agent.batch_size=16", "--set", "agent.buffer_size=2000",
+            "--set", "train.learning_starts=50", "--set", "train.chunk_steps=50",
+            "--set", "train.tensorboard=false", "--quiet"]  # fmt: skip
+    out = tmp_path / "run"
+    rc = main(["train", "--algo", "ddpg", "--episodes", "1", "--max-steps", "60",
+               "--vehicle", str(weak_vehicle), "--out", str(out), *tiny])  # fmt: skip
+    assert rc == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["train"]["vehicle"] == str(weak_vehicle.resolve())
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["action_limits"] == {"tau_min": [0.0, -3.0, -3.0], "tau_max": [6.0, 3.0, 3.0]}
+    with open(out / "episodes.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 2  # one episode of each part
+    # the policy runs on its own vehicle, and is refused on the default one
+    rc = main(["compare", f"mine={out}", "--scenario", "paper", "--max-time", "5", "--vehicle",
+               str(weak_vehicle), "--no-figures", "--out", str(tmp_path / "c1")])  # fmt: skip
+    assert rc == 0
+    rc = main(["compare", f"mine={out}", "--scenario", "paper", "--max-time", "5",
+               "--no-figures", "--out", str(tmp_path / "c2")])  # fmt: skip
+    assert rc == 2 and "controller mine: trained for tau_min" in capsys.readouterr().err
+    # a bad vehicle stops the command before anything is written
+    rc = main(["train", "--vehicle", str(tmp_path / "none.toml"), "--out", str(tmp_path / "r2"),
+               *tiny])  # fmt: skip
+    assert rc == 2 and not (tmp_path / "r2").exists()
+    assert "none.toml" in capsys.readouterr().err

@@ -60,6 +60,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--episodes", type=int, help="episodes of each part run")
     p.add_argument("--total-steps", type=int, help="environment step budget of each part run")
     p.add_argument("--max-steps", type=int, help="episode step limit (default 3500 = 350 s)")
+    p.add_argument("--vehicle", default=None, metavar="NAME|FILE",
+                   help="the vehicle: a shipped name or a parameter TOML (default remus100; "
+                        "sets train.vehicle)")  # fmt: skip
     p.add_argument("--resume", type=Path, help="continue the run in this folder")
     p.add_argument("--backend", choices=["jax", "sb3"], default="jax", help="trainer backend")
     p.add_argument(
@@ -111,6 +114,14 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         except ValueError:
             parsed = value
         ov.setdefault(section, {})[name] = parsed
+    if getattr(args, "vehicle", None) is not None:
+        from auvpf.vehicle.params import available_vehicles, load_vehicle
+
+        load_vehicle(args.vehicle)  # a bad name or file stops here, before anything is written
+        name = args.vehicle
+        ov.setdefault("train", {})["vehicle"] = (
+            name if name in available_vehicles() else str(Path(name).resolve())
+        )
     parts = [args.part] if args.part else [1, 2]
     for p in parts:
         sec = ov.setdefault(f"part{p}", {})

@@ -74,6 +74,9 @@ class TrainConfig:
     """Runs of a named validation scenario that takes a count (0 = its default)."""
     validate_max_time_s: float = 3000.0
     """Time limit of each validation run [s] (the test protocol's 3,000 s by default)."""
+    vehicle: str = "remus100"
+    """The vehicle both parts and the validation run: a shipped name or a parameter TOML
+    (``auvpf train --vehicle``; a file is recorded by its absolute path)."""
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,7 @@ FIELD_RANGES: dict[str, dict[str, Any]] = {
         "validate_scenario": _Text(),
         "validate_seeds": Range(0, 100_000),
         "validate_max_time_s": Range(0, 1e6, lo_open=True),
+        "vehicle": _Text(),
     },
     "part1": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
     "part2": {"task": ("attitude", "path", "paper"), **_PART_RANGES},

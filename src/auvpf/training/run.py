@@ -70,7 +70,7 @@ def make_part_core(cfg: RunConfig, part: int) -> Any:
     from auvpf.tasks import make_core
 
     pcfg = cfg.part1 if part == 1 else cfg.part2
-    return make_core(pcfg.task, task_config(cfg, pcfg))
+    return make_core(pcfg.task, task_config(cfg, pcfg), vehicle=cfg.train.vehicle)
 
 
 def make_agent(cfg: RunConfig) -> TD3:

@@ -73,8 +73,9 @@ def validation_scenario(train: Any) -> Any:
     from auvpf.evaluation.scenarios import make_scenario
 
     try:
+        vehicle = None if train.vehicle == "remus100" else train.vehicle
         return make_scenario(train.validate_scenario, seeds=train.validate_seeds or None,
-                             max_time_s=train.validate_max_time_s)  # fmt: skip
+                             max_time_s=train.validate_max_time_s, vehicle=vehicle)  # fmt: skip
     except (FileNotFoundError, ValueError) as exc:
         raise ValueError(f"train.validate_scenario = {train.validate_scenario!r}: {exc}") from None
 
