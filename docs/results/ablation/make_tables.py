@@ -3,7 +3,8 @@
 ::
 
     python docs/results/ablation/make_tables.py choose  RUNS RECIPE_RUNS  # chosen.json
-    python docs/results/ablation/make_tables.py compare OUT   # auvpf compare, 4 scenarios
+    python docs/results/ablation/make_tables.py compare OUT ABCDE --pid  # auvpf compare
+    python docs/results/ablation/make_tables.py compare OUT FG           # (4 scenarios)
     python docs/results/ablation/make_tables.py table         # table.md (and stdout)
     python docs/results/ablation/make_tables.py copy    RUNS  # small artefacts into git
 
@@ -105,16 +106,26 @@ def choose(runs: Path, recipe: Path) -> None:
                     for e in entries])  # fmt: skip
 
 
-def compare(out: Path) -> None:
+def compare(out: Path, rows: str, pid: bool) -> None:
+    """``auvpf compare`` of the chosen checkpoints of ``rows`` (e.g. "ABCDE") on each scenario."""
     chosen = json.loads((HERE / "chosen.json").read_text())
-    specs = [f"{row}={','.join(str(e['policy']) for e in es)}" for row, es in chosen.items()]
-    specs.append("pid=pid")
+    specs = [f"{r}={','.join(str(e['policy']) for e in chosen[r])}" for r in rows]
+    if pid:
+        specs.append("pid=pid")
     for name, scen in SCENARIOS.items():
-        dest = out / f"cmp_{name}"
+        dest = out / f"cmp_{name}_{rows}"
         cmd = ["auvpf", "compare", *specs, *scen, "--out", str(dest), "--overwrite", "--no-figures"]
         print(" ".join([*cmd[:2], "<rows>", *cmd[2 + len(specs) :]]), flush=True)
         subprocess.run(cmd, check=True)
-        shutil.copyfile(dest / "metrics.json", HERE / f"{name}_metrics.json")
+        shutil.copyfile(dest / "metrics.json", HERE / f"{name}_metrics_{rows}.json")
+
+
+def _metrics(name: str) -> dict:
+    """Every row's entry on scenario ``name``, from each ``<name>_metrics_<rows>.json``."""
+    out: dict = {}
+    for path in sorted(HERE.glob(f"{name}_metrics_*.json")):
+        out.update(json.loads(path.read_text())["controllers"])
+    return out
 
 
 def _cell(agg: dict, key: str, fmt: str) -> str:
@@ -132,9 +143,8 @@ def table() -> str:
         + " | paper path: completed, RMS [m], chattering |",
         "|---|---|---|---|" + "---|" * 9 + "---|",
     ]  # fmt: skip
-    metrics = {n: json.loads((HERE / f"{n}_metrics.json").read_text())["controllers"]
-               for n in SCENARIOS}  # fmt: skip
-    for row in [*chosen, "pid"]:
+    metrics = {n: _metrics(n) for n in SCENARIOS}
+    for row in [r for r in [*chosen, "pid"] if r in metrics["suite_test"]]:
         label = ROWS.get(row, "LOS + PID")
         if row in chosen:
             seeds = str(len(chosen[row]))
@@ -147,10 +157,12 @@ def table() -> str:
             done = round(agg["completed"]["mean"] * agg["runs"])
             cells += [f"{done}/{agg['runs']}", _cell(agg, "path_error_rms_m", ".3g"),
                       _cell(agg, "chattering_index", ".3f")]  # fmt: skip
-        agg = metrics["paper"][row]["aggregate"]
-        done = round(agg["completed"]["mean"] * agg["runs"])
-        cells.append(f"{done}/{agg['runs']}, {agg['path_error_rms_m']['mean']:.3g}, "
-                     f"{agg['chattering_index']['mean']:.3f}")  # fmt: skip
+        entry = metrics["paper"][row]  # one run (the PID) has no aggregate
+        runs = list(entry["runs"].values())
+        done = sum(bool(r["completed"]) for r in runs)
+        rms = sum(r["path_error_rms_m"] for r in runs) / len(runs)
+        chat = sum(r["chattering_index"] for r in runs) / len(runs)
+        cells.append(f"{done}/{len(runs)}, {rms:.3g}, {chat:.3f}")
         lines.append("| " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     (HERE / "table.md").write_text(text)
@@ -177,8 +189,8 @@ if __name__ == "__main__":
     what = sys.argv[1]
     if what == "choose":
         choose(Path(sys.argv[2]), Path(sys.argv[3]))
-    elif what == "compare":
-        compare(Path(sys.argv[2]))
+    elif what == "compare":  # compare OUT ROWS [--pid]
+        compare(Path(sys.argv[2]), sys.argv[3], "--pid" in sys.argv[4:])
     elif what == "table":
         print(table(), end="")
     elif what == "copy":
