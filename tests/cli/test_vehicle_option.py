@@ -1,5 +1,6 @@
 """``--vehicle FILE`` end to end: ``train``, ``simulate``, ``evaluate``, ``compare`` and
-``tune-pid`` run the given vehicle, the PID takes its limits, a policy trained for others is refused."""
+``tune-pid`` run the given vehicle, the PID takes its limits, a policy trained for others
+is refused."""
 
 from __future__ import annotations
 
