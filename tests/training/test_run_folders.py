@@ -265,9 +265,10 @@ def test_the_policy_export_is_fsynced_and_atomic(tmp_path, monkeypatch):
     export_policy(tmp_path / "policy", layers, {"algorithm": "td3"})
     assert load_policy(tmp_path).meta["algorithm"] == "td3"
     if os.path.exists("/proc"):
-        names = [os.path.basename(str(s)) for s in synced]
-        assert "policy.npz" in names and "policy.json" in names  # staged, synced, renamed
-        assert str(tmp_path) in [str(s) for s in synced]  # and the folder after the renames
+        # each file is written to <name>.tmp, synced, renamed over <name>, then the folder
+        # is synced: weights first, so the metadata never names weights not on disk
+        want = [tmp_path / "policy.npz.tmp", tmp_path, tmp_path / "policy.json.tmp", tmp_path]
+        assert [str(s) for s in synced] == [str(p) for p in want]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.json", "policy.npz"]
 
 
