@@ -35,6 +35,7 @@ ROWS = {
     "E": "+ CAPS (the recipe)",
     "F": "E + domain randomisation",
     "G": "E, CAPS x4",
+    "H": "E, smoothing reward x10",
 }
 SEEDS = (0, 1, 2)
 BUDGET = 400_000
