@@ -12,6 +12,7 @@ __all__ = [
     "add_scenario_arguments",
     "add_trajectory_argument",
     "add_vehicle_argument",
+    "compare_and_report",
     "log",
     "parse_max_time",
     "print_summary",
@@ -79,6 +80,21 @@ def add_trajectory_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-trajectories", action="store_true",
                    help="write every run's trajectory.csv (default: only the runs the "
                         "figures draw)")  # fmt: skip
+
+
+def compare_and_report(controllers: dict[str, Any], scenario: Any,
+                       args: argparse.Namespace, command: str) -> int:  # fmt: skip
+    """``run_comparison`` with the options ``evaluate`` and ``compare`` share, the summary
+    lines, and exit status 1 if a result is non-finite (``auvpf.evaluation.checks``)."""
+    from auvpf.evaluation.checks import report_non_finite
+    from auvpf.evaluation.comparison import run_comparison
+    from auvpf.storage import invoked_command
+
+    metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
+                             figures=not args.no_figures, command=invoked_command(),
+                             log=log, save_trajectories=args.save_trajectories)  # fmt: skip
+    print_summary(metrics, args.out)
+    return report_non_finite(metrics, command)
 
 
 def print_summary(metrics: dict[str, Any], out: str) -> None:

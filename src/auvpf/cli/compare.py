@@ -8,23 +8,17 @@ from typing import Any
 from auvpf.cli.common import (
     add_scenario_arguments,
     add_trajectory_argument,
-    log,
-    print_summary,
+    compare_and_report,
     scenario_from_args,
 )
-from auvpf.evaluation.comparison import (
-    fit_pid,
-    parse_named_policy,
-    resolve_controller,
-    run_comparison,
-)
+from auvpf.evaluation.comparison import fit_pid, parse_named_policy, resolve_controller
 
 __all__ = ["register", "run"]
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf compare``."""
-    from auvpf.storage import check_output, invoked_command
+    from auvpf.storage import check_output
 
     check_output(args.out, args.overwrite)  # before any computing
     pairs = [parse_named_policy(t) for t in args.controllers]
@@ -34,13 +28,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"controller name {dup[0]!r} is given twice")
     scenario = scenario_from_args(args)
     controllers = {name: fit_pid(resolve_controller(spec), scenario) for name, spec in pairs}
-    metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
-                             figures=not args.no_figures, command=invoked_command(),
-                             log=log, save_trajectories=args.save_trajectories)  # fmt: skip
-    print_summary(metrics, args.out)
-    from auvpf.evaluation.checks import report_non_finite
-
-    return report_non_finite(metrics, "compare")
+    return compare_and_report(controllers, scenario, args, "compare")
 
 
 def register(subparsers: Any) -> None:

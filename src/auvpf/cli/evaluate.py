@@ -9,18 +9,17 @@ from typing import Any
 from auvpf.cli.common import (
     add_scenario_arguments,
     add_trajectory_argument,
-    log,
-    print_summary,
+    compare_and_report,
     scenario_from_args,
 )
-from auvpf.evaluation.comparison import fit_pid, resolve_policy, run_comparison
+from auvpf.evaluation.comparison import fit_pid, resolve_policy
 
 __all__ = ["register", "run"]
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf evaluate``."""
-    from auvpf.storage import check_output, invoked_command
+    from auvpf.storage import check_output
 
     check_output(args.out, args.overwrite)  # before any computing
     scenario = scenario_from_args(args)
@@ -31,13 +30,7 @@ def run(args: argparse.Namespace) -> int:
         name = "pid"
     else:
         name = Path(args.policy).stem or "policy"
-    metrics = run_comparison({name: policy}, scenario, args.out, overwrite=args.overwrite,
-                             figures=not args.no_figures, command=invoked_command(),
-                             log=log, save_trajectories=args.save_trajectories)  # fmt: skip
-    print_summary(metrics, args.out)
-    from auvpf.evaluation.checks import report_non_finite
-
-    return report_non_finite(metrics, "evaluate")
+    return compare_and_report({name: policy}, scenario, args, "evaluate")
 
 
 def register(subparsers: Any) -> None:
