@@ -228,19 +228,12 @@ def _json_safe(x: Any) -> Any:
     return x
 
 
-def ended_counts(runs: Any) -> dict[str, int]:
-    """How many runs ended which way (``completed``, ``pitch limit``, ``time limit``, ...)."""
-    counts: dict[str, int] = {}
-    for r in runs:
-        why = r.get("ended", "completed" if r.get("completed") else "ended")
-        counts[why] = counts.get(why, 0) + 1
-    return dict(sorted(counts.items()))
-
-
 def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    from auvpf.evaluation.engine import ended_counts
+
     if len(runs) == 1:
         entry = dict(next(iter(runs.values())))
-        entry["ended"] = ended_counts(runs.values())
+        entry["ended"] = ended_counts(r["ended"] for r in runs.values())
         entry["runs"] = runs
         return entry
     agg = aggregate_runs(list(runs.values()))
@@ -250,7 +243,7 @@ def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
             entry[key] = a["mean"]
     entry["completed"] = all(r["completed"] for r in runs.values())
     entry["completion_rate"] = agg["completed"]["mean"]
-    entry["ended"] = ended_counts(runs.values())
+    entry["ended"] = ended_counts(r["ended"] for r in runs.values())
     entry["effort"] = {k: entry.get(f"effort_{k}") for k in ("tau_u", "tau_q", "tau_r")}
     entry["runs"] = runs
     entry["aggregate"] = agg

@@ -510,6 +510,19 @@ def ended_reason(metrics: dict[str, Any], meta: dict[str, Any]) -> str:
     return "time limit" if meta.get("truncated") else "ended"
 
 
+def ended_counts(reasons: Any) -> dict[str, int]:
+    """How many runs ended which way (:func:`ended_reason`), sorted by reason."""
+    counts: dict[str, int] = {}
+    for why in reasons:
+        counts[why] = counts.get(why, 0) + 1
+    return dict(sorted(counts.items()))
+
+
+def ended_text(counts: dict[str, int]) -> str:
+    """The counts as one table cell: ``completed 14; surfaced 1``."""
+    return "; ".join(f"{k} {v}" for k, v in counts.items())
+
+
 def _lane_values(final: _Lane, m: int, r: int) -> dict[str, Any]:
     sums = final.sums[m, r].astype(np.float64) - final.comp[m, r].astype(np.float64)
     return {

@@ -52,8 +52,9 @@ def metrics_table(controllers: Mapping[str, Mapping[str, Any]]) -> str:
         cells = [_cell(controllers[n], key, fmt) for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if any(isinstance(controllers[n].get("ended"), Mapping) for n in names):
-        cells = ["; ".join(f"{k} {v}" for k, v in (controllers[n].get("ended") or {}).items())
-                 or "–" for n in names]  # fmt: skip
+        from auvpf.evaluation.engine import ended_text
+
+        cells = [ended_text(controllers[n].get("ended") or {}) or "–" for n in names]
         lines.append("| how runs ended | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -309,9 +309,8 @@ def _row(c: _Cell) -> dict[str, Any]:
     finite = rms[np.isfinite(rms)]
     clo, chi = bootstrap_ci(done, np.mean)
     rlo, rhi = bootstrap_ci(finite, np.mean) if finite.size else (math.nan, math.nan)
-    counts: dict[str, int] = {}
-    for r in c.reasons:
-        counts[r] = counts.get(r, 0) + 1
+    from auvpf.evaluation.engine import ended_counts, ended_text
+
     return {
         "scenario": c.scenario, "sweep": c.sweep, "level": c.level, "controller": c.controller,
         "runs": len(done), "completed": int(done.sum()), "completion_rate": float(done.mean()),
@@ -319,7 +318,7 @@ def _row(c: _Cell) -> dict[str, Any]:
         "path_error_rms_mean_m": float(finite.mean()) if finite.size else math.nan,
         "rms_ci_low_m": rlo, "rms_ci_high_m": rhi,
         "path_error_rms_median_m": float(np.median(finite)) if finite.size else math.nan,
-        "ended": "; ".join(f"{k} {v}" for k, v in sorted(counts.items())),
+        "ended": ended_text(ended_counts(c.reasons)),
     }  # fmt: skip
 
 
