@@ -42,6 +42,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from auvpf.control.pid import PID_OBS_NAMES
+from auvpf.tasks.pid_law import pid_params as _pid_param_tuple
+from auvpf.tasks.pid_law import pid_step
+
 __all__ = [
     "ControllerFn",
     "device_params",
@@ -116,13 +120,9 @@ def _mlp_apply(static: tuple, params: Any, obs: Any) -> Any:
 
 
 # ---------------------------------------------------------------------- PID
-#: gain vectors in loop order [surge, pitch, heading]
-_PID_GAINS = (
-    ("surge_kp", "pitch_kp", "heading_kp"),
-    ("surge_ki", "pitch_ki", "heading_ki"),
-    (None, "pitch_kd", "heading_kd"),
-)
-_U, _Q, _R, _THETA_E, _PSI_E, _U_E = 0, 3, 4, 7, 8, 9
+#: indices of the PID's inputs in the paper's observation (eq. 8)
+_U, _Q, _R, _THETA_E, _PSI_E, _U_E = (PID_OBS_NAMES.index(k) for k in
+                                      ("u", "q", "r", "theta_e", "psi_e", "u_e"))  # fmt: skip
 
 
 def pid_fn(
@@ -141,36 +141,19 @@ def pid_fn(
 
 
 def pid_params(gains: Any) -> np.ndarray:
-    """The (10,) float64 parameter vector of one :class:`~auvpf.control.pid.PidGains`.
-
-    Layout: k_p (surge, pitch, heading), k_i (same), k_d (0, pitch, heading), k_ff.
-    """
-    row = [0.0 if k is None else float(getattr(gains, k)) for ks in _PID_GAINS for k in ks]
-    return np.asarray([*row, float(gains.surge_ff)], np.float64)
+    """The (10,) float64 parameter vector of one :class:`~auvpf.control.pid.PidGains`
+    (layout: :data:`auvpf.tasks.pid_law.PID_PARAM_LAYOUT`)."""
+    return np.asarray(_pid_param_tuple(gains), np.float64)
 
 
 def _pid_apply(static: tuple, params: Any, obs: Any, integral: Any) -> tuple[Any, Any]:
-    """One step of the three loops of :class:`~auvpf.control.pid.Pid`, element-wise."""
+    """One step of the three loops of :class:`~auvpf.control.pid.Pid` (:func:`pid_step`)."""
     tau_min, tau_max, obs_max, dt = static
     lo = jnp.asarray(tau_min, jnp.float64)
     hi = jnp.asarray(tau_max, jnp.float64)
     x = jnp.asarray(obs).astype(jnp.float64) * jnp.asarray(obs_max, jnp.float64)
-    kp, ki, kd, ff = params[0:3], params[3:6], params[6:9], params[9]
-    u, q, r = x[_U], x[_Q], x[_R]
-    u_e = x[_U_E]
-    u_d = u + u_e
-    e = jnp.stack([u_e, x[_THETA_E], x[_PSI_E]])
-    rate = jnp.stack([jnp.zeros_like(q), q, r])
-    bias = jnp.stack([ff * u_d * jnp.abs(u_d), jnp.zeros_like(q), jnp.zeros_like(q)])
-    base = kp * e - kd * rate + bias
-    raw = base + ki * integral
-    frozen = ((raw >= hi) & (e > 0)) | ((raw <= lo) & (e < 0))
-    new = jnp.where(frozen, integral, integral + e * dt)
-    span = (hi - lo) / jnp.where(ki > 0, ki, 1.0)
-    integral = jnp.where(ki > 0, jnp.clip(new, -span, span), 0.0)
-    tau = jnp.clip(base + ki * integral, lo, hi)
-    action = 2.0 * (tau - lo) / (hi - lo) - 1.0
-    return jnp.clip(action, -1.0, 1.0), integral
+    return pid_step(params, x[_U], x[_Q], x[_R], x[_THETA_E], x[_PSI_E], x[_U_E],
+                    integral, lo, hi, dt)  # fmt: skip
 
 
 # ---------------------------------------------------------------------- conversion

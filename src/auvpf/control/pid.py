@@ -35,15 +35,15 @@ paths, never on the paper's test path); see docs/evaluation.md.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from auvpf.tasks.pid_law import PidGains
 
 __all__ = ["DEFAULT_OBS_MAX", "PID_OBS_NAMES", "Pid", "PidGains", "PidPolicy", "load_pid"]
 
@@ -56,56 +56,6 @@ DEFAULT_OBS_MAX: tuple[float, ...] = (
 PID_OBS_NAMES = ("u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e")
 _U, _Q, _R, _THETA_E, _PSI_E, _U_E = (PID_OBS_NAMES.index(k) for k in
                                       ("u", "q", "r", "theta_e", "psi_e", "u_e"))  # fmt: skip
-
-
-@dataclass(frozen=True)
-class PidGains:
-    """Gains of the three loops; defaults are the tuned values (docs/evaluation.md)."""
-
-    surge_ff: float = 1.513
-    """Feed-forward k_ff on u_d |u_d| [N s²/m²] (drag compensation)."""
-    surge_kp: float = 32.75
-    """Proportional gain on u_e [N s/m]."""
-    surge_ki: float = 0.09485
-    """Integral gain on u_e [N/m]."""
-    pitch_kp: float = 13.41
-    """Proportional gain on θ_e [N m/rad]."""
-    pitch_ki: float = 2.054
-    """Integral gain on θ_e [N m/(rad s)]."""
-    pitch_kd: float = 26.12
-    """Derivative gain on the measured pitch rate q [N m s/rad]."""
-    heading_kp: float = 44.96
-    """Proportional gain on ψ_e [N m/rad]."""
-    heading_ki: float = 0.01872
-    """Integral gain on ψ_e [N m/(rad s)]."""
-    heading_kd: float = 51.75
-    """Derivative gain on the measured yaw rate r [N m s/rad]."""
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"PID gain {f.name} = {v!r} must be a finite number")
-            if v < 0:
-                raise ValueError(f"PID gain {f.name} = {v!r} must be >= 0")
-
-    def to_dict(self) -> dict[str, float]:
-        """The gains as a plain mapping."""
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> PidGains:
-        """Build gains from a mapping, refusing unknown keys."""
-        if not isinstance(data, dict):
-            raise ValueError(f"{source}: PID gains must be a mapping, got {type(data).__name__}")
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown PID gain {unknown[0]!r} (known: {sorted(known)})")
-        try:
-            return cls(**{k: float(v) for k, v in data.items()})
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{source}: {exc}") from None
 
 
 class Pid:

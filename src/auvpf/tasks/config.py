@@ -28,7 +28,7 @@ __all__ = [
 
 #: task fields that belong to the controller (its input and its guidance), not to the
 #: scenario: an evaluation builds each learned controller's env with its own values
-CONTROLLER_FIELDS = ("observation", "theta_d_max", "guidance", "guidance_gain")
+CONTROLLER_FIELDS = ("observation", "theta_d_max", "guidance", "guidance_gain", "residual")
 
 #: guidance laws of :mod:`auvpf.guidance.los` (docs/model.md): ``los`` (eqs. 4-5),
 #: ``ilos`` (integral LOS, Børhaug, Pavlov and Pettersen 2008), ``alos`` (adaptive LOS,
@@ -178,6 +178,11 @@ class TaskConfig:
     added); docs/model.md, *Integral and adaptive LOS*."""
     guidance_gain: float = 0.0
     """ILOS integral gain σ [1] or ALOS adaptation gain γ [1/(m s)]; unused by ``los``."""
+    residual: float = 0.0
+    """Residual control: 0 (the default) = the action is the torques (eq. 12); r > 0 = the
+    action is a correction of at most ±r (action units, so the torque range's fraction
+    r/2) added to the action of the LOS + PID with its tuned gains under this config's
+    guidance, the sum clipped to [-1, 1]; docs/model.md, *Residual control*."""
     paths: PathConfig = field(default_factory=PathConfig)
     """Random paths of the ``path`` task and the start displacement."""
     max_pitch: float = math.radians(85.0)
@@ -261,6 +266,11 @@ class TaskConfig:
             raise ConfigError(
                 f"task config: guidance = {self.guidance!r} needs guidance_gain > 0 "
                 "(0 would be plain LOS)"
+            )
+        r = self.residual
+        if isinstance(r, bool) or not isinstance(r, int | float) or not (0 <= r <= 2):
+            raise ConfigError(
+                f"task config: residual = {r!r} must be in [0, 2] action units (0 = off)"
             )
         if not isinstance(self.terminate_at_surface, bool):
             raise ConfigError(

@@ -41,6 +41,7 @@ from auvpf.tasks import disturbances as _dist
 from auvpf.tasks.config import TaskConfig
 from auvpf.tasks.observations import Observation, get_observation
 from auvpf.tasks.paths import get_path_generator
+from auvpf.tasks.pid_law import PidGains, pid_params, pid_step
 from auvpf.vehicle.dynamics import rk4_step
 from auvpf.vehicle.params import VehicleParams, load_vehicle
 
@@ -102,6 +103,7 @@ class EnvState(NamedTuple):
     psi_target: Array  # () attitude task: desired heading [rad]
     dist: Any = None  # DisturbanceState when a disturbance model is on (else None: no leaves)
     guide: Any = None  # (2,) ILOS integrals / ALOS crab estimates (else None: no leaves)
+    base: Any = None  # (2, 3) residual mode: the PID's integrators; its action now (else None)
 
 
 @dataclass(frozen=True)
@@ -219,6 +221,10 @@ class TaskCore:
             state = state._replace(dist=_dist.init_state(c.disturbance, key, c.dt, levels))
         if self._guided:
             state = state._replace(guide=jnp.zeros(2, f32))
+        if self.config.residual > 0:
+            m = self.measured(state)
+            theta_e, psi_e, u_e, *_ = self._errors(m)
+            state = state._replace(base=self._pid_base(m, jnp.zeros(3, f32), theta_e, psi_e, u_e))
         return state, self.observe(state)
 
     # ------------------------------------------------------------------ guidance
@@ -279,6 +285,29 @@ class TaskCore:
         theta_e, psi_e, u_e, *_ = self._errors(m)
         return self._obs(m, theta_e, psi_e, u_e)
 
+    # ------------------------------------------------------------------ residual control
+    def _pid_base(
+        self, m: EnvState, integral: Array, theta_e: Array, psi_e: Array, u_e: Array
+    ) -> Array:
+        """(2, 3): the base PID's integrators after a step on the measured state ``m`` and
+        its errors, and its action for them (``TaskConfig.residual``; docs/model.md)."""
+        f32 = jnp.float32
+        params = jnp.asarray(pid_params(PidGains()), f32)
+        lo = jnp.asarray(self.vehicle.tau_min, f32)
+        hi = jnp.asarray(self.vehicle.tau_max, f32)
+        action, integral = pid_step(params, m.nu[0], m.nu[3], m.nu[4], theta_e, psi_e, u_e,
+                                    integral, lo, hi, self.config.dt)  # fmt: skip
+        return jnp.stack([integral, action]).astype(f32)
+
+    def applied_action(self, s: EnvState, action: Array) -> Array:
+        """The action the actuators get: ``action`` itself, or in residual mode the base
+        PID's action plus ``residual`` times ``action`` (each clipped to [-1, 1])."""
+        a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+        r = self.config.residual
+        if r == 0:
+            return a
+        return jnp.clip(s.base[1] + jnp.float32(r) * a, -1.0, 1.0)
+
     # ------------------------------------------------------------------ actions
     def action_to_tau(self, action: Array) -> Array:
         """Map an action in [-1, 1]^3 affinely onto [tau_min, tau_max] (eq. 12)."""
@@ -301,7 +330,7 @@ class TaskCore:
         """One control step: ``(state, obs, reward, terminated, truncated, info)``."""
         c = self.config
         action = jnp.asarray(action, jnp.float32)
-        tau_cmd = self.action_to_tau(action)
+        tau_cmd = self.action_to_tau(self.applied_action(s, action) if c.residual > 0 else action)
         tau = self.filter_tau(s.tau, tau_cmd)
         # the current is static configuration; a zero current (the default) skips its terms
         current = jnp.asarray(c.current, jnp.float32) if any(c.current) else None
@@ -336,9 +365,12 @@ class TaskCore:
             ns, m = ns._replace(guide=guide), m._replace(guide=guide)
         theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)  # true errors: reward, info
         if dc.noise is None:
-            obs = self._obs(ns, theta_e, psi_e, u_e)
-        else:
-            obs = self._observe_measured(m)  # the measured state and its errors
+            seen = (theta_e, psi_e, u_e)
+        else:  # the measured state and its errors
+            seen = self._errors(m)[:3]
+        obs = self._obs(m, *seen)
+        if c.residual > 0:  # the base PID acts on what the sensors report, as a policy does
+            ns = ns._replace(base=self._pid_base(m, s.base[0], *seen))
 
         # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
         w = c.reward

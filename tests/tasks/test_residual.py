@@ -1,0 +1,124 @@
+"""Residual control (``TaskConfig.residual``): the learned action corrects the LOS + PID's.
+
+The base PID inside the core is the law of :mod:`auvpf.tasks.pid_law`, run in float32 on
+the state the sensors report; the reference is :class:`auvpf.control.pid.PidPolicy` (NumPy,
+float64) stepping the plain core. A zero correction must be that PID, a non-zero one must
+be added before the torque map, and the whole must stay mirror-symmetric.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from auvpf.control.pid import PidPolicy
+from auvpf.tasks import ConfigError, TaskConfig, make_core
+from auvpf.tasks.observations import ACTION_MIRROR
+
+WP = np.array([[0.0, 0.0, 20.0], [200.0, 0.0, 20.0], [200.0, 200.0, 40.0]])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("guidance", "gain"), [("los", 0.0), ("ilos", 0.1)])
+def test_a_zero_correction_is_the_pid_closed_loop(guidance, gain):
+    """300 s of the paper's path: the residual core under a zero action follows the plain
+    core driven by PidPolicy. Tolerance 1e-3 m: the two PIDs differ only in float32 against
+    float64 arithmetic (5e-5 m was measured)."""
+    cfg = TaskConfig(residual=0.3, guidance=guidance, guidance_gain=gain, max_steps=3000)
+    core, plain = make_core("paper", cfg), make_core("paper", cfg.replace(residual=0.0))
+    s, _ = core.reset(jax.random.key(0))
+    p, o = plain.reset(jax.random.key(0))
+    pid = PidPolicy.for_core(plain)
+    step, step_plain = jax.jit(core.step), jax.jit(plain.step)
+    worst = 0.0
+    for _ in range(3000):
+        a, _ = pid.predict(np.asarray(o))
+        p, o, *_ = step_plain(p, a)
+        s, *_ = step(s, jnp.zeros(3))
+        worst = max(worst, float(jnp.max(jnp.abs(s.eta[:3] - p.eta[:3]))))
+    assert worst < 1e-3
+    assert float(p.eta[0]) > 300.0  # the run went somewhere: 300 s along the path
+
+
+def test_the_base_is_the_pid_of_the_first_observation():
+    """At reset the core holds PidPolicy's first action and its integrators after it."""
+    core = make_core("fixed", TaskConfig(residual=0.5), waypoints=WP)
+    plain = make_core("fixed", TaskConfig(), waypoints=WP)
+    s, _ = core.reset(jax.random.key(3))
+    _, o = plain.reset(jax.random.key(3))
+    pid = PidPolicy.for_core(plain)
+    a, _ = pid.predict(np.asarray(o))
+    np.testing.assert_allclose(np.asarray(s.base[1]), a, atol=1e-6)
+    integ = [float(np.asarray(x.integral)) for x in (pid.surge, pid.pitch, pid.heading)]
+    np.testing.assert_allclose(np.asarray(s.base[0]), integ, atol=1e-6)
+
+
+def test_the_correction_is_added_before_the_torque_map_and_clipped():
+    r = 0.4
+    core = make_core("fixed", TaskConfig(residual=r, filter_time_constant=0.0), waypoints=WP)
+    s, _ = core.reset(jax.random.key(5))
+    a = jnp.array([1.0, -1.0, 0.25])
+    s1, *_ = core.step(s, a)
+    want = np.clip(np.asarray(s.base[1]) + r * np.asarray(a), -1.0, 1.0)
+    lo, hi = np.asarray(core.vehicle.tau_min), np.asarray(core.vehicle.tau_max)
+    np.testing.assert_allclose(np.asarray(s1.tau), lo + 0.5 * (want + 1.0) * (hi - lo), atol=1e-5)
+    # an action beyond [-1, 1] counts as its clip, as without residual control
+    s2, *_ = core.step(s, jnp.array([3.0, -7.0, 0.25]))
+    np.testing.assert_array_equal(np.asarray(s2.tau), np.asarray(s1.tau))
+    # and the base moved on: a new PID action for the new state
+    assert not np.allclose(np.asarray(s1.base[1]), np.asarray(s.base[1]))
+
+
+def test_residual_control_is_mirror_symmetric():
+    """Reflecting the state (y, ψ, v, r, τ_r, the heading integrator and the base action's
+    τ_r) and the correction's τ_r reflects the next state."""
+    cfg = TaskConfig(observation="invariant_tau", residual=0.3)
+    core = make_core("fixed", cfg, waypoints=WP)
+    s, _ = core.reset(jax.random.key(1))
+    s = s._replace(
+        eta=jnp.array([50.0, 3.0, 22.0, 0.1, 0.3]),
+        nu=jnp.array([1.4, 0.08, -0.02, 0.01, 0.05]),
+        tau=jnp.array([4.0, 1.0, -2.0]),
+        base=jnp.array([[0.5, 0.2, -0.3], [0.1, 0.2, -0.4]]),
+    )
+    sign = jnp.asarray(ACTION_MIRROR)
+    flip5 = jnp.array([1.0, -1.0, 1.0, 1.0, -1.0])
+    m = s._replace(eta=s.eta * flip5, nu=s.nu * flip5, tau=s.tau * sign, base=s.base * sign)
+    a = jnp.array([0.3, -0.2, 0.4])
+    s1, o1, r1, *_ = core.step(s, a)
+    m1, mo1, mr1, *_ = core.step(m, a * sign)
+    np.testing.assert_allclose(np.asarray(m1.eta), np.asarray(s1.eta * flip5), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(m1.base), np.asarray(s1.base * sign), atol=1e-5)
+    np.testing.assert_allclose(mo1, np.asarray(core.observation.mirror) * np.asarray(o1),
+                               atol=1e-5)  # fmt: skip
+    assert float(mr1) == pytest.approx(float(r1), rel=1e-5)
+
+
+@pytest.mark.parametrize("value", [-0.1, 2.5, True, float("nan")])
+def test_a_residual_bound_outside_0_2_is_refused(value):
+    with pytest.raises(ConfigError, match=r"task config: residual = .* must be in \[0, 2\]"):
+        TaskConfig(residual=value)
+
+
+def test_without_residual_control_the_state_has_no_base():
+    s, _ = make_core("fixed", TaskConfig(), waypoints=WP).reset(jax.random.key(0))
+    assert s.base is None
+
+
+def test_the_onnx_contract_refuses_a_residual_policy(tmp_path):
+    """The exported graph maps the network's action to torques; a residual policy's torques
+    need the PID too, so exporting one is refused in one line naming the file."""
+    from auvpf.control.policy import PolicyError, load_policy, save_policy
+    from auvpf.deploy.onnx_export import deployment_contract
+
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(size=(13, 4)), np.zeros(4)), (rng.normal(size=(4, 3)), np.zeros(3))]
+    meta = {"algorithm": "td3", "observation": "invariant_tau",
+            "task": {"config": {"observation": "invariant_tau", "residual": 0.3}}}  # fmt: skip
+    save_policy(tmp_path / "res", layers, meta)
+    policy = load_policy(tmp_path / "res.json")
+    assert policy.task_overrides["residual"] == 0.3  # evaluated with its own bound
+    with pytest.raises(PolicyError, match=r"res\.json.*residual = 0\.3: a residual policy"):
+        deployment_contract(policy, {"json": tmp_path / "res.json"})
