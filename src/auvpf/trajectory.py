@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BASE_COLUMNS", "Trajectory", "load_run", "save_run"]
+__all__ = ["BASE_COLUMNS", "INFO_SCALARS", "INFO_VECTORS", "Trajectory", "load_run", "save_run"]
 
 BASE_COLUMNS: tuple[str, ...] = (
     "time", "x", "y", "z", "theta", "psi", "u", "v", "w", "q", "r",
@@ -32,6 +32,19 @@ BASE_COLUMNS: tuple[str, ...] = (
     "u_d", "theta_d", "psi_d", "u_e", "psi_e", "theta_e",
     "along_track_error", "horizontal_cross_track_error", "vertical_track_error",
     "path_error", "waypoint_index", "reward",
+)  # fmt: skip
+
+#: the step ``info`` vectors and the columns their entries become
+INFO_VECTORS: dict[str, tuple[str, ...]] = {
+    "eta": ("x", "y", "z", "theta", "psi"),
+    "nu": ("u", "v", "w", "q", "r"),
+    "tau": ("tau_u", "tau_q", "tau_r"),
+    "action": ("action_u", "action_q", "action_r"),
+}
+#: the step ``info`` scalars recorded as columns under their own names
+INFO_SCALARS: tuple[str, ...] = (
+    "u_d", "theta_d", "psi_d", "u_e", "psi_e", "theta_e", "along_track_error",
+    "horizontal_cross_track_error", "vertical_track_error", "waypoint_index",
 )  # fmt: skip
 
 

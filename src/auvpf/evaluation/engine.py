@@ -63,7 +63,7 @@ from auvpf.evaluation.metrics import (
     caps_smoothness,
     high_frequency_share,
 )
-from auvpf.trajectory import BASE_COLUMNS, Trajectory
+from auvpf.trajectory import BASE_COLUMNS, INFO_SCALARS, INFO_VECTORS, Trajectory
 
 __all__ = [
     "CHUNK",
@@ -325,7 +325,7 @@ def _compiled(core: Any, ctrl: MixedFn, chunk: int, spectral: bool, keep: bool) 
     )
     step_all = jax.vmap(step_runs, in_axes=(0, 0, None))
 
-    from auvpf.envs.common import pack_step
+    from auvpf.tasks.layout import pack_step
 
     def run_chunk(params: Any, carry: _Lane, limit: Any, keep_idx: Any) -> tuple[_Lane, Any]:
         def body(c: _Lane, _: Any) -> tuple[_Lane, Any]:
@@ -619,30 +619,20 @@ def _metrics(
     }
 
 
-_VECTORS = {
-    "eta": ("x", "y", "z", "theta", "psi"),
-    "nu": ("u", "v", "w", "q", "r"),
-    "tau": ("tau_u", "tau_q", "tau_r"),
-    "action": ("action_u", "action_q", "action_r"),
-}
-_SCALARS = ("u_d", "theta_d", "psi_d", "u_e", "psi_e", "theta_e", "along_track_error",
-            "horizontal_cross_track_error", "vertical_track_error", "waypoint_index")  # fmt: skip
-
-
 def _trajectory(
     rec: np.ndarray, lane: dict[str, Any], core: Any, waypoints: np.ndarray | None
 ) -> Trajectory:
     """The rollout's table from the packed step records of one lane."""
-    from auvpf.envs.common import SLICES, TERM_NAMES
     from auvpf.tasks.core import waypoints_array
+    from auvpf.tasks.layout import SLICES, TERM_NAMES
 
     wide = rec.astype(np.float64)
     cols: dict[str, np.ndarray] = {"time": wide[:, SLICES["time"].start]}
-    for key, names in _VECTORS.items():
+    for key, names in INFO_VECTORS.items():
         sl = SLICES[key]
         for j, name in enumerate(names):
             cols[name] = wide[:, sl.start + j]
-    for name in _SCALARS:
+    for name in INFO_SCALARS:
         cols[name] = wide[:, SLICES[name].start]
     cols["waypoint_index"] = np.round(cols["waypoint_index"])
     cols["path_error"] = wide[:, SLICES["path_error"].start]

@@ -12,20 +12,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from auvpf.trajectory import BASE_COLUMNS, Trajectory
+from auvpf.trajectory import BASE_COLUMNS, INFO_SCALARS, INFO_VECTORS, Trajectory
 
 __all__ = ["Policy", "rollout"]
-
-_VECTORS = {
-    "eta": ("x", "y", "z", "theta", "psi"),
-    "nu": ("u", "v", "w", "q", "r"),
-    "tau": ("tau_u", "tau_q", "tau_r"),
-    "action": ("action_u", "action_q", "action_r"),
-}
-_SCALARS = (
-    "u_d", "theta_d", "psi_d", "u_e", "psi_e", "theta_e", "along_track_error",
-    "horizontal_cross_track_error", "vertical_track_error", "waypoint_index",
-)  # fmt: skip
 
 
 class Policy(Protocol):
@@ -86,10 +75,10 @@ def rollout(
             raise ValueError(f"policy returned {got!r}; expected 3 finite numbers")
         obs, reward, terminated, truncated, info = env.step(np.clip(a, -1.0, 1.0))
         rows["time"].append(float(info["time"]))
-        for key, names in _VECTORS.items():
+        for key, names in INFO_VECTORS.items():
             for name, v in zip(names, np.asarray(info[key], dtype=float), strict=True):
                 rows[name].append(float(v))
-        for name in _SCALARS:
+        for name in INFO_SCALARS:
             rows[name].append(float(info[name]))
         rows["path_error"].append(float(info["path_error"]))
         rows["reward"].append(float(reward))

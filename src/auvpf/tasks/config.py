@@ -14,6 +14,7 @@ from typing import Any
 
 from auvpf.mapping import ConfigError, dataclass_from_mapping
 from auvpf.tasks.disturbances import DisturbanceConfig
+from auvpf.tasks.rewards import RewardWeights
 
 __all__ = [
     "CONTROLLER_FIELDS",
@@ -46,24 +47,6 @@ DESIRED_SPEED_RANGE = (0.0, 3.0)
 #: few cm/s); a current beyond these is refused, not simulated
 MAX_CURRENT_HORIZONTAL = 3.0
 MAX_CURRENT_VERTICAL = 0.5
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the reward terms, eqs. (14)-(15), Table 1."""
-
-    k_pf: float = 3.0
-    """Linear path-following weight on |θ_e| + |ψ_e| + |u_e|."""
-    k1: float = 10.0
-    """Weight of atan(θ_e²)."""
-    k2: float = 10.0
-    """Weight of atan(ψ_e²)."""
-    k3: float = 30.0
-    """Weight of atan(u_e²)."""
-    c1: float = 0.1
-    """Smoothing weight on |τ_q| + |τ_q'| (τ normalised by its limit, τ' per second)."""
-    c2: float = 0.1
-    """Smoothing weight on |τ_r| + |τ_r'|."""
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,7 @@ from auvpf.tasks.config import TaskConfig
 from auvpf.tasks.observations import Observation, get_observation
 from auvpf.tasks.paths import get_path_generator
 from auvpf.tasks.pid_law import PidGains, pid_params, pid_step
+from auvpf.tasks.rewards import RewardInputs, reward_terms
 from auvpf.vehicle.dynamics import rk4_step
 from auvpf.vehicle.params import VehicleParams, load_vehicle
 
@@ -327,9 +328,39 @@ class TaskCore:
     def step(
         self, s: EnvState, action: Array
     ) -> tuple[EnvState, Array, Array, Array, Array, dict[str, Any]]:
-        """One control step: ``(state, obs, reward, terminated, truncated, info)``."""
+        """One control step: ``(state, obs, reward, terminated, truncated, info)``.
+
+        Four named stages, as gymnax splits ``step_env``: :meth:`_advance` (actuators,
+        disturbances, dynamics, waypoint switching), :meth:`_sense` (guidance state,
+        errors, observation, the residual base), the reward (:mod:`auvpf.tasks.rewards`)
+        and :meth:`_failure`; :meth:`_info` assembles what a step reports."""
         c = self.config
         action = jnp.asarray(action, jnp.float32)
+        ns, reached, plant = self._advance(s, action)
+        ns, obs, errors, g = self._sense(s, ns)
+        theta_e, psi_e, u_e = errors[:3]
+        # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
+        scale = jnp.asarray(self.vehicle.tau_scale)
+        inputs = RewardInputs(theta_e, psi_e, u_e, ns.tau / scale, (ns.tau - s.tau) / scale / c.dt)
+        reward, terms = reward_terms(c.reward, inputs)
+        failure = self._failure(ns)
+        failed = failure > 0
+        # a failed episode ends with the failure penalty, and every output is kept finite
+        # so that a learner never stores a NaN
+        reward = jnp.where(jnp.isfinite(reward), reward, 0.0) - jnp.where(
+            failed, jnp.float32(c.failure_penalty), 0.0
+        )
+        obs = jnp.where(jnp.isfinite(obs), obs, 0.0)
+        reached = reached & ~failed
+        terminated = reached | failed  # eq. (17): last waypoint within R_T; or a failure
+        truncated = (ns.steps >= c.max_steps) & ~terminated  # eq. (17): T = T_end
+        info = self._info(s, ns, action, errors, g, reached, failure, terms, plant)
+        return ns, obs, reward, terminated, truncated, info
+
+    def _advance(self, s: EnvState, action: Array) -> tuple[EnvState, Array, dict[str, Any]]:
+        """Actuators (residual base, eq. 12, eq. 13), disturbances, one RK4 step and the
+        waypoint switch: ``(next state, reached the last waypoint, plant facts)``."""
+        c = self.config
         tau_cmd = self.action_to_tau(self.applied_action(s, action) if c.residual > 0 else action)
         tau = self.filter_tau(s.tau, tau_cmd)
         # the current is static configuration; a zero current (the default) skips its terms
@@ -359,71 +390,61 @@ class TaskCore:
         )
         if dc.active:
             ns = ns._replace(dist=d)
+        return ns, reached, {"tau_plant": tau_plant, "current": current}
+
+    def _sense(self, s: EnvState, ns: EnvState) -> tuple[EnvState, Array, tuple, Any]:
+        """What the controller sees after a step: the guidance state and the residual base
+        advanced on the measured state, the observation, and the true errors
+        ``(theta_e, psi_e, u_e, theta_d, psi_d)`` with the guidance (reward and info)."""
+        c = self.config
         m = self.measured(ns)  # the controller's view (``ns`` itself without noise)
         if self._guided:  # the guidance state integrates what the sensors report
             guide = self._advance_guidance(s, ns, m)
             ns, m = ns._replace(guide=guide), m._replace(guide=guide)
-        theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)  # true errors: reward, info
-        if dc.noise is None:
+        theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)  # true errors
+        if c.disturbance.noise is None:
             seen = (theta_e, psi_e, u_e)
         else:  # the measured state and its errors
             seen = self._errors(m)[:3]
         obs = self._obs(m, *seen)
         if c.residual > 0:  # the base PID acts on what the sensors report, as a policy does
             ns = ns._replace(base=self._pid_base(m, s.base[0], *seen))
+        return ns, obs, (theta_e, psi_e, u_e, theta_d, psi_d), g
 
-        # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
-        w = c.reward
-        scale = jnp.asarray(self.vehicle.tau_scale)
-        tau_n = tau / scale
-        dtau_n = (tau - s.tau) / scale / c.dt
-        terms = {
-            "linear": -w.k_pf * (jnp.abs(theta_e) + jnp.abs(psi_e) + jnp.abs(u_e)),
-            "theta_atan": -w.k1 * jnp.arctan(theta_e**2),
-            "psi_atan": -w.k2 * jnp.arctan(psi_e**2),
-            "u_atan": -w.k3 * jnp.arctan(u_e**2),
-            "tau_q": -w.c1 * (jnp.abs(tau_n[1]) + jnp.abs(dtau_n[1])),
-            "tau_r": -w.c2 * (jnp.abs(tau_n[2]) + jnp.abs(dtau_n[2])),
-        }
-        r_pf = terms["linear"] + terms["theta_atan"] + terms["psi_atan"] + terms["u_atan"]
-        r_s = terms["tau_q"] + terms["tau_r"]
-        terms = {"path_following": r_pf, "smoothing": r_s, **terms}
-        reward = (r_pf + r_s).astype(jnp.float32)
-
-        # failure: a non-finite state (the model left its valid range) or a pitch past
-        # max_pitch (the Euler-angle kinematics are singular at ±90°). The episode ends with
-        # the failure penalty, and every output is kept finite so that a learner never
-        # stores a NaN.
+    def _failure(self, ns: EnvState) -> Array:
+        """The failure code of the state after a step (0 = none): a non-finite state (the
+        model left its valid range), a pitch past ``max_pitch`` (the Euler-angle kinematics
+        are singular at ±90°), and the optional sea surface and floor (docs/model.md)."""
+        c = self.config
+        eta, nu = ns.eta, ns.nu
         finite = jnp.all(jnp.isfinite(eta)) & jnp.all(jnp.isfinite(nu))
         pitched = jnp.abs(eta[3]) > c.max_pitch
         failure = jnp.zeros((), jnp.int32)
-        # optional boundaries (docs/model.md): the sea surface z < 0, a floor depth
         if c.floor_depth > 0:
             failure = jnp.where(eta[2] > c.floor_depth, FAILURE_FLOOR, failure)
         if c.terminate_at_surface:
             failure = jnp.where(eta[2] < 0.0, FAILURE_SURFACED, failure)
-        failure = jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, failure))
-        failed = failure > 0
-        reward = jnp.where(jnp.isfinite(reward), reward, 0.0) - jnp.where(
-            failed, jnp.float32(c.failure_penalty), 0.0
-        )
-        obs = jnp.where(jnp.isfinite(obs), obs, 0.0)
-        reached = reached & ~failed
-        terminated = reached | failed  # eq. (17): last waypoint within R_T; or a failure
-        truncated = (ns.steps >= c.max_steps) & ~terminated  # eq. (17): T = T_end
+        return jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, failure))
+
+    def _info(
+        self, s: EnvState, ns: EnvState, action: Array, errors: tuple, g: Any,
+        reached: Array, failure: Array, terms: dict[str, Any], plant: dict[str, Any],
+    ) -> dict[str, Any]:  # fmt: skip
+        """The step's ``info``: the state, the errors, the track errors and the terms."""
+        theta_e, psi_e, u_e, theta_d, psi_d = errors
         if g is None:
             zero = jnp.zeros((), jnp.float32)
             along = cross = vert = dist = zero
         else:
             along, cross, vert = g.along_track, g.cross_track, g.vertical_track
-            dist = distance_to_path(eta[:3], s.waypoints, s.n_waypoints)
+            dist = distance_to_path(ns.eta[:3], s.waypoints, s.n_waypoints)
         info = {
             "time": ns.time,
-            "eta": eta,
-            "nu": nu,
-            "tau": tau,
+            "eta": ns.eta,
+            "nu": ns.nu,
+            "tau": ns.tau,
             "action": jnp.clip(action, -1.0, 1.0),
-            "waypoint_index": segment + 1,
+            "waypoint_index": ns.segment + 1,
             "theta_d": theta_d,
             "psi_d": psi_d,
             "u_d": ns.u_d,
@@ -438,11 +459,12 @@ class TaskCore:
             "failure": failure.astype(jnp.int32),
             "reward_terms": terms,
         }
+        dc = self.config.disturbance
         if dc.active:
-            info["tau_plant"] = tau_plant
+            info["tau_plant"] = plant["tau_plant"]
             if dc.current is not None:
-                info["current"] = current
-        return ns, obs, reward, terminated, truncated, info
+                info["current"] = plant["current"]
+        return info
 
 
 def make_core(

@@ -1,0 +1,93 @@
+"""The reward registry: one entry per term, and everything else derived from it."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from auvpf.tasks import TaskConfig, make_core
+from auvpf.tasks.layout import SLICES, TERM_NAMES
+from auvpf.tasks.rewards import REWARD_GROUPS, REWARD_TERMS, RewardWeights
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+WP = np.array([[0.0, 0.0, 20.0], [200.0, 0.0, 20.0], [200.0, 200.0, 40.0]])
+
+
+def test_the_weights_the_info_and_the_packed_step_all_come_from_the_registry():
+    assert [f.name for f in dataclasses.fields(RewardWeights)] == [t.weight for t in REWARD_TERMS]
+    assert RewardWeights().k_pf == 3.0 and RewardWeights().c2 == 0.1  # Table 1
+    assert TERM_NAMES == (*REWARD_GROUPS, *(t.name for t in REWARD_TERMS))
+    width = SLICES["reward_terms"].stop - SLICES["reward_terms"].start
+    assert width == len(TERM_NAMES)
+    core = make_core("fixed", TaskConfig(), waypoints=WP)
+    s, _ = core.reset(jax.random.key(0))
+    _, _, reward, _, _, info = core.step(s, jnp.array([0.2, -0.3, 0.5]))
+    terms = info["reward_terms"]
+    assert tuple(terms) == TERM_NAMES
+    for g in REWARD_GROUPS:
+        members = [float(terms[t.name]) for t in REWARD_TERMS if t.group == g]
+        assert float(terms[g]) == pytest.approx(sum(members), rel=1e-6)
+    assert float(reward) == pytest.approx(sum(float(terms[g]) for g in REWARD_GROUPS), rel=1e-6)
+
+
+def test_the_terms_by_hand():
+    """eqs. (14)-(15) at one state: θ_e, ψ_e, u_e and the applied torques by hand."""
+    core = make_core("fixed", TaskConfig(filter_time_constant=0.0), waypoints=WP)
+    s, _ = core.reset(jax.random.key(0))
+    a = jnp.array([0.2, -0.3, 0.5])
+    _, _, _, _, _, info = core.step(s, a)
+    t = info["reward_terms"]
+    th, ps, ue = (float(info[k]) for k in ("theta_e", "psi_e", "u_e"))
+    assert float(t["linear"]) == pytest.approx(-3.0 * (abs(th) + abs(ps) + abs(ue)), rel=1e-5)
+    assert float(t["psi_atan"]) == pytest.approx(-10.0 * np.arctan(ps**2), rel=1e-5)
+    # τ_r = 0.5 · 5 N m from τ = 0, over Δt = 0.1 s: |τ_n| + |τ_n'| = 0.5 + 5
+    assert float(t["tau_r"]) == pytest.approx(-0.1 * (0.5 + 0.5 / 0.1), rel=1e-5)
+
+
+@pytest.mark.slow
+def test_a_new_term_is_one_entry_in_the_registry(tmp_path):
+    """The recipe of docs/extending.md: add one RewardTerm to rewards.py (a copy of the
+    package), and the weight parses from a task config, the term reaches the Gymnasium
+    info, the packed step and a recorded trajectory's columns."""
+    pkg = tmp_path / "src"
+    shutil.copytree(SRC, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    rewards = pkg / "auvpf" / "tasks" / "rewards.py"
+    text = rewards.read_text(encoding="utf-8")
+    entry = (
+        '    RewardTerm("depth_rate", "path_following", "k_w", 2.0, "Weight of |w|.",\n'
+        "               lambda x: _abs(x.psi_e) * 0.0 + 1.0),\n"
+        ")  # fmt: skip\n"
+    )
+    marker = ")  # fmt: skip\n\n\ndef _check"
+    assert marker in text
+    rewards.write_text(text.replace(marker, entry + "\n\ndef _check", 1), encoding="utf-8")
+    code = (
+        "import numpy as np\n"
+        "from auvpf.tasks.config import from_mapping\n"
+        "from auvpf.evaluation.rollout import rollout\n"
+        "from auvpf.envs.common import build_core\n"
+        "import gymnasium as gym, auvpf\n"
+        "cfg = from_mapping({'reward': {'k_w': 4.0}})\n"
+        "env = gym.make('auvpf/PaperPath-v0', config=cfg, max_episode_steps=5)\n"
+        "env.reset(seed=0)\n"
+        "_, r, *_, info = env.step(np.zeros(3, np.float32))\n"
+        "print(info['reward_terms']['depth_rate'])\n"
+        "class Zero:\n"
+        "    def predict(self, obs, deterministic=True):\n"
+        "        return np.zeros(3, np.float32), None\n"
+        "traj = rollout(Zero(), env, seed=0)\n"
+        "print(float(traj.columns['reward_depth_rate'][0]))\n"
+    )
+    env = {"PYTHONPATH": str(pkg), "PATH": "/usr/bin:/bin", "JAX_PLATFORMS": "cpu"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, check=False)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert [float(v) for v in out.stdout.split()] == [-4.0, -4.0]
