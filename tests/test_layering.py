@@ -71,6 +71,42 @@ def import_graph(root: Path = SRC) -> dict[str, set[str]]:
     return graph
 
 
+def module_of(path: Path, root: Path = SRC) -> str:
+    """``tasks.core`` for ``auvpf/tasks/core.py``, ``tasks`` for ``auvpf/tasks/__init__.py``."""
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def module_graph(root: Path = SRC) -> dict[str, set[str]]:
+    """module -> the other modules of its own unit that it imports (anywhere in it).
+
+    ``from auvpf.x import name`` is an edge to the module ``x.name`` when there is one,
+    else to ``x`` itself; a module's own package (``x`` for ``x.y``) is not an edge, since
+    importing ``x.y`` runs ``x/__init__.py`` first whatever ``x.y`` does."""
+    paths = sorted(root.rglob("*.py"))
+    modules = {module_of(p, root) for p in paths}
+    graph: dict[str, set[str]] = {}
+    for path in paths:
+        me = module_of(path, root)
+        unit = me.split(".")[0]
+        deps: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            targets: list[str] = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                for a in node.names:
+                    full = f"{node.module}.{a.name}"
+                    targets.append(full if full.removeprefix("auvpf.") in modules else node.module)
+            for t in targets:
+                name = t.removeprefix("auvpf.")
+                if t.startswith("auvpf.") and name in modules and name.split(".")[0] == unit:
+                    deps.add(name)
+        parents = {".".join(me.split(".")[:i]) for i in range(1, me.count(".") + 1)}
+        graph[me] = deps - {me} - parents
+    return graph
+
+
 def find_cycle(graph: Mapping[str, Iterable[str]]) -> list[str] | None:
     """One cycle of ``graph`` as ``[a, b, ..., a]``, or None when it is acyclic."""
     state: dict[str, int] = {}  # 1 = on the current path, 2 = done
@@ -134,6 +170,24 @@ def test_the_checker_reads_function_level_and_from_imports(tmp_path):
 def test_no_package_imports_one_that_depends_on_it():
     graph = import_graph()
     assert find_cycle(graph) is None, f"import cycle: {' -> '.join(find_cycle(graph) or [])}"
+
+
+def test_no_module_imports_one_that_imports_it_inside_a_package():
+    """Inside each package, no import circle either (function-level imports count)."""
+    graph = module_graph()
+    cycle = find_cycle(graph)
+    assert cycle is None, f"import cycle: {' -> '.join(cycle or [])}"
+
+
+def test_the_module_checker_sees_a_circle_through_a_function_level_import(tmp_path):
+    pkg = tmp_path / "auvpf" / "p"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("from auvpf.p.a import f\n")
+    (pkg / "a.py").write_text("from auvpf.p import b\n\ndef f():\n    pass\n")
+    (pkg / "b.py").write_text("def g():\n    from auvpf.p.a import f\n")
+    graph = module_graph(tmp_path / "auvpf")
+    assert graph == {"p": {"p.a"}, "p.a": {"p.b"}, "p.b": {"p.a"}}
+    assert find_cycle(graph) == ["p.a", "p.b", "p.a"]
 
 
 def test_imports_follow_the_declared_layers():

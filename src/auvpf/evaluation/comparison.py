@@ -36,6 +36,15 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from auvpf.evaluation.controllers import (  # noqa: F401  (re-exported: the comparison's API)
+    PolicyGroup,
+    check_compatible,
+    controller_task,
+    fit_pid,
+    parse_named_policy,
+    resolve_controller,
+    resolve_policy,
+)
 from auvpf.evaluation.report import render_report
 from auvpf.evaluation.rollout import Policy
 from auvpf.evaluation.scenarios import Scenario
@@ -53,89 +62,6 @@ __all__ = [
 ]
 
 
-def resolve_policy(spec: str) -> Policy:
-    """A controller from ``pid``, ``pid-ilos``, ``pid-alos``, ``pid:GAINS.json``, a saved
-    policy or a shipped policy name.
-
-    Raises
-    ------
-    FileNotFoundError
-        When the file does not exist.
-    ValueError
-        When it cannot be loaded (the message says why).
-    """
-    from auvpf.control.pid import PID_GUIDANCE, load_pid
-
-    if spec == "pid" or spec in PID_GUIDANCE:
-        return load_pid(spec)
-    if spec.startswith("pid:"):
-        return load_pid(spec[4:])
-    try:
-        from auvpf.control.policy import load_policy
-    except ImportError as exc:
-        raise ValueError(f"policy {spec}: learned policies cannot be loaded here ({exc})") from None
-    try:
-        policy = load_policy(spec)
-    except FileNotFoundError as exc:
-        raise FileNotFoundError(f"policy {spec!r}: {exc} (or use 'pid')") from None
-    except Exception as exc:  # a corrupt or foreign file can fail in many ways
-        raise ValueError(f"policy {spec}: cannot load ({type(exc).__name__}: {exc})") from None
-    if not callable(getattr(policy, "predict", None)):
-        raise ValueError(f"policy {spec}: the loaded object has no predict(obs, deterministic)")
-    return policy
-
-
-class PolicyGroup:
-    """Several policies evaluated as one controller (e.g. the seeds of one method).
-
-    Parameters
-    ----------
-    members : sequence of Policy
-        The policies, evaluated in order on every run of the scenario.
-    specs : sequence of str, optional
-        Where each member came from (recorded in ``metrics.json``).
-    """
-
-    def __init__(self, members: Any, specs: Any = None) -> None:
-        self.members = list(members)
-        if not self.members:
-            raise ValueError("a policy group needs at least one member")
-        self.specs = [str(s) for s in specs] if specs is not None else None
-        if self.specs is not None and len(self.specs) != len(self.members):
-            raise ValueError("a policy group needs one spec per member")
-
-    def labels(self) -> list[str]:
-        """Member labels used in run ids: ``s0``, ``s1``, …"""
-        return [f"s{j}" for j in range(len(self.members))]
-
-
-def resolve_controller(spec: str) -> Policy | PolicyGroup:
-    """:func:`resolve_policy`, or a :class:`PolicyGroup` for comma-joined specs."""
-    parts = [p.strip() for p in spec.split(",")]
-    if len(parts) == 1:
-        return resolve_policy(spec)
-    if not all(parts):
-        raise ValueError(f"controller {spec!r}: an empty entry in a comma-separated group")
-    return PolicyGroup([resolve_policy(p) for p in parts], parts)
-
-
-def parse_named_policy(text: str) -> tuple[str, str]:
-    """``NAME=PATH|pid`` → (name, spec); a bare ``pid`` is named ``pid``."""
-    if "=" not in text:
-        from auvpf.control.pid import PID_GUIDANCE
-
-        if text == "pid" or text in PID_GUIDANCE:
-            return text, text
-        if text.startswith("pid:"):
-            return "pid", text
-        raise ValueError(f"controller {text!r}: expected NAME=PATH or NAME=pid")
-    from auvpf.storage import check_name
-
-    name, spec = text.split("=", 1)
-    # the name is a folder of the output (runs/<name>/): a plain name, never '..' or a path
-    return check_name(name.strip(), "controller name"), spec.strip()
-
-
 @contextlib.contextmanager
 def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     """Yield a staging folder whose files move into ``out`` when the block succeeds.
@@ -149,76 +75,6 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
 
     with _staged(out, overwrite) as tmp:
         yield tmp
-
-
-def controller_task(policy: Any) -> dict[str, Any]:
-    """A controller's own task settings (observation variant, θ_d limit); {} for the PID."""
-    return dict(getattr(policy, "task_overrides", None) or {})
-
-
-def fit_pid(controller: Any, scenario: Any) -> Any:
-    """The PID of ``controller`` (or of a group's members) rebuilt for a scenario with its
-    own vehicle (:meth:`~auvpf.control.pid.PidPolicy.for_core`: its limits, same gains);
-    anything else, and every controller of a scenario on the default vehicle, unchanged."""
-    from auvpf.control.pid import PidPolicy
-
-    if "vehicle" not in scenario.env_kwargs:
-        return controller
-    if isinstance(controller, PolicyGroup):
-        members = [fit_pid(m, scenario) for m in controller.members]
-        return PolicyGroup(members, controller.specs)
-    if isinstance(controller, PidPolicy):
-        return PidPolicy.for_core(scenario.make_core(controller_task(controller)), controller.gains)
-    return controller
-
-
-def check_compatible(name: str, policy: Any, env: Any) -> None:
-    """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
-    or a PID whose observation maxima, torque limits or Δt differ from the env's.
-
-    ``env`` is an environment or its task core.
-
-    A saved policy records the ``obs_max`` it was trained with; fed a
-    differently normalised observation it would act on wrong numbers.
-    """
-    from auvpf.control.pid import PidPolicy
-    from auvpf.tasks.core import TaskCore
-
-    recorded = getattr(policy, "obs_max", None)
-    core = env if isinstance(env, TaskCore) else getattr(env.unwrapped, "core", None)
-    if isinstance(policy, PidPolicy):
-        why = policy.mismatch(core) if core is not None else None
-        if why is not None:
-            raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")
-        return
-    limits = (getattr(policy, "meta", None) or {}).get("action_limits")
-    if core is not None and isinstance(limits, Mapping):
-        for key in ("tau_min", "tau_max"):
-            want = [float(v) for v in getattr(core.vehicle, key)]
-            got = limits.get(key)
-            if got is not None and (
-                len(got) != len(want)
-                or any(abs(float(g) - w) > 1e-6 for g, w in zip(got, want, strict=True))
-            ):
-                raise ValueError(
-                    f"controller {name}: trained for {key} = {list(got)}, but the scenario's "
-                    f"vehicle has {key} = {want} (retrain it for this vehicle)"
-                )
-    size = getattr(policy, "obs_size", None)
-    if core is not None and isinstance(size, int) and size != core.obs_size:
-        raise ValueError(
-            f"controller {name}: takes {size} observations, but the environment's "
-            f"observation {core.config.observation!r} has {core.obs_size}"
-        )
-    if not isinstance(recorded, Mapping) or not recorded or core is None:
-        return
-    used = core.config.obs_max
-    bad = {k: (v, getattr(used, k)) for k, v in recorded.items()
-           if hasattr(used, k) and abs(float(v) - float(getattr(used, k))) > 1e-9}  # fmt: skip
-    if bad:
-        k, (v, u) = next(iter(bad.items()))
-        raise ValueError(f"controller {name}: trained with obs_max.{k} = {v}, "
-                         f"but the scenario's environment uses {u}")  # fmt: skip
 
 
 def _json_safe(x: Any) -> Any:

@@ -734,7 +734,7 @@ def run_policies(
         the Gymnasium loop refuses them.
     """
     from auvpf.control.functional import functional_controller
-    from auvpf.evaluation.comparison import controller_task
+    from auvpf.evaluation.controllers import controller_task
 
     runs = scenario.runs
     seeds = [seed for _, seed, _ in runs]
@@ -771,7 +771,7 @@ def run_policies(
 
 def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> list[LaneResult]:
     """The Gymnasium loop (the reference) for a controller the engine cannot run."""
-    from auvpf.evaluation.comparison import controller_task
+    from auvpf.evaluation.controllers import controller_task
     from auvpf.evaluation.metrics import compute_metrics
     from auvpf.evaluation.rollout import rollout
 

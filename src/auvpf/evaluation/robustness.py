@@ -244,7 +244,7 @@ def run_robustness(
         ``rows`` (the table: one dict per scenario or ``all`` × sweep × level ×
         controller) and ``runs`` (every run).
     """
-    from auvpf.evaluation.comparison import check_compatible, controller_task
+    from auvpf.evaluation.controllers import check_compatible, controller_task
     from auvpf.evaluation.engine import ended_reason, run_policies
 
     if not controllers:

@@ -81,7 +81,7 @@ def score_policies(
     FileNotFoundError, ValueError
         For a policy or scenario that cannot be loaded (the message names it).
     """
-    from auvpf.evaluation.comparison import check_compatible, controller_task, resolve_policy
+    from auvpf.evaluation.controllers import check_compatible, controller_task, resolve_policy
     from auvpf.evaluation.engine import run_policies
     from auvpf.evaluation.scenarios import Scenario, make_scenario
 

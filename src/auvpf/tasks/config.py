@@ -13,7 +13,12 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from auvpf.mapping import ConfigError, dataclass_from_mapping
-from auvpf.tasks.disturbances import DisturbanceConfig
+from auvpf.tasks.disturbances import (  # noqa: F401  (the current limits, re-exported)
+    MAX_CURRENT_HORIZONTAL,
+    MAX_CURRENT_VERTICAL,
+    DisturbanceConfig,
+    check_current,
+)
 from auvpf.tasks.rewards import RewardWeights
 
 __all__ = [
@@ -42,11 +47,6 @@ GUIDANCE_LAWS = ("los", "ilos", "alos")
 START_SPEED_RANGE = (-1.0, 3.0)
 #: physical range of a desired surge speed u_d [m/s]
 DESIRED_SPEED_RANGE = (0.0, 3.0)
-#: largest horizontal current speed [m/s] (the fastest ocean currents, about the vehicle's
-#: top speed) and largest |vertical current| [m/s] (vertical ocean currents are below a
-#: few cm/s); a current beyond these is refused, not simulated
-MAX_CURRENT_HORIZONTAL = 3.0
-MAX_CURRENT_VERTICAL = 0.5
 
 
 @dataclass(frozen=True)
@@ -300,22 +300,6 @@ class TaskConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON-ready)."""
         return dataclasses.asdict(self)
-
-
-def check_current(current: Any, name: str = "task config: current") -> None:
-    """Refuse a current outside :data:`MAX_CURRENT_HORIZONTAL` / :data:`MAX_CURRENT_VERTICAL`."""
-    vx, vy, vz = (float(c) for c in current)
-    horizontal = math.hypot(vx, vy)
-    if horizontal > MAX_CURRENT_HORIZONTAL:
-        raise ConfigError(
-            f"{name} = {tuple(current)!r}: a horizontal current of {horizontal:g} m/s is outside "
-            f"the physical range (at most {MAX_CURRENT_HORIZONTAL:g} m/s)"
-        )
-    if abs(vz) > MAX_CURRENT_VERTICAL:
-        raise ConfigError(
-            f"{name} = {tuple(current)!r}: a vertical current of {vz:g} m/s is outside the "
-            f"physical range (|V_z| at most {MAX_CURRENT_VERTICAL:g} m/s)"
-        )
 
 
 def from_mapping(data: Any, where: str = "task config") -> TaskConfig:

@@ -47,6 +47,12 @@ from jax import Array
 
 from auvpf.mapping import ConfigError, dataclass_from_mapping
 
+#: largest horizontal current speed [m/s] (the fastest ocean currents, about the vehicle's
+#: top speed) and largest |vertical current| [m/s] (vertical ocean currents are below a
+#: few cm/s); a current beyond these is refused, not simulated
+MAX_CURRENT_HORIZONTAL = 3.0
+MAX_CURRENT_VERTICAL = 0.5
+
 __all__ = [
     "NOMINAL_NOISE",
     "ActuatorModel",
@@ -106,8 +112,7 @@ class GaussMarkovCurrent:
     [m]; 0 = the same current at every depth."""
 
     def check(self, where: str) -> None:
-        from auvpf.tasks.config import MAX_CURRENT_HORIZONTAL as vmax
-
+        vmax = MAX_CURRENT_HORIZONTAL
         _check_range(where, "speed_limits", self.speed_limits, 0.0, vmax, "m/s")
         _check_range(where, "speed", self.speed, *self.speed_limits, "m/s")
         _check_range(where, "direction_deg", self.direction_deg, -360.0, 360.0, "deg")
@@ -425,3 +430,19 @@ def actuate(d: DisturbanceState, tau: Array, dt: float) -> tuple[DisturbanceStat
     a = 1.0 - jnp.exp(-dt / d.lag)  # lag 0: exp(-inf) = 0, a = 1
     out = ((1.0 - a) * d.tau_act + a * delayed).astype(jnp.float32)
     return d._replace(tau_act=out, delay=delay), out
+
+
+def check_current(current: Any, name: str = "task config: current") -> None:
+    """Refuse a current outside :data:`MAX_CURRENT_HORIZONTAL` / :data:`MAX_CURRENT_VERTICAL`."""
+    vx, vy, vz = (float(c) for c in current)
+    horizontal = math.hypot(vx, vy)
+    if horizontal > MAX_CURRENT_HORIZONTAL:
+        raise ConfigError(
+            f"{name} = {tuple(current)!r}: a horizontal current of {horizontal:g} m/s is outside "
+            f"the physical range (at most {MAX_CURRENT_HORIZONTAL:g} m/s)"
+        )
+    if abs(vz) > MAX_CURRENT_VERTICAL:
+        raise ConfigError(
+            f"{name} = {tuple(current)!r}: a vertical current of {vz:g} m/s is outside the "
+            f"physical range (|V_z| at most {MAX_CURRENT_VERTICAL:g} m/s)"
+        )
