@@ -130,12 +130,6 @@ def fsync_dir(folder: str | Path) -> None:
         os.close(fd)
 
 
-def fsync_file(path: str | Path) -> None:
-    """``fsync`` a file's data."""
-    with open(path, "rb") as fh:
-        os.fsync(fh.fileno())
-
-
 def atomic_write(
     path: str | Path, data: bytes | str, *, sync: bool = True, fault: str | None = None
 ) -> Path:

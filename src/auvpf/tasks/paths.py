@@ -4,7 +4,8 @@ A generator maps a PRNG key and the task's :class:`~auvpf.tasks.config.PathConfi
 to a padded waypoint array of a fixed number of rows (P0 first) and the
 number of valid rows; rows past the last valid one repeat it. The core picks
 one by ``TaskConfig.paths.generator``; the evaluation suites draw from the
-same generators with their own seeds (:mod:`auvpf.tasks.suites`).
+same generators with their own seeds (``suite:val`` / ``suite:test`` in
+:mod:`auvpf.evaluation.scenarios`).
 
 ``part2``
     the paper's Algorithm 1 (Table 2): P0 = [0, U(0,250), U(0,50)],
