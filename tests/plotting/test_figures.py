@@ -160,6 +160,8 @@ def test_each_controller_has_one_colour_whatever_the_order():
     assert controller_color("my-controller") == "#bcbd22"
     assert controller_color("td3-s0") in FALLBACK
     assert START_COLOR not in {*CONTROLLER_COLORS.values(), *FALLBACK}
+    assert not set(CONTROLLER_COLORS.values()) & set(FALLBACK)  # a fixed colour is never hashed
+    assert len(set(CONTROLLER_COLORS.values())) == len(CONTROLLER_COLORS)
     a = controller_colors(["pid", "td3", "x"])
     b = controller_colors(["x", "td3", "pid"])
     assert a == {k: b[k] for k in a}

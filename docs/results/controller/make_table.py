@@ -4,9 +4,10 @@
 
     python docs/results/controller/make_table.py   # table.md (and stdout)
 
-Reads ``<scenario>_metrics.json`` (``auvpf compare`` of the chosen checkpoints, the
-shipped controllers and the PIDs), ``robustness_test.csv`` (``auvpf robustness`` on
-``suite:test``) and ablation row E's committed metrics (``../ablation/``).
+Reads ``<scenario>_metrics*.json`` (``auvpf compare`` of the chosen checkpoints, the
+shipped controllers and the PIDs; one file per round or row, their controllers merged),
+``robustness_<val|test>*_runs.csv`` (``auvpf robustness``, pooled the same way) and
+ablation row E's committed metrics (``../ablation/``).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ SCENARIOS = ("suite_val", "suite_test", "paper")
 ROWS = {
     "E": "ablation row E: the recipe at 400 k",
     "L": "E + ILOS + no v, w + mirror + disturbances and surface",
+    "M": "L + residual on the PID (±0.3)",
+    "N": "E + residual on the PID (±0.3)",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
@@ -32,8 +35,7 @@ def _load(name: str) -> dict:
     ablation = HERE.parent / "ablation" / f"{name}_metrics_ABCDE.json"
     if ablation.is_file():
         out["E"] = json.loads(ablation.read_text())["controllers"]["E"]
-    path = HERE / f"{name}_metrics.json"
-    if path.is_file():
+    for path in sorted(HERE.glob(f"{name}_metrics*.json")):
         out.update(json.loads(path.read_text())["controllers"])
     return out
 
@@ -81,12 +83,12 @@ def table() -> str:
     text = "\n".join(lines) + "\n"
     for name, title in (("val", "suite:val (10 paths), validation"),
                         ("test", "suite:test (10 paths), reported")):  # fmt: skip
-        text += _robustness(HERE / f"robustness_{name}_runs.csv", title)
+        text += _robustness(sorted(HERE.glob(f"robustness_{name}*_runs.csv")), title)
     (HERE / "table.md").write_text(text)
     return text
 
 
-def _robustness(path: Path, title: str) -> str:
+def _robustness(paths: list[Path], title: str) -> str:
     """Pooled rows of an ``auvpf robustness`` runs.csv; ``L-s0``, ``L-s1``, … pool as ``L``."""
     import math
     import re
@@ -95,12 +97,13 @@ def _robustness(path: Path, title: str) -> str:
 
     from auvpf.evaluation.stats import bootstrap_ci
 
-    if not path.is_file():
+    if not paths:
         return ""
     groups: dict[tuple[str, float, str], list[dict[str, str]]] = {}
-    for r in csv.DictReader(path.open()):
-        name = re.sub(r"-s[0-9]+$", "", r["controller"])
-        groups.setdefault((r["sweep"], float(r["level"]), name), []).append(r)
+    for path in paths:
+        for r in csv.DictReader(path.open()):
+            name = re.sub(r"-s[0-9]+$", "", r["controller"])
+            groups.setdefault((r["sweep"], float(r["level"]), name), []).append(r)
     out = [f"\n**Disturbed, {title}**\n",
            "| sweep | level | controller | completed | 3D RMS mean [95 % CI] (m) "
            "| straight-leg median (m) | surfaced |",

@@ -25,16 +25,18 @@ CONTROLLER_COLORS: dict[str, str] = {
     "pid": "#ff7f0e",  # orange
     "td3-paper": "#9467bd",  # purple
     "ddpg-paper": "#8c564b",  # brown
+    "td3-residual": "#17becf",  # cyan
+    "pid-ilos": "#e7ba52",  # gold
 }
 #: the start marker P0 (green; no controller has it)
 START_COLOR = "#2ca02c"
 #: colours of other names, by hash (none of them green, black, grey or a fixed colour)
 FALLBACK: tuple[str, ...] = (
     "#e377c2",  # pink
-    "#17becf",  # cyan
+    "#8c6d31",  # khaki
     "#bcbd22",  # olive
     "#393b79",  # indigo
-    "#e7ba52",  # gold
+    "#843c39",  # maroon
     "#7b4173",  # plum
     "#ad494a",  # brick
     "#6b6ecf",  # periwinkle
