@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from auvpf import seeds
+from auvpf.training.validation import score_key  # the ranking rule, shared with training
 
 __all__ = [
     "VALIDATION_SEED_START",
@@ -218,11 +219,6 @@ def snapshot_candidates(seed_dir: Path) -> list[Path]:
     part = json.loads((seed_dir / "policy.json").read_text()).get("part", 2)
     snaps = sorted((seed_dir / f"part{part}" / "snapshots").glob("step_*.json"))
     return [*snaps, seed_dir / "policy.json"]
-
-
-def score_key(score: dict[str, float]) -> tuple[float, float]:
-    """Validation score as a sort key (smaller is better): completion rate, then mean RMS."""
-    return (-float(score["completion_rate"]), float(score["path_error_rms_m"]))
 
 
 def median_index(scores: list[Any]) -> int:

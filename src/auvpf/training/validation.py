@@ -8,7 +8,7 @@ that crosses each multiple of N, and once more at the end of the part. Each
 score is a row of ``part<N>/validation.csv`` and a TensorBoard scalar
 (``part<N>/val_*``), and the best actor so far, by the rule ``auvpf ship``
 uses (higher completion rate, then lower mean path-error RMS;
-:func:`auvpf.training.ship.score_key`), is exported as
+:func:`score_key`, which ``auvpf ship`` ranks by too), is exported as
 ``part<N>/policy_best.{npz,json}`` (exported before its row is written).
 
 The rows are a separate file, not columns of ``episodes.csv``: an episode row
@@ -32,6 +32,7 @@ from auvpf.storage import atomic_write, crash, fault_point
 __all__ = [
     "VAL_COLUMNS",
     "ValidationLog",
+    "score_key",
     "summary_row",
     "validation_scenario",
     "validation_score_key",
@@ -54,12 +55,19 @@ VAL_COLUMNS = (
 )
 
 
-def validation_score_key(row: dict[str, Any]) -> tuple[float, float]:
-    """:func:`auvpf.training.ship.score_key` of a row (written or not): smaller is better,
-    completion rate (descending), then mean path-error RMS; a row without a finite RMS
-    ranks last among its completion rate."""
-    from auvpf.training.ship import score_key
+def score_key(score: dict[str, float]) -> tuple[float, float]:
+    """Validation score as a sort key (smaller is better): completion rate, then mean RMS.
 
+    The rule ``auvpf ship`` chooses by (:mod:`auvpf.training.ship` re-exports it) and
+    the best-so-far actor of periodic validation is kept by.
+    """
+    return (-float(score["completion_rate"]), float(score["path_error_rms_m"]))
+
+
+def validation_score_key(row: dict[str, Any]) -> tuple[float, float]:
+    """:func:`score_key` of a row (written or not): smaller is better, completion rate
+    (descending), then mean path-error RMS; a row without a finite RMS ranks last among
+    its completion rate."""
     rms = float(row["path_error_rms_m"]) if row["path_error_rms_m"] not in ("", None) else math.inf
     return score_key({"completion_rate": row["completion_rate"],
                       "path_error_rms_m": rms if math.isfinite(rms) else math.inf})  # fmt: skip
