@@ -200,11 +200,23 @@ def make_step(
     the step instead always runs and gates each effect on ``active``: a row-sized
     buffer write, no update, unchanged env, key and counters. Both give the same values.
     """
-    cfg = agent.config
     limit = total_steps if total_steps > 0 else _NO_LIMIT
-    start_updates = max(tcfg.learning_starts, cfg.batch_size)
-    n_act = agent.action_size
-    sample = _mirrored_sampler(core, tcfg.mirror, cfg.batch_size)
+    sample = _mirrored_sampler(core, tcfg.mirror, agent.config.batch_size)
+    live = _live_step(agent, core, tcfg, _updates(agent, tcfg, sample))
+
+    def step(c: Carry) -> tuple[Carry, StepOut]:
+        active = (c.episode < episodes) & (c.step < limit)
+        if masked:
+            return live(c, active)
+        return jax.lax.cond(active, live, _idle, c)
+
+    return step
+
+
+def _updates(agent: TD3, tcfg: TrainConfig, sample: Callable[..., Batch]) -> Callable[..., tuple]:
+    """``updates(agent_state, buffer, key)``: ``train.gradient_steps`` TD3/DDPG updates on
+    sampled minibatches; returns the new state, the summed critic and actor losses and
+    the counts of critic and actor updates."""
 
     def updates(ag: AgentState, buf: ReplayBuffer, key: Array) -> tuple[AgentState, Array, ...]:
         def one(carry: tuple, k: Array) -> tuple:
@@ -223,8 +235,22 @@ def make_step(
         (ag, cl, al, na), _ = jax.lax.scan(one, init, jax.random.split(key, tcfg.gradient_steps))
         return ag, cl, al, jnp.int32(tcfg.gradient_steps), na
 
-    def no_updates(ag: AgentState, buf: ReplayBuffer, key: Array) -> tuple:
-        return ag, jnp.float32(0.0), jnp.float32(0.0), jnp.int32(0), jnp.int32(0)
+    return updates
+
+
+def _no_updates(ag: AgentState, buf: ReplayBuffer, key: Array) -> tuple:
+    """What :func:`_updates` returns when no update is due (the same shapes)."""
+    return ag, jnp.float32(0.0), jnp.float32(0.0), jnp.int32(0), jnp.int32(0)
+
+
+def _live_step(
+    agent: TD3, core: Any, tcfg: TrainConfig, updates: Callable[..., tuple]
+) -> Callable[..., tuple[Carry, StepOut]]:
+    """``live(carry, gate=None)``: the step of a part still running (collection, then
+    learning); with ``gate`` (under ``vmap``) each effect is gated on it."""
+    cfg = agent.config
+    start_updates = max(tcfg.learning_starts, cfg.batch_size)
+    n_act = agent.action_size
 
     def live(c: Carry, gate: Array | None = None) -> tuple[Carry, StepOut]:
         key, k_rand, k_noise, k_reset, k_upd = jax.random.split(c.key, 5)
@@ -245,7 +271,7 @@ def make_step(
         do_upd = (buf.size >= start_updates) & (c.step % tcfg.train_freq == 0)
         if gate is not None:
             do_upd = do_upd & gate
-        ag, cl, al, nc, na = jax.lax.cond(do_upd, updates, no_updates, c.agent, buf, k_upd)
+        ag, cl, al, nc, na = jax.lax.cond(do_upd, updates, _no_updates, c.agent, buf, k_upd)
 
         ep_return = c.ep_return + reward
         ep_length = c.ep_length + 1
@@ -271,37 +297,39 @@ def make_step(
             ep_actor_loss=keep(ep_al), ep_n_critic=keep(ep_nc), ep_n_actor=keep(ep_na),
         )  # fmt: skip
         if gate is not None:
-            small = lambda new, old: jnp.where(gate, new, old)  # noqa: E731
-            nxt = nxt._replace(
-                **{
-                    f: jax.tree.map(small, getattr(nxt, f), getattr(c, f))
-                    for f in Carry._fields
-                    if f not in ("agent", "buffer")
-                }
-            )
-            out = out._replace(global_step=nxt.global_step)
+            nxt, out = _gated(nxt, out, c, gate)
         return nxt, out
 
-    def idle(c: Carry) -> tuple[Carry, StepOut]:
-        zf = jnp.float32(0.0)
-        return c, StepOut(
-            done=jnp.asarray(False),
-            ep_return=zf,
-            ep_length=jnp.int32(0),
-            success=jnp.asarray(False),
-            critic_loss=zf,
-            actor_loss=zf,
-            global_step=c.global_step,
-            nonfinite=jnp.int32(0),
-        )
+    return live
 
-    def step(c: Carry) -> tuple[Carry, StepOut]:
-        active = (c.episode < episodes) & (c.step < limit)
-        if masked:
-            return live(c, active)
-        return jax.lax.cond(active, live, idle, c)
 
-    return step
+def _gated(nxt: Carry, out: StepOut, c: Carry, gate: Array) -> tuple[Carry, StepOut]:
+    """``nxt`` with the env, key and counters of ``c`` where ``gate`` is false (agent and
+    buffer are gated where they change), and ``out`` with its global step."""
+    small = lambda new, old: jnp.where(gate, new, old)  # noqa: E731
+    nxt = nxt._replace(
+        **{
+            f: jax.tree.map(small, getattr(nxt, f), getattr(c, f))
+            for f in Carry._fields
+            if f not in ("agent", "buffer")
+        }
+    )
+    return nxt, out._replace(global_step=nxt.global_step)
+
+
+def _idle(c: Carry) -> tuple[Carry, StepOut]:
+    """The step of a finished part: the carry unchanged, an output of no episode."""
+    zf = jnp.float32(0.0)
+    return c, StepOut(
+        done=jnp.asarray(False),
+        ep_return=zf,
+        ep_length=jnp.int32(0),
+        success=jnp.asarray(False),
+        critic_loss=zf,
+        actor_loss=zf,
+        global_step=c.global_step,
+        nonfinite=jnp.int32(0),
+    )
 
 
 def make_chunk(
