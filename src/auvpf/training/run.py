@@ -21,7 +21,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -182,6 +182,31 @@ def _choose_checkpoints(seed_dirs: list[Path]) -> list[StoredCheckpoint] | None:
     return [next(c for c in good if c.global_step == step) for good, _ in found]
 
 
+class _Seeds(NamedTuple):
+    """What every part of a run shares: its config and agent, the seeds and their folders."""
+
+    cfg: RunConfig
+    agent: TD3
+    dirs: list[Path]
+    seeds: list[int]
+    quiet: bool
+
+    def slice(self, tree: Any, i: int) -> Any:
+        """Seed ``i``'s part of ``tree`` (a batched carry with several seeds)."""
+        return _slice(tree, i if len(self.dirs) > 1 else None)
+
+
+class _Resumed(NamedTuple):
+    """Where a resumed run goes on: the checkpoints' part and each seed's carry."""
+
+    part: int
+    done: bool
+    """Whether that part had finished (its end is then completed, not trained again)."""
+    carries: list[Carry]
+    metas: list[dict[str, Any]]
+    wall0: float
+
+
 def train_seeds(
     cfg: RunConfig,
     seed_dirs: Sequence[Path],
@@ -220,92 +245,82 @@ def train_seeds(
     TrainingError
         A value became non-finite, or a write failed; the last checkpoint is kept.
     """
-    agent = make_agent(cfg)
-    seed_dirs = [Path(d) for d in seed_dirs]
-    carries: list[Carry] | None = None
-    start_part, done_flag, wall0 = parts[0], False, 0.0
-    metas: list[dict[str, Any]] | None = None
-    chosen = _choose_checkpoints(seed_dirs) if resume else None
-    if resume and chosen is None:
-        _say("no checkpoint yet: training again from the start")
-        resume = False
-    if chosen is not None:
-        metas = [c.meta for c in chosen]
-        start_part, done_flag = int(metas[0]["part"]), bool(metas[0]["part_done"])
-        if any(int(m["part"]) != start_part or m["part_done"] != done_flag for m in metas):
-            raise CheckpointError("the seeds' checkpoints are from different parts")
-        if start_part not in parts:
-            raise CheckpointError(
-                f"the checkpoint is from part {start_part}, the run's plan has parts {list(parts)}"
-            )
-        core = make_part_core(cfg, start_part)
-        zeros = _zeros(agent, core)
-        carries = [restore_checkpoint(c, zeros) for c in chosen]
-        wall0 = float(metas[0].get("wall_time_s", 0.0))
-        for d, m in zip(seed_dirs, metas, strict=True):
-            _say(
-                f"resuming from global step {m['global_step']} (part "
-                f"{m['part']}{', done' if m['part_done'] else ''}) in {d}"
-            )
-        counts = _finished_parts(cfg, agent, [p for p in parts if p < start_part], seed_dirs,
-                                 seeds)  # fmt: skip
-        for d, c, m in zip(seed_dirs, counts, metas, strict=True):
-            if done_flag:
-                c[start_part] = int(m["episode"])
-            check_part_rows(d / "episodes.csv", c)
+    run = _Seeds(cfg, make_agent(cfg), [Path(d) for d in seed_dirs], list(seeds), quiet)
+    state = _resume_state(run, parts) if resume else None
+    carries = None if state is None else state.carries
+    wall0 = 0.0 if state is None else state.wall0
     for part in parts:
-        if resume and part < start_part:
+        if state is not None and part < state.part:
             continue
         core = make_part_core(cfg, part)
-        pcfg = cfg.part1 if part == 1 else cfg.part2
-        resume_step = None
-        if resume and part == start_part:
-            if done_flag:
-                assert carries is not None and metas is not None
-                _complete_part(cfg, core, part, carries, metas, seed_dirs, seeds,
-                               last=part == parts[-1])  # fmt: skip
+        resume_metas = None
+        if state is not None and part == state.part:
+            if state.done:
+                _complete_part(run, core, part, state.carries, state.metas, part == parts[-1])
                 continue
-            resume_step = metas
-        elif carries is not None:
-            carries = [next_part_carry(c, core, cfg.train.keep_buffer) for c in carries]
-        elif init:
-            prev = make_part_core(cfg, 1 if part == 2 else 2)
-            carries = [
-                next_part_carry(
-                    load_trainer_state(Path(d), agent, prev)[0], core, cfg.train.keep_buffer
-                )
-                for d in init
-            ]
+            resume_metas = state.metas
         else:
-            carries = [init_carry(agent, core, jax.random.PRNGKey(s)) for s in seeds]
-        carries, wall0 = _run_part(
-            agent,
-            core,
-            cfg,
-            part,
-            pcfg.episodes,
-            pcfg.total_steps,
-            carries,
-            seed_dirs,
-            seeds,
-            resume_step,
-            wall0,
-            quiet,
-        )
+            carries = _first_carries(run, core, part, carries, init)
+        carries, wall0 = _run_part(run, core, part, carries, resume_metas, wall0)
     return carries or []
 
 
-def _finished_parts(
-    cfg: RunConfig, agent: TD3, finished: Sequence[int], seed_dirs: list[Path],
-    seeds: Sequence[int],
-) -> list[dict[int, int]]:  # fmt: skip
+def _first_carries(
+    run: _Seeds, core: Any, part: int, carries: list[Carry] | None, init: Sequence[Path] | None
+) -> list[Carry]:
+    """The carries a part starts from: the previous part's, ``init``'s Part I checkpoints,
+    or new ones from the seeds."""
+    keep = run.cfg.train.keep_buffer
+    if carries is not None:
+        return [next_part_carry(c, core, keep) for c in carries]
+    if init:
+        prev = make_part_core(run.cfg, 1 if part == 2 else 2)
+        return [
+            next_part_carry(load_trainer_state(Path(d), run.agent, prev)[0], core, keep)
+            for d in init
+        ]
+    return [init_carry(run.agent, core, jax.random.PRNGKey(s)) for s in run.seeds]
+
+
+def _resume_state(run: _Seeds, parts: Sequence[int]) -> _Resumed | None:
+    """Where each seed goes on from (its chosen checkpoint), with the rows of
+    ``episodes.csv`` checked against it; None when no seed has a checkpoint yet."""
+    chosen = _choose_checkpoints(run.dirs)
+    if chosen is None:
+        _say("no checkpoint yet: training again from the start")
+        return None
+    metas = [c.meta for c in chosen]
+    start_part, done = int(metas[0]["part"]), bool(metas[0]["part_done"])
+    if any(int(m["part"]) != start_part or m["part_done"] != done for m in metas):
+        raise CheckpointError("the seeds' checkpoints are from different parts")
+    if start_part not in parts:
+        raise CheckpointError(
+            f"the checkpoint is from part {start_part}, the run's plan has parts {list(parts)}"
+        )
+    zeros = _zeros(run.agent, make_part_core(run.cfg, start_part))
+    carries = [restore_checkpoint(c, zeros) for c in chosen]
+    wall0 = float(metas[0].get("wall_time_s", 0.0))
+    for d, m in zip(run.dirs, metas, strict=True):
+        _say(
+            f"resuming from global step {m['global_step']} (part "
+            f"{m['part']}{', done' if m['part_done'] else ''}) in {d}"
+        )
+    counts = _finished_parts(run, [p for p in parts if p < start_part])
+    for d, c, m in zip(run.dirs, counts, metas, strict=True):
+        if done:
+            c[start_part] = int(m["episode"])
+        check_part_rows(d / "episodes.csv", c)
+    return _Resumed(start_part, done, carries, metas, wall0)
+
+
+def _finished_parts(run: _Seeds, finished: Sequence[int]) -> list[dict[int, int]]:
     """Per seed, the episode count of each finished earlier part (from ``part<N>/``'s
     checkpoint), writing a part's policy again from that checkpoint where it is missing
     or damaged (a truncated ``part1/policy.npz`` of a run in Part II)."""
-    counts: list[dict[int, int]] = [{} for _ in seed_dirs]
+    counts: list[dict[int, int]] = [{} for _ in run.dirs]
     for part in finished:
-        core = make_part_core(cfg, part)
-        for i, (d, s) in enumerate(zip(seed_dirs, seeds, strict=True)):
+        core = make_part_core(run.cfg, part)
+        for i, (d, s) in enumerate(zip(run.dirs, run.seeds, strict=True)):
             folder = d / f"part{part}"
             good, problems = find_checkpoints(folder)
             done = [k for k in good if k.meta.get("part_done") and int(k.meta["part"]) == part]
@@ -315,25 +330,24 @@ def _finished_parts(
                                       f"{why}")  # fmt: skip
             counts[i][part] = int(done[0].meta["episode"])
             if not _policy_matches(folder, part, int(s), done[0].global_step):
-                carry = restore_checkpoint(done[0], _zeros(agent, core))
-                export_actor(folder, carry, cfg, core, part, int(s))
+                carry = restore_checkpoint(done[0], _zeros(run.agent, core))
+                export_actor(folder, carry, run.cfg, core, part, int(s))
                 _say(f"{folder}: its policy was missing or damaged; wrote it again from its "
                      "checkpoint")  # fmt: skip
     return counts
 
 
 def _complete_part(
-    cfg: RunConfig,
+    run: _Seeds,
     core: Any,
     part: int,
     carries: list[Carry],
     metas: list[dict[str, Any]],
-    seed_dirs: list[Path],
-    seeds: Sequence[int],
     last: bool,
 ) -> None:
     """Redo what the end of a finished part left undone (a kill after its checkpoint)."""
-    for d, c, m, s in zip(seed_dirs, carries, metas, seeds, strict=True):
+    cfg = run.cfg
+    for d, c, m, s in zip(run.dirs, carries, metas, run.seeds, strict=True):
         step = int(m["global_step"])
         done: list[str] = []
         try:
@@ -453,99 +467,258 @@ def _nonfinite_parameter(agent_state: Any) -> str | None:
 
 
 def _run_part(
-    agent: TD3,
+    run: _Seeds,
     core: Any,
-    cfg: RunConfig,
     part: int,
-    episodes: int,
-    total_steps: int,
     carries: list[Carry],
-    seed_dirs: list[Path],
-    seeds: Sequence[int],
-    resume_step: list[dict[str, Any]] | None,
+    resume_metas: list[dict[str, Any]] | None,
     wall0: float,
-    quiet: bool,
 ) -> tuple[list[Carry], float]:
-    from tqdm import tqdm
+    """Train one part to its end, chunk by chunk; returns each seed's final carry and the
+    run's wall time so far.
 
-    n = len(carries)
-    tcfg = cfg.train
-    logs = [
-        EpisodeLog(d, part, tensorboard=tcfg.tensorboard, note=_say)
-        if resume_step is None
-        else EpisodeLog(
-            d,
-            part,
-            int(resume_step[i]["global_step"]),
-            tcfg.tensorboard,
-            resume_step[i].get("reward_window"),
-            episodes=int(resume_step[i]["episode"]),
-            note=_say,
+    After each chunk: the non-finite checks, the episode rows, then the hooks whose
+    period (in global steps) the chunk crossed: actor snapshots, validation and the
+    checkpoint. At the end: the part's checkpoint copy, the checkpoint marked done (the
+    commit point), the policy exports and a last validation.
+    """
+    room = _PartRoom(run, core, part, carries, resume_metas, wall0)
+    try:
+        while not room.finished():
+            out, steps, rates, wall = room.run_chunk()
+            room.check_finite(out, steps)
+            room.log(out, steps, rates, wall)
+            if room.due("snapshot", steps):
+                room.snapshot()
+            if room.due("validation", steps):
+                room.validate()
+            if room.due("checkpoint", steps):
+                room.checkpoint(wall)
+        host, wall = room.end()
+    finally:
+        room.close()
+    finals = [run.slice(host, i) for i in range(len(carries))]
+    return [jax.tree.map(jnp.asarray, c) for c in finals], wall
+
+
+class _PartRoom:
+    """One part's training of every seed (vmapped when several): the jitted chunk, the
+    carry, the episode and validation logs, the progress bar and the named hooks that
+    :func:`_run_part` calls between chunks."""
+
+    def __init__(
+        self,
+        run: _Seeds,
+        core: Any,
+        part: int,
+        carries: list[Carry],
+        resume_metas: list[dict[str, Any]] | None,
+        wall0: float,
+    ) -> None:
+        from tqdm import tqdm
+
+        self.run, self.core, self.part, self.wall0 = run, core, part, wall0
+        self.n = n = len(carries)
+        tcfg = run.cfg.train
+        pcfg = run.cfg.part1 if part == 1 else run.cfg.part2
+        self.episodes, self.total_steps = pcfg.episodes, pcfg.total_steps
+        at: list[dict[str, Any] | None] = list(resume_metas) if resume_metas else [None] * n
+        self.logs = [_episode_log(d, part, tcfg.tensorboard, m)
+                     for d, m in zip(run.dirs, at, strict=True)]  # fmt: skip
+        self.chunk = make_chunk(run.agent, core, tcfg, self.episodes, self.total_steps,
+                                n_seeds=n if n > 1 else 0)  # fmt: skip
+        carry = _stack(carries) if n > 1 else carries[0]
+        # the donated buffers must be owned by this object alone
+        self.carry = jax.tree.map(lambda x: jnp.array(x, copy=True), carry)
+        _warn_no_update(self.carry, run.cfg, part, self.total_steps, n)
+        # the bar counts what ends the part: the step budget when one is set, else episodes
+        self.by_steps = self.total_steps > 0
+        self.bar = tqdm(
+            total=(self.total_steps if self.by_steps else self.episodes) * n,
+            initial=self._done_so_far(),
+            desc=f"part {part}",
+            unit="step" if self.by_steps else "ep",
+            disable=run.quiet or not tcfg.progress,
+            leave=False,
         )
-        for i, d in enumerate(seed_dirs)
-    ]
-    chunk = make_chunk(agent, core, tcfg, episodes, total_steps, n_seeds=n if n > 1 else 0)
-    carry = _stack(carries) if n > 1 else carries[0]
-    # the donated buffers must be owned by this function alone
-    carry = jax.tree.map(lambda x: jnp.array(x, copy=True), carry)
-    _warn_no_update(carry, cfg, part, total_steps, n)
-    # the bar counts what ends the part: the step budget when one is set, else episodes
-    by_steps = total_steps > 0
+        self.first_chunk = True
+        self.t_start = time.perf_counter()
+        step0 = int(np.max(jax.device_get(self.carry.global_step)))
+        val_every = tcfg.validate_every if core.kind != "attitude" else 0
+        self.every = {"checkpoint": tcfg.checkpoint_every, "snapshot": tcfg.snapshot_every,
+                      "validation": val_every}  # fmt: skip
+        self.last = {k: step0 // e if e else 0 for k, e in self.every.items()}
+        self.vlogs: list[ValidationLog] = []
+        self.val_scenario = None
+        if val_every:
+            self.val_scenario = validation_scenario(tcfg)
+            self.vlogs = [
+                ValidationLog(d / f"part{part}", part, None if m is None else int(m["global_step"]))
+                for d, m in zip(run.dirs, at, strict=True)
+            ]
 
-    def done_so_far(c: Carry) -> int:
-        if by_steps:
-            return int(np.sum(np.asarray(jax.device_get(c.step)).reshape(n)))
-        return sum(lg.episode for lg in logs)
+    # -- the loop -------------------------------------------------------------------------
 
-    bar = tqdm(
-        total=(total_steps if by_steps else episodes) * n,
-        initial=done_so_far(carry),
-        desc=f"part {part}",
-        unit="step" if by_steps else "ep",
-        disable=quiet or not tcfg.progress,
-        leave=False,
-    )
-    first_chunk = True
-    t_start = time.perf_counter()
-    last_ckpt = int(np.max(jax.device_get(carry.global_step))) // tcfg.checkpoint_every
-    snap_every = tcfg.snapshot_every
-    last_snap = int(np.max(jax.device_get(carry.global_step))) // snap_every if snap_every else 0
-    val_every = tcfg.validate_every if core.kind != "attitude" else 0
-    last_val = int(np.max(jax.device_get(carry.global_step))) // val_every if val_every else 0
-    vlogs: list[ValidationLog] = []
-    val_scenario = None
-    if val_every:
-        val_scenario = validation_scenario(tcfg)
-        vlogs = [
-            ValidationLog(d / f"part{part}", part,
-                          None if resume_step is None else int(resume_step[i]["global_step"]))
-            for i, d in enumerate(seed_dirs)
-        ]  # fmt: skip
+    def finished(self) -> bool:
+        """Whether every seed has reached the part's episode count or step budget."""
+        done = part_finished(self.carry, self.episodes, self.total_steps)
+        return bool(np.all(jax.device_get(done)))
 
-    def meta(i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
+    def run_chunk(self) -> tuple[Any, np.ndarray, np.ndarray, float]:
+        """One jitted chunk: its per-step output, each seed's global step after it, each
+        seed's steps per second and the run's wall time."""
+        n = self.n
+        steps_before = np.asarray(jax.device_get(self.carry.global_step)).reshape(n)
+        if self.first_chunk and not self.run.quiet:
+            _say(f"part {self.part}: compiling the training step (the first chunk waits for "
+                 "it, typically 20 s to a few minutes)")  # fmt: skip
+        self.first_chunk = False
+        t0 = time.perf_counter()
+        self.carry, out = self.chunk(self.carry)
+        out = jax.device_get(out)
+        dt = time.perf_counter() - t0
+        wall = self.wall0 + time.perf_counter() - self.t_start
+        steps = np.asarray(jax.device_get(self.carry.global_step)).reshape(n)
+        return out, steps, (steps - steps_before) / dt, wall
+
+    def due(self, hook: str, steps: np.ndarray) -> bool:
+        """Whether the chunk crossed the next multiple of ``hook``'s period (once each)."""
+        every = self.every[hook]
+        if not every or int(steps.max()) // every <= self.last[hook]:
+            return False
+        self.last[hook] = int(steps.max()) // every
+        return True
+
+    # -- the hooks ------------------------------------------------------------------------
+
+    def check_finite(self, out: Any, steps: np.ndarray) -> None:
+        """Stop at the first non-finite value of the chunk, then of the parameters."""
+        seeds, n = self.run.seeds, self.n
+        bad = _first_nonfinite(out, n)
+        if bad is not None:
+            i, j, code = bad
+            what = next(name for bit, name in NONFINITE.items() if code & bit)
+            step = int(np.asarray(out.global_step).reshape(n, -1)[i, j])
+            raise self._stopped(f"seed {seeds[i]}: {what} became non-finite at global step {step}")
+        for i in range(n):
+            param = _nonfinite_parameter(self.run.slice(self.carry.agent, i))
+            if param is not None:
+                raise self._stopped(f"seed {seeds[i]}: the parameter {param} became non-finite "
+                                    f"by global step {int(steps[i])}")  # fmt: skip
+
+    def log(self, out: Any, steps: np.ndarray, rates: np.ndarray, wall: float) -> None:
+        """The chunk's finished episodes as rows of each seed's ``episodes.csv``; the bar."""
+        per_seed = jax.tree.map(lambda x: np.asarray(x).reshape(self.n, -1), out)
+
+        def rows() -> None:
+            for i, log in enumerate(self.logs):
+                o = jax.tree.map(lambda x, i=i: x[i], per_seed)
+                for j in np.nonzero(o.done)[0]:
+                    log.add(int(o.global_step[j]), float(o.ep_return[j]), int(o.ep_length[j]),
+                            bool(o.success[j]), float(o.critic_loss[j]), float(o.actor_loss[j]),
+                            float(rates[i]), wall)  # fmt: skip
+                log.flush()
+
+        self._guarded(rows)
+        self.bar.n = self._done_so_far()
+        first = self.logs[0]
+        self.bar.set_postfix(steps_s=f"{rates.sum():.0f}", ep=first.episode,
+                             avg=f"{first.reward_avg:.1f}", step=int(steps.max()))  # fmt: skip
+
+    def snapshot(self) -> None:
+        """Each seed's actor as ``part<N>/snapshots/step_<global step>``."""
+        host = jax.device_get(self.carry)
+
+        def snapshots() -> None:
+            for i, d in enumerate(self.run.dirs):
+                ci = self.run.slice(host, i)
+                self._export(d / f"part{self.part}" / "snapshots", ci, i,
+                             f"step_{int(ci.global_step):09d}")  # fmt: skip
+
+        self._guarded(snapshots)
+
+    def validate(self, host: Any = None, final: bool = False) -> None:
+        """Score each seed's actor on the validation scenario (``host``: the carry, fetched
+        when None); with ``final``, a seed already scored at its step is skipped."""
+        host = jax.device_get(self.carry) if host is None else host
+        items = [(i, self.run.slice(host, i)) for i in range(self.n)]
+        run = self.run
+        self._guarded(lambda: _validate(
+            run.cfg, self.core, self.part, self.val_scenario,
+            [(run.dirs[i], int(run.seeds[i]), ci, self.vlogs[i], self.logs[i]) for i, ci in items],
+            run.quiet, final,
+        ))  # fmt: skip
+
+    def checkpoint(self, wall: float, host: Any = None, done: bool = False,
+                   where: str | None = None) -> None:  # fmt: skip
+        """Each seed's trainer state as a checkpoint of its folder (or of ``where`` in
+        it), after every episode row up to it is durable."""
+        host = jax.device_get(self.carry) if host is None else host
+
+        def save() -> None:
+            for log in self.logs:
+                log.sync()  # every row up to this checkpoint is durable before it commits
+            for i, d in enumerate(self.run.dirs):
+                ci = self.run.slice(host, i)
+                save_checkpoint(d / where if where else d, ci, self._meta(i, ci, done, wall))
+
+        self._guarded(save)
+
+    def end(self) -> tuple[Any, float]:
+        """The end of the part: its own checkpoint copy, the checkpoint marked done (the
+        commit point), then the policies and a last validation (``--resume`` redoes
+        whatever a kill left out); returns the host carry and the wall time."""
+        self.bar.close()
+        wall = self.wall0 + time.perf_counter() - self.t_start
+        host = jax.device_get(self.carry)
+        self.checkpoint(wall, host, done=True, where=f"part{self.part}")
+        self.checkpoint(wall, host, done=True)
+        if fault_point("export"):
+            crash()
+
+        def exports() -> None:
+            for i, d in enumerate(self.run.dirs):
+                ci = self.run.slice(host, i)
+                self._export(d / f"part{self.part}", ci, i)
+                self._export(d, ci, i)
+
+        self._guarded(exports)
+        if self.every["validation"]:
+            self.validate(host, final=True)
+        return host, wall
+
+    def close(self) -> None:
+        self.bar.close()
+        for log in self.logs:
+            log.close()
+
+    # -- helpers --------------------------------------------------------------------------
+
+    def _done_so_far(self) -> int:
+        if self.by_steps:
+            return int(np.sum(np.asarray(jax.device_get(self.carry.step)).reshape(self.n)))
+        return sum(log.episode for log in self.logs)
+
+    def _export(self, folder: Path, carry: Carry, i: int, stem: str = "policy") -> None:
+        export_actor(folder, carry, self.run.cfg, self.core, self.part, int(self.run.seeds[i]),
+                     stem)  # fmt: skip
+
+    def _meta(self, i: int, c: Carry, done: bool, wall: float) -> dict[str, Any]:
         return {
-            "part": part,
+            "part": self.part,
             "part_done": done,
-            "seed": int(seeds[i]),
+            "seed": int(self.run.seeds[i]),
             "global_step": int(c.global_step),
             "step": int(c.step),
             "episode": int(c.episode),
             "wall_time_s": wall,
-            "reward_window": list(logs[i].window),
-            "config": config_to_dict(cfg),
+            "reward_window": list(self.logs[i].window),
+            "config": config_to_dict(self.run.cfg),
         }
 
-    def checkpoint(c_all: Carry, done: bool, wall: float, where: str | None = None) -> None:
-        host = jax.device_get(c_all)
-        for lg in logs:
-            lg.sync()  # every row up to this checkpoint is durable before it commits
-        for i, d in enumerate(seed_dirs):
-            ci = _slice(host, i if n > 1 else None)
-            save_checkpoint(d / where if where else d, ci, meta(i, ci, done, wall))
-
-    def stopped(why: str) -> TrainingError:
+    def _stopped(self, why: str) -> TrainingError:
         try:
-            good = find_checkpoints(seed_dirs[0])[0]
+            good = find_checkpoints(self.run.dirs[0])[0]
         except OSError:
             good = []
         if not good:
@@ -553,114 +726,19 @@ def _run_part(
         else:
             kept = (f"the last complete checkpoint (global step {good[0].global_step}) is "
                     f"kept; 'auvpf train --resume' continues from it")  # fmt: skip
-        return TrainingError(f"part {part}: {why}; training stopped, {kept}")
+        return TrainingError(f"part {self.part}: {why}; training stopped, {kept}")
 
-    def guarded(fn: Callable[[], None]) -> None:
+    def _guarded(self, fn: Callable[[], None]) -> None:
         try:
             fn()
         except OSError as exc:
-            raise stopped(describe_os_error(exc)) from None
+            raise self._stopped(describe_os_error(exc)) from None
 
-    def validate(host: Any, final: bool = False) -> None:
-        items = [(i, _slice(host, i if n > 1 else None)) for i in range(n)]
-        _validate(cfg, core, part, val_scenario,
-                  [(seed_dirs[i], int(seeds[i]), ci, vlogs[i], logs[i]) for i, ci in items],
-                  quiet, final)  # fmt: skip
 
-    try:
-        while True:
-            if bool(np.all(jax.device_get(part_finished(carry, episodes, total_steps)))):
-                break
-            steps_before = np.asarray(jax.device_get(carry.global_step)).reshape(n)
-            if first_chunk and not quiet:
-                _say(f"part {part}: compiling the training step (the first chunk waits for it, "
-                     "typically 20 s to a few minutes)")  # fmt: skip
-            first_chunk = False
-            t0 = time.perf_counter()
-            carry, out = chunk(carry)
-            out = jax.device_get(out)
-            dt = time.perf_counter() - t0
-            wall = wall0 + time.perf_counter() - t_start
-            steps_after = np.asarray(jax.device_get(carry.global_step)).reshape(n)
-            bad = _first_nonfinite(out, n)
-            if bad is not None:
-                i, j, code = bad
-                what = next(name for bit, name in NONFINITE.items() if code & bit)
-                step = int(np.asarray(out.global_step).reshape(n, -1)[i, j])
-                raise stopped(f"seed {seeds[i]}: {what} became non-finite at global step {step}")
-            for i in range(n):
-                param = _nonfinite_parameter(_slice(carry.agent, i if n > 1 else None))
-                if param is not None:
-                    raise stopped(f"seed {seeds[i]}: the parameter {param} became non-finite "
-                                  f"by global step {int(steps_after[i])}")  # fmt: skip
-            rates = (steps_after - steps_before) / dt
-            per_seed = jax.tree.map(lambda x: np.asarray(x).reshape(n, -1), out)
-
-            def log_chunk(per_seed: Any = per_seed, rates: Any = rates, wall: float = wall) -> None:
-                for i in range(n):
-                    o = jax.tree.map(lambda x, i=i: x[i], per_seed)
-                    for j in np.nonzero(o.done)[0]:
-                        logs[i].add(
-                            int(o.global_step[j]),
-                            float(o.ep_return[j]),
-                            int(o.ep_length[j]),
-                            bool(o.success[j]),
-                            float(o.critic_loss[j]),
-                            float(o.actor_loss[j]),
-                            float(rates[i]),
-                            wall,
-                        )
-                    logs[i].flush()
-
-            guarded(log_chunk)
-            bar.n = done_so_far(carry)
-            bar.set_postfix(
-                steps_s=f"{rates.sum():.0f}",
-                ep=logs[0].episode,
-                avg=f"{logs[0].reward_avg:.1f}",
-                step=int(steps_after.max()),
-            )
-            if snap_every and int(steps_after.max()) // snap_every > last_snap:
-                last_snap = int(steps_after.max()) // snap_every
-                host = jax.device_get(carry)
-
-                def snapshots(host: Any = host) -> None:
-                    for i, d in enumerate(seed_dirs):
-                        ci = _slice(host, i if n > 1 else None)
-                        name = f"step_{int(ci.global_step):09d}"
-                        export_actor(d / f"part{part}" / "snapshots", ci, cfg, core, part,
-                                int(seeds[i]), name)  # fmt: skip
-
-                guarded(snapshots)
-            if val_every and int(steps_after.max()) // val_every > last_val:
-                last_val = int(steps_after.max()) // val_every
-                guarded(lambda carry=carry: validate(jax.device_get(carry)))
-            mark = int(steps_after.max()) // tcfg.checkpoint_every
-            if mark > last_ckpt:
-                last_ckpt = mark
-                guarded(lambda carry=carry, wall=wall: checkpoint(carry, False, wall))
-        bar.close()
-        wall = wall0 + time.perf_counter() - t_start
-        host = jax.device_get(carry)
-        # the end of a part: its own checkpoint copy, the checkpoint marked done (the
-        # commit point), then the policies; --resume redoes whatever a kill left out
-        guarded(lambda: checkpoint(host, True, wall, where=f"part{part}"))
-        guarded(lambda: checkpoint(host, True, wall))
-        if fault_point("export"):
-            crash()
-
-        def exports() -> None:
-            for i, d in enumerate(seed_dirs):
-                ci = _slice(host, i if n > 1 else None)
-                export_actor(d / f"part{part}", ci, cfg, core, part, int(seeds[i]))
-                export_actor(d, ci, cfg, core, part, int(seeds[i]))
-
-        guarded(exports)
-        if val_every:
-            guarded(lambda: validate(host, final=True))
-    finally:
-        bar.close()
-        for lg in logs:
-            lg.close()
-    finals = [_slice(host, i if n > 1 else None) for i in range(n)]
-    return [jax.tree.map(jnp.asarray, c) for c in finals], wall
+def _episode_log(folder: Path, part: int, tensorboard: bool, meta: dict | None) -> EpisodeLog:
+    """The episode log of a seed's part: new, or continued at a checkpoint's ``meta``."""
+    if meta is None:
+        return EpisodeLog(folder, part, tensorboard=tensorboard, note=_say)
+    return EpisodeLog(folder, part, int(meta["global_step"]), tensorboard,
+                      meta.get("reward_window"), episodes=int(meta["episode"]),
+                      note=_say)  # fmt: skip
