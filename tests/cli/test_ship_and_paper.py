@@ -152,7 +152,10 @@ def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
         assert header.startswith("time,x,y,z")
         assert metrics[name]["steps"] > 1000
     report = (out / "report.md").read_text()
-    assert "| td3-paper | ddpg-paper | pid |" in report
+    from auvpf.cli.paper import PAPER_CONTROLLERS
+
+    shown = [n for n in PAPER_CONTROLLERS if n in metrics]  # the command's order
+    assert "| " + " | ".join(shown) + " |" in report
     for stem in ("fig7_path_3d", "fig8_path_errors", "fig9_control_inputs",
                  "fig10_kinematic_errors"):  # fmt: skip
         assert (out / "figures" / f"{stem}.png").stat().st_size > 5000
