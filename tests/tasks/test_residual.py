@@ -39,7 +39,9 @@ def test_a_zero_correction_is_the_pid_closed_loop(guidance, gain):
         s, *_ = step(s, jnp.zeros(3))
         worst = max(worst, float(jnp.max(jnp.abs(s.eta[:3] - p.eta[:3]))))
     assert worst < 1e-3
-    assert float(p.eta[0]) > 300.0  # the run went somewhere: 300 s along the path
+    # the run went somewhere: both passed the same waypoints (the paper's first leg is
+    # ≈ 127 m long, so 300 s at ≈ 1.5 m/s passes at least one)
+    assert int(s.segment) == int(p.segment) >= 1
 
 
 def test_the_base_is_the_pid_of_the_first_observation():
