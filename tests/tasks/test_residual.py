@@ -124,3 +124,25 @@ def test_the_onnx_contract_refuses_a_residual_policy(tmp_path):
     assert policy.task_overrides["residual"] == 0.3  # evaluated with its own bound
     with pytest.raises(PolicyError, match=r"res\.json.*residual = 0\.3: a residual policy"):
         deployment_contract(policy, {"json": tmp_path / "res.json"})
+
+
+def test_a_residual_policy_is_refused_by_an_env_without_its_pid():
+    """check_compatible (every evaluation) refuses a residual policy on an env whose
+    actions are torques, and the other way round."""
+    from auvpf.control.policy import load_policy
+    from auvpf.evaluation.controllers import check_compatible, controller_task
+
+    policy = load_policy("td3-residual")
+    assert controller_task(policy)["residual"] == 0.3
+    plain = make_core("fixed", TaskConfig(observation=policy.task_overrides["observation"]),
+                      waypoints=WP)  # fmt: skip
+    with pytest.raises(ValueError, match=r"controller r: trained with residual = 0\.3"):
+        check_compatible("r", policy, plain)
+    check_compatible("r", policy, make_core("fixed", plain.config.replace(residual=0.3),
+                                            waypoints=WP))  # fmt: skip
+    with pytest.raises(ValueError, match=r"trained with residual = 0 .* has residual = 0\.3"):
+        check_compatible(
+            "t",
+            load_policy("td3"),
+            make_core("fixed", TaskConfig(observation="invariant_tau", residual=0.3), waypoints=WP),
+        )

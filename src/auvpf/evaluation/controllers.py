@@ -160,6 +160,14 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
                     f"controller {name}: trained for {key} = {list(got)}, but the scenario's "
                     f"vehicle has {key} = {want} (retrain it for this vehicle)"
                 )
+    overrides = getattr(policy, "task_overrides", None)
+    want_r = float(overrides.get("residual", 0.0)) if isinstance(overrides, Mapping) else 0.0
+    if core is not None and abs(want_r - float(core.config.residual)) > 1e-12:
+        raise ValueError(
+            f"controller {name}: trained with residual = {want_r:g} (a correction of the "
+            f"LOS + PID's action), but the environment has residual = {core.config.residual:g}"
+            " (build it with the controller's task settings: Scenario.make_env(controller_task))"
+        )
     size = getattr(policy, "obs_size", None)
     if core is not None and isinstance(size, int) and size != core.obs_size:
         raise ValueError(
