@@ -194,9 +194,10 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
     where = str(files["json"]) if files else repr(policy)
     config = _task_config(policy, where)
     variant = policy.task_overrides.get("observation", config.observation)
-    if float(policy.task_overrides.get("residual", config.residual)) > 0:
+    residual = policy.task_overrides.get("residual", config.residual)
+    if float(residual) > 0:
         raise PolicyError(
-            f"{where}: residual = {policy.task_overrides.get('residual', config.residual)!r}: "
+            f"{where}: residual = {residual!r}: "
             "a residual policy's torques need the LOS + PID it corrects, which the exported "
             "graph does not hold; run it with auvpf (docs/model.md, Residual control)"
         )

@@ -222,11 +222,13 @@ class TaskCore:
             state = state._replace(dist=_dist.init_state(c.disturbance, key, c.dt, levels))
         if self._guided:
             state = state._replace(guide=jnp.zeros(2, f32))
-        if self.config.residual > 0:
-            m = self.measured(state)
-            theta_e, psi_e, u_e, *_ = self._errors(m)
-            state = state._replace(base=self._pid_base(m, jnp.zeros(3, f32), theta_e, psi_e, u_e))
-        return state, self.observe(state)
+        if self.config.residual == 0:
+            return state, self.observe(state)
+        # residual control: the base PID's first step on the observation's own errors
+        m = self.measured(state)
+        theta_e, psi_e, u_e, *_ = self._errors(m)
+        state = state._replace(base=self._pid_base(m, jnp.zeros(3, f32), theta_e, psi_e, u_e))
+        return state, self._obs(m, theta_e, psi_e, u_e)
 
     # ------------------------------------------------------------------ guidance
     @property
@@ -301,12 +303,13 @@ class TaskCore:
         return jnp.stack([integral, action]).astype(f32)
 
     def applied_action(self, s: EnvState, action: Array) -> Array:
-        """The action the actuators get: ``action`` itself, or in residual mode the base
-        PID's action plus ``residual`` times ``action`` (each clipped to [-1, 1])."""
-        a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+        """The action the actuators get: ``action`` itself (eq. 12 clips it), or in residual
+        mode the base PID's action plus ``residual`` times ``action`` (each clipped to
+        [-1, 1])."""
         r = self.config.residual
         if r == 0:
-            return a
+            return action
+        a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
         return jnp.clip(s.base[1] + jnp.float32(r) * a, -1.0, 1.0)
 
     # ------------------------------------------------------------------ actions
@@ -361,7 +364,7 @@ class TaskCore:
         """Actuators (residual base, eq. 12, eq. 13), disturbances, one RK4 step and the
         waypoint switch: ``(next state, reached the last waypoint, plant facts)``."""
         c = self.config
-        tau_cmd = self.action_to_tau(self.applied_action(s, action) if c.residual > 0 else action)
+        tau_cmd = self.action_to_tau(self.applied_action(s, action))
         tau = self.filter_tau(s.tau, tau_cmd)
         # the current is static configuration; a zero current (the default) skips its terms
         current = jnp.asarray(c.current, jnp.float32) if any(c.current) else None
