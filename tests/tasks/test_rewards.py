@@ -91,3 +91,44 @@ def test_a_new_term_is_one_entry_in_the_registry(tmp_path):
                          env=env, check=False)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     assert [float(v) for v in out.stdout.split()] == [-4.0, -4.0]
+
+
+def test_the_rate_and_correction_terms_by_hand():
+    """The two terms beyond the paper: ``tau_rate`` is c1, c2's rate half alone, and
+    ``correction`` the size of the residual correction actually applied (after the clip)."""
+    from auvpf.tasks.rewards import RewardWeights
+
+    w = RewardWeights(c1=0.0, c2=0.0, c_rate=0.2, c_res=0.5)
+    cfg = TaskConfig(filter_time_constant=0.0, residual=0.3, reward=w)
+    core = make_core("fixed", cfg, waypoints=WP)
+    s, _ = core.reset(jax.random.key(0))
+    base = np.asarray(s.base[1], float)
+    a = np.array([0.2, -0.3, 0.5])
+    _, _, _, _, _, info = core.step(s, jnp.asarray(a, jnp.float32))
+    t = info["reward_terms"]
+    applied = np.clip(base + 0.3 * a, -1.0, 1.0)
+    corr = applied - base
+    assert float(t["correction"]) == pytest.approx(-0.5 * (abs(corr[1]) + abs(corr[2])), rel=1e-5)
+    # from τ = 0 with no filter: τ_n' = the applied action's τ_n over Δt = 0.1 s
+    lo, hi = np.asarray(core.vehicle.tau_min), np.asarray(core.vehicle.tau_max)
+    tau_n = (lo + 0.5 * (applied + 1.0) * (hi - lo)) / np.asarray(core.vehicle.tau_scale)
+    rate = abs(tau_n[1]) / 0.1 + abs(tau_n[2]) / 0.1
+    assert float(t["tau_rate"]) == pytest.approx(-0.2 * rate, rel=1e-5)
+    assert float(t["tau_q"]) == 0.0 and float(t["tau_r"]) == 0.0
+
+
+def test_the_terms_beyond_the_paper_are_off_by_default():
+    """Default weights 0: the reward of a step is eq. (16)'s sum of the paper's terms (float32
+    sums in another order: 1e-6), and without residual control the correction is 0. The
+    regression pins hold the reward to the bit."""
+    core = make_core("fixed", TaskConfig(), waypoints=WP)
+    s, _ = core.reset(jax.random.key(0))
+    _, _, reward, _, _, info = core.step(s, jnp.array([0.2, -0.3, 0.5]))
+    t = info["reward_terms"]
+    assert float(t["tau_rate"]) == 0.0 and float(t["correction"]) == 0.0
+    paper = ("linear", "theta_atan", "psi_atan", "u_atan", "tau_q", "tau_r")
+    pf = np.float32(t["linear"]) + np.float32(t["theta_atan"]) + np.float32(t["psi_atan"])
+    pf = pf + np.float32(t["u_atan"])
+    sm = np.float32(t["tau_q"]) + np.float32(t["tau_r"])
+    assert set(paper) | {"tau_rate", "correction"} == {x.name for x in REWARD_TERMS}
+    assert float(reward) == pytest.approx(float(pf + sm), rel=1e-6)

@@ -344,7 +344,11 @@ class TaskCore:
         theta_e, psi_e, u_e = errors[:3]
         # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
         scale = jnp.asarray(self.vehicle.tau_scale)
-        inputs = RewardInputs(theta_e, psi_e, u_e, ns.tau / scale, (ns.tau - s.tau) / scale / c.dt)
+        no_base = jnp.zeros(3, jnp.float32)
+        correction = self.applied_action(s, action) - s.base[1] if c.residual > 0 else no_base
+        inputs = RewardInputs(
+            theta_e, psi_e, u_e, ns.tau / scale, (ns.tau - s.tau) / scale / c.dt, correction
+        )
         reward, terms = reward_terms(c.reward, inputs)
         failure = self._failure(ns)
         failed = failure > 0

@@ -40,6 +40,7 @@ class RewardInputs(NamedTuple):
     u_e: Any  # surge speed error u_e [m/s]
     tau_n: Any  # (3,) applied torques divided by their limits [1]
     dtau_n: Any  # (3,) their change over the step, per second [1/s]
+    correction: Any  # (3,) residual mode: the applied action minus the base PID's [1]; else 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +89,15 @@ REWARD_TERMS: tuple[RewardTerm, ...] = (
                lambda x: _abs(x.tau_n[1]) + _abs(x.dtau_n[1])),
     RewardTerm("tau_r", "smoothing", "c2", 0.1, "Smoothing weight on |τ_r| + |τ_r'|.",
                lambda x: _abs(x.tau_n[2]) + _abs(x.dtau_n[2])),
+    # beyond the paper (default 0: the reward is eq. 16 exactly): the rate half of c1, c2
+    # alone, and the size of a residual controller's correction (docs/model.md)
+    RewardTerm("tau_rate", "smoothing", "c_rate", 0.0,
+               "Weight on |τ_q'| + |τ_r'| alone (the rate half of c1, c2).",
+               lambda x: _abs(x.dtau_n[1]) + _abs(x.dtau_n[2])),
+    RewardTerm("correction", "smoothing", "c_res", 0.0,
+               "Weight on the residual correction's |Δa_q| + |Δa_r| (action units; "
+               "0 unless ``task.residual`` > 0).",
+               lambda x: _abs(x.correction[1]) + _abs(x.correction[2])),
 )  # fmt: skip
 
 
