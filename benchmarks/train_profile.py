@@ -8,8 +8,9 @@ step between two rows that differ only in it:
 - ``collect``: the paper's config with no update at all (``learning_starts``
   past the run): actor forward, exploration noise, env step, replay insert;
 - ``paper``: + one TD3 update per step (critic every step, actor and targets
-  every 2nd, batch 64): the update;
-- ``paper-b256``: the same with batch 256: the share that scales with the batch;
+  every 2nd, batch 128, Table 1): the update;
+- ``paper-b256``: the same with batch 256 (128 rows more): the share that scales
+  with the batch;
 - ``paper-chunk100``: chunks of 100 steps instead of 1,000: the host round-trip
   per chunk (logs, flags);
 - ``recipe``: the recipe's Part I (13 inputs, CAPS): CAPS and the wider input;
@@ -17,6 +18,14 @@ step between two rows that differ only in it:
 - ``residual-dr``: controller row M's Part I (residual PID, ILOS off in Part I's
   attitude task, every disturbance model): the disturbance models and the PID;
 - ``paper-vmapK``: K seeds vmapped in one process (steps/s per seed).
+
+Each row also reports the update's arithmetic, counted by XLA
+(``compiled.cost_analysis()``): the critic half (target, critic gradient, Adam)
+every update and the actor half (actor gradient through Q_1, CAPS, Adam, soft
+targets) every ``policy_delay``-th, as MFLOP per env step, and the rate it
+reaches; and ``matmul`` measures the dense rate of this core in the same run
+(a (128, 200) x (200, 200) float32 product in a scan), the ceiling that rate is
+compared with.
 
 Run by hand (not part of the tests)::
 
@@ -48,12 +57,77 @@ VARIANTS: dict[str, dict] = {
     "paper-vmap1": {"config": None, "seeds": 1},
     "paper-vmap2": {"config": None, "seeds": 2},
     "paper-vmap4": {"config": None, "seeds": 4},
+    "matmul": {},
 }  # fmt: skip
+
+
+def _flops(fn, *args) -> float:
+    """XLA's count of the floating-point operations of ``fn(*args)`` (both branches of a
+    ``cond`` are counted)."""
+    import jax
+
+    ca = jax.jit(fn).lower(*args).compile().cost_analysis()
+    ca = ca[0] if isinstance(ca, list) else ca
+    return float(ca.get("flops", float("nan")))
+
+
+def update_flops(agent, obs_size: int) -> dict:
+    """MFLOP of one TD3 update's critic half and actor half, and per env step."""
+    import jax
+    import jax.numpy as jnp
+
+    from auvpf.agents.replay import Batch
+
+    c = agent.config
+    b = c.batch_size
+    batch = Batch(jnp.ones((b, obs_size)), jnp.zeros((b, 3)), jnp.zeros(b),
+                  jnp.ones((b, obs_size)), jnp.zeros(b))  # fmt: skip
+    state = agent.init(jax.random.PRNGKey(0))
+    both = _flops(agent.update, state, batch, jax.random.PRNGKey(1))
+
+    def critic_half(st, bt, key):
+        y = agent.critic_target(st, bt, agent.smoothing_noise(key, bt.action.shape))
+
+        def loss(p):
+            return jnp.mean((agent.q_values(p, bt.obs, bt.action) - y[None]) ** 2, -1).sum()
+
+        g = jax.grad(loss)(st.critic)
+        upd, _ = agent.critic_tx.update(g, st.critic_opt, st.critic)
+        return upd
+
+    critic = _flops(critic_half, state, batch, jax.random.PRNGKey(1))
+    actor = both - critic
+    return {"mflop_critic": critic / 1e6, "mflop_actor": actor / 1e6,
+            "mflop_per_step": (critic + actor / c.policy_delay) / 1e6}  # fmt: skip
+
+
+def matmul_rate(n_iter: int = 3000) -> float:
+    """GFLOP/s of a (128, 200) x (200, 200) float32 product repeated in a scan."""
+    import jax
+    import jax.numpy as jnp
+
+    w = jax.random.normal(jax.random.PRNGKey(0), (200, 200)) * 0.05
+
+    @jax.jit
+    def run(x):
+        return jax.lax.scan(lambda h, _: (jnp.tanh(h @ w), None), x, None, length=n_iter)[0]
+
+    x = jnp.ones((128, 200))
+    jax.block_until_ready(run(x))
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        jax.block_until_ready(run(x))
+        best = min(best, time.perf_counter() - t)
+    return 2 * 128 * 200 * 200 * n_iter / best / 1e9
 
 
 def worker(name: str, steps: int) -> dict:
     """Measure one variant in this (already pinned) process."""
     import jax
+
+    if name == "matmul":
+        return {"gflops": matmul_rate()}
 
     from auvpf.agents.td3 import TD3
     from auvpf.training.config import load_config
@@ -89,8 +163,11 @@ def worker(name: str, steps: int) -> dict:
         carry, _ = chunk(carry)
     jax.block_until_ready(carry)
     dt = time.perf_counter() - t
-    return {"steps_per_s_per_seed": n_chunks * per / dt, "seeds": max(n, 1),
-            "first_chunk_s": compile_s}  # fmt: skip
+    out = {"steps_per_s_per_seed": n_chunks * per / dt, "seeds": max(n, 1),
+           "first_chunk_s": compile_s}  # fmt: skip
+    if cfg.train.learning_starts < 10**9:
+        out.update(update_flops(agent, core.obs_size))
+    return out
 
 
 def main() -> None:
@@ -119,11 +196,19 @@ def main() -> None:
             continue
         res[name] = json.loads(out.stdout.strip().splitlines()[-1])
         r = res[name]
+        if name == "matmul":
+            print(f"{name:15s} {r['gflops']:8.1f} GFLOP/s dense float32", flush=True)
+            continue
         print(f"{name:15s} {r['steps_per_s_per_seed']:8.0f} steps/s per seed "
               f"({1e6 / r['steps_per_s_per_seed']:7.0f} µs/step; first chunk "
               f"{r['first_chunk_s']:.1f} s)", flush=True)  # fmt: skip
+        if "mflop_per_step" in r:
+            rate = r["mflop_per_step"] * r["steps_per_s_per_seed"] * r["seeds"] / 1e3
+            print(f"{'':15s} update: {r['mflop_critic']:.1f} MFLOP critic half + "
+                  f"{r['mflop_actor']:.1f} actor half = {r['mflop_per_step']:.1f} per env "
+                  f"step, {rate:.1f} GFLOP/s", flush=True)  # fmt: skip
     print(f"load average after: {os.getloadavg()}")
-    us = {k: 1e6 / v["steps_per_s_per_seed"] for k, v in res.items()}
+    us = {k: 1e6 / v["steps_per_s_per_seed"] for k, v in res.items() if k != "matmul"}
 
     def diff(a: str, b: str) -> str:
         return f"{us[a] - us[b]:.0f}" if a in us and b in us else "–"
@@ -131,8 +216,8 @@ def main() -> None:
     print("\n| piece | µs per env step | from |\n|---|---|---|")
     for piece, a, b in (
         ("collection (actor, noise, env step, replay insert)", "collect", None),
-        ("one TD3 update (batch 64, actor every 2nd step)", "paper", "collect"),
-        ("batch 64 → 256", "paper-b256", "paper"),
+        ("one TD3 update (batch 128, actor every 2nd step)", "paper", "collect"),
+        ("batch 128 → 256 (128 rows more)", "paper-b256", "paper"),
         ("host round-trip: chunks of 100 instead of 1,000 steps", "paper-chunk100", "paper"),
         ("CAPS (λ_T, λ_S)", "recipe", "recipe-nocaps"),
         ("13 inputs and the recipe's Part I, without CAPS", "recipe-nocaps", "paper"),

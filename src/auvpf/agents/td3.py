@@ -39,15 +39,16 @@ from auvpf.agents.replay import Batch
 __all__ = ["TD3", "AgentState", "UpdateInfo", "caps_terms"]
 
 
-def caps_terms(act: Any, obs: Array, next_obs: Array, key: Array | None, sigma: float
-               ) -> tuple[Array, Array]:  # fmt: skip
+def caps_terms(act: Any, obs: Array, next_obs: Array, key: Array | None, sigma: float,
+               a: Array | None = None) -> tuple[Array, Array]:  # fmt: skip
     """CAPS temporal and spatial terms of an actor ``act(obs) -> action``.
 
     Returns ``(L_T, L_S)``: the batch means of ||act(s) - act(s')||_2 and of
     ||act(s) - act(s~)||_2 with s~ = s + sigma N(0, I) drawn from ``key`` (L_S = 0
-    when ``key`` is None).
+    when ``key`` is None). ``a`` is ``act(obs)`` where the caller has it already (the
+    actor loss does: one forward pass and one backward pass fewer).
     """
-    a = act(obs)
+    a = act(obs) if a is None else a
     l_t = jnp.mean(_safe_norm(a - act(next_obs)))
     if key is None:
         return l_t, jnp.zeros((), a.dtype)
@@ -198,12 +199,13 @@ class TD3:
 
         def actor_step(s: AgentState) -> tuple[AgentState, Array]:
             def actor_loss_fn(params: Any) -> Array:
-                q = self.q1_value(s.critic, batch.obs, self.act(params, batch.obs))
+                a = self.act(params, batch.obs)
+                q = self.q1_value(s.critic, batch.obs, a)
                 loss = -q.mean()
                 if caps:
                     l_t, l_s = caps_terms(
                         lambda o: self.act(params, o), batch.obs, batch.next_obs, k_caps,
-                        c.caps_sigma,
+                        c.caps_sigma, a,
                     )  # fmt: skip
                     k = jax.lax.stop_gradient(jnp.abs(q).mean()) if c.caps_q_scale else 1.0
                     loss = loss + k * (c.caps_temporal * l_t + c.caps_spatial * l_s)
