@@ -64,7 +64,7 @@ def load(spec: str):
     return resolve_policy(spec)
 
 
-def engine_times(spec: str, n: int) -> dict[str, float]:
+def engine_times(spec: str, n: int, precision: str = "float64") -> dict[str, float]:
     """Two identical engine calls on n Part II runs: with and without compilation."""
     from auvpf.evaluation.engine import run_policies
     from auvpf.evaluation.scenarios import make_scenario
@@ -74,7 +74,7 @@ def engine_times(spec: str, n: int) -> dict[str, float]:
     out = {}
     for label in ("first", "second"):
         t0, c0 = time.perf_counter(), time.process_time()
-        (lanes,) = run_policies(sc, [policy])
+        (lanes,) = run_policies(sc, [policy], precision=precision)
         out[f"{label}_wall_s"] = time.perf_counter() - t0
         out[f"{label}_cpu_s"] = time.process_time() - c0
     out["steps"] = float(sum(lane.metrics["steps"] for lane in lanes))
@@ -123,6 +123,11 @@ def main() -> None:
     p.add_argument("--gym-runs", type=int, default=3, help="runs timed in the Gymnasium loop")
     p.add_argument("--memory-runs", type=int, default=1000, help="paper-path runs (0: skip)")
     p.add_argument("--memory-controller", default="td3-paper")
+    p.add_argument(
+        "--precisions",
+        default="float64,float32",
+        help="the MLP lanes' arithmetic, each timed (docs/evaluation.md, Precision)",
+    )
     p.add_argument("--json", default=None, help="write the results here")
     a = p.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")]
@@ -135,18 +140,22 @@ def main() -> None:
         print(f"\n{spec}: Gymnasium loop {gym_rate:.3f} runs/s, "
               f"{g['steps'] / g['wall_s']:,.0f} vehicle-steps/s ({g['runs']:.0f} runs, "
               f"{g['wall_s']:.1f} s wall, {g['cpu_s']:.1f} s CPU)")  # fmt: skip
-        print("      N | with compile [s] | run [s] (CPU) | runs/s | vehicle-steps/s | speed-up")
+        print(
+            "      N | precision | with compile [s] | run [s] (CPU) | runs/s | "
+            "vehicle-steps/s | speed-up"
+        )
         rows = []
         for n in sizes:
-            e = engine_times(spec, n)
-            rate = n / e["second_wall_s"]
-            row = {"n": n, **e, "runs_per_s": rate,
-                   "steps_per_s": e["steps"] / e["second_wall_s"],
-                   "speedup": rate / gym_rate}  # fmt: skip
-            rows.append(row)
-            print(f"  {n:5d} | {e['first_wall_s']:16.2f} | {e['second_wall_s']:7.2f} "
-                  f"({e['second_cpu_s']:5.2f}) | {rate:6.1f} | {row['steps_per_s']:15,.0f} | "
-                  f"{row['speedup']:7.0f}x")  # fmt: skip
+            for prec in a.precisions.split(","):
+                e = engine_times(spec, n, prec)
+                rate = n / e["second_wall_s"]
+                row = {"n": n, "precision": prec, **e, "runs_per_s": rate,
+                       "steps_per_s": e["steps"] / e["second_wall_s"],
+                       "speedup": rate / gym_rate}  # fmt: skip
+                rows.append(row)
+                print(f"  {n:5d} | {prec:9s} | {e['first_wall_s']:16.2f} | "
+                      f"{e['second_wall_s']:7.2f} ({e['second_cpu_s']:5.2f}) | {rate:6.1f} | "
+                      f"{row['steps_per_s']:15,.0f} | {row['speedup']:7.0f}x")  # fmt: skip
         results[spec] = {"gym": {**g, "runs_per_s": gym_rate}, "engine": rows}
     if a.memory_runs > 0:
         m = memory(a.memory_controller, a.memory_runs)

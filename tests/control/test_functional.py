@@ -13,9 +13,9 @@ from auvpf.control.policy import Policy, load_policy
 ULP = 1.2e-7  # one float32 step at 1.0: the actions are float32 in [-1, 1]
 
 
-def run_fn(policy, observations):
+def run_fn(policy, observations, precision="float64"):
     """The functional controller stepped over a sequence of observations (jitted scan)."""
-    fn, params = functional_controller(policy)
+    fn, params = functional_controller(policy, precision)
     p = device_params(params)
 
     def body(state, obs):
@@ -69,3 +69,27 @@ def test_only_known_controllers_with_their_own_predict_are_converted():
         from auvpf.control.functional import mlp_fn
 
         mlp_fn((10, 3), "swish", "tanh")
+
+
+def test_a_float32_mlp_is_predict_within_float32_rounding_and_runs_in_float32():
+    """The fast path (``precision="float32"``): float32 params and products, the action
+    within the stated tolerance of the float64 ``predict`` (docs/evaluation.md,
+    Precision): every component within 1e-3 and 99.9 % of them within 1e-4, on
+    observations over the policies' range (measured on 60,000 components: at most
+    2.8e-4 for td3-paper, whose pre-activations cancel most; 99.9 % within 1.4e-5)."""
+    for name, size in (("td3-paper", 10), ("td3", 13), ("td3-residual", 11)):
+        policy = load_policy(name)
+        obs = np.random.default_rng(2).uniform(-1.5, 1.5, (2000, size)).astype(np.float32)
+        expected = np.stack([policy.predict(o)[0] for o in obs])
+        fn, params = functional_controller(policy, "float32")
+        assert all(w.dtype == np.float32 and b.dtype == np.float32 for w, b in params)
+        assert all(x.dtype == np.float32 for x in jax.tree_util.tree_leaves(device_params(params)))
+        got = run_fn(policy, obs, "float32")
+        diff = np.abs(got - expected)
+        assert diff.max() <= 1e-3 and np.quantile(diff, 0.999) <= 1e-4
+        assert diff.max() > 0  # it is another computation, not float64
+    # the PID has no float32 path: its params stay float64 whatever is asked
+    fn, params = functional_controller(PidPolicy(PidGains()), "float32")
+    assert fn.kind == "pid" and np.asarray(params).dtype == np.float64
+    with pytest.raises(ValueError, match="precision 'float16' is not known"):
+        functional_controller(load_policy("td3"), "float16")

@@ -204,3 +204,27 @@ def test_a_scenarios_core_is_its_environments_core(spec, short_path_file):
         env = sc.make_env(task)
         assert sc.make_core(task) == env.unwrapped.core
         env.close()
+
+
+@pytest.mark.slow
+def test_float32_lanes_give_the_float64_metrics_within_the_stated_tolerance():
+    """The fast path's stated closed-loop tolerance (docs/evaluation.md, Precision): the
+    same runs completed, and each run's 3D RMS within 2 % of the float64 run's (0.5 %
+    measured on these policies); a run is no longer the same to the bit."""
+    sc = make_scenario("part2", seeds=4, seed_start=1000, max_time_s=400.0)
+    policies = [load_policy("td3"), load_policy("td3-residual"), PidPolicy()]
+    exact = run_policies(sc, policies, spectral=False)
+    fast = run_policies(sc, policies, spectral=False, precision="float32")
+    differs = 0
+    for a_runs, b_runs in zip(exact, fast, strict=True):
+        for a, b in zip(a_runs, b_runs, strict=True):
+            assert a.metrics["completed"] == b.metrics["completed"]
+            rms = a.metrics["path_error_rms_m"]
+            assert b.metrics["path_error_rms_m"] == pytest.approx(rms, rel=0.02)
+            differs += b.metrics["path_error_rms_m"] != rms
+    # the PID runs in float64 either way: its runs are the same to the bit
+    for a, b in zip(exact[2], fast[2], strict=True):
+        assert a.metrics["path_error_rms_m"] == b.metrics["path_error_rms_m"]
+    assert differs > 0
+    with pytest.raises(ValueError, match="precision 'half' is not known"):
+        run_policies(sc, policies, precision="half")

@@ -222,3 +222,28 @@ def test_compare_says_why_each_run_ended(short_path_file, tmp_path):
     entry = json.loads((out2 / "metrics.json").read_text())["controllers"]["pid"]
     assert entry["completed"] is True and entry["ended"] == {"completed": 1}
     assert entry["runs"]["short"]["ended"] == "completed"
+
+
+def test_compare_in_float32_records_its_precision_and_stays_within_float32_rounding(
+    short_path_file, tmp_path
+):
+    """``--precision float32``: recorded in metrics.json; a tiny MLP's 20 s run within the
+    stated tolerance of float64's (docs/evaluation.md, Precision); the default is float64."""
+    import numpy as np
+
+    from auvpf.control.policy import save_policy
+
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(0, 0.1, (10, 8)), np.zeros(8)), (rng.normal(0, 0.1, (8, 3)), np.zeros(3))]
+    saved = save_policy(tmp_path / "tiny" / "policy", layers, {"algorithm": "td3"})
+    got = {}
+    for prec in ("float64", "float32"):
+        out = tmp_path / prec
+        extra = ["--precision", prec] if prec == "float32" else []
+        rc = main(["compare", f"tiny={saved}", "--scenario", str(short_path_file),
+                   "--max-time", "20", "--no-figures", "--out", str(out), *extra])  # fmt: skip
+        assert rc == 0
+        got[prec] = json.loads((out / "metrics.json").read_text())
+        assert got[prec]["precision"] == prec
+    a, b = (got[p]["controllers"]["tiny"] for p in ("float64", "float32"))
+    assert b["path_error_rms_m"] == pytest.approx(a["path_error_rms_m"], rel=0.02)

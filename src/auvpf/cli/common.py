@@ -9,6 +9,7 @@ from typing import Any
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
 __all__ = [
+    "add_precision_argument",
     "add_scenario_arguments",
     "add_trajectory_argument",
     "add_vehicle_argument",
@@ -44,6 +45,16 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
+    add_precision_argument(p)
+
+
+def add_precision_argument(p: argparse.ArgumentParser) -> None:
+    """``--precision float64|float32``: the MLP lanes' arithmetic (``compare``,
+    ``evaluate``, ``robustness``)."""
+    p.add_argument("--precision", choices=("float64", "float32"), default="float64",
+                   help="arithmetic of the learned controllers' lanes: float64 (default) is "
+                        "the Gymnasium loop's run; float32 is about twice as fast, within "
+                        "float32 rounding per step (docs/evaluation.md, Precision)")  # fmt: skip
 
 
 def add_vehicle_argument(p: argparse.ArgumentParser) -> None:
@@ -145,7 +156,8 @@ def compare_and_report(controllers: dict[str, Any], scenario: Any,
 
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
-                             log=log, save_trajectories=args.save_trajectories)  # fmt: skip
+                             log=log, save_trajectories=args.save_trajectories,
+                             precision=args.precision)  # fmt: skip
     print_summary(metrics, args.out)
     return report_non_finite(metrics, command)
 

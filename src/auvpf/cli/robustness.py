@@ -29,7 +29,8 @@ def run(args: argparse.Namespace) -> int:
     scenarios = suite_scenarios(args.scenario or DEFAULT_SCENARIOS, args.paths, args.max_time)
     controllers = {name: resolve_policy(spec) for name, spec in pairs}
     result = run_robustness(controllers, scenarios, sweeps, args.out, overwrite=args.overwrite,
-                            command=invoked_command(), log=log)  # fmt: skip
+                            command=invoked_command(), log=log,
+                            precision=args.precision)  # fmt: skip
     for r in result["rows"]:
         if r["scenario"] == "all":
             print(f"{r['sweep']}={r['level']:g} {r['controller']}: completed "
@@ -53,7 +54,7 @@ def _paths(text: str) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``robustness`` sub-command."""
-    from auvpf.cli.common import parse_max_time
+    from auvpf.cli.common import add_precision_argument, parse_max_time
 
     p = subparsers.add_parser(
         "robustness",
@@ -89,4 +90,5 @@ def register(subparsers: Any) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
+    add_precision_argument(p)
     p.set_defaults(func=run)

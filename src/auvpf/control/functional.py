@@ -31,6 +31,16 @@ the reference's run. JAX runs float32 by default: the float64 parts are traced
 inside ``jax.enable_x64(True)`` and the params and the controller state are
 float64 arrays (made by :func:`device_params` and ``init``). This module
 imports JAX; :mod:`auvpf.control.policy` does not.
+
+An MLP may instead run in **float32** (``precision="float32"``, the evaluation
+commands' ``--precision float32``): its params are float32 and every layer is a
+float32 product, about half the time of a lane on a CPU core. Its action then
+differs from ``Policy.predict`` by float32 rounding (at most 1e-5 per action
+component, tested on random observations in the policies' range); a closed loop
+that amplifies rounding no longer follows the reference's run bit for bit, so
+the equivalence with the Gymnasium loop is tested in float64 only, and a
+float32 run's metrics are tested within a stated tolerance of float64's
+(docs/evaluation.md, *Precision*).
 """
 
 from __future__ import annotations
@@ -54,6 +64,9 @@ __all__ = [
     "pid_fn",
     "pid_params",
 ]
+
+#: the arithmetic an MLP controller may run in (the PID always runs in float64)
+PRECISIONS = ("float64", "float32")
 
 _ACT = {"relu": jax.nn.relu, "tanh": jnp.tanh, "identity": lambda x: x}
 
@@ -94,24 +107,41 @@ class ControllerFn:
 
 
 def device_params(params: Any) -> Any:
-    """Params (NumPy, any float type) as float64 JAX arrays, for :meth:`ControllerFn.apply`."""
+    """Params (NumPy) as JAX arrays for :meth:`ControllerFn.apply`: float32 arrays stay
+    float32 (a float32 MLP's), anything else becomes float64."""
+
+    def put(x: Any) -> Any:
+        a = np.asarray(x)
+        return jnp.asarray(a if a.dtype == np.float32 else a.astype(np.float64))
+
     with jax.enable_x64(True):
-        return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x, np.float64)), params)
+        return jax.tree_util.tree_map(put, params)
 
 
 # ---------------------------------------------------------------------- MLP
-def mlp_fn(sizes: tuple[int, ...], activation: str, output_activation: str) -> ControllerFn:
-    """The :class:`ControllerFn` of an MLP with these layer sizes and activations."""
+def mlp_fn(
+    sizes: tuple[int, ...], activation: str, output_activation: str, precision: str = "float64"
+) -> ControllerFn:
+    """The :class:`ControllerFn` of an MLP with these layer sizes and activations, run in
+    ``precision`` (one of :data:`PRECISIONS`)."""
     for a in (activation, output_activation):
         if a not in _ACT:
             raise ValueError(f"activation {a!r} is not known (known: {', '.join(_ACT)})")
+    check_precision(precision)
     return ControllerFn("mlp", int(sizes[0]), (tuple(int(s) for s in sizes), activation,
-                                               output_activation))  # fmt: skip
+                                               output_activation, precision))  # fmt: skip
+
+
+def check_precision(precision: str) -> str:
+    """``precision`` itself, or a ValueError naming the known ones."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision {precision!r} is not known (known: {', '.join(PRECISIONS)})")
+    return precision
 
 
 def _mlp_apply(static: tuple, params: Any, obs: Any) -> Any:
-    _, hidden, output = static
-    x = jnp.asarray(obs).astype(jnp.float64)
+    _, hidden, output, precision = static
+    x = jnp.asarray(obs).astype(jnp.float64 if precision == "float64" else jnp.float32)
     n = len(params)
     for i, (w, b) in enumerate(params):
         x = x @ w + b
@@ -157,21 +187,27 @@ def _pid_apply(static: tuple, params: Any, obs: Any, integral: Any) -> tuple[Any
 
 
 # ---------------------------------------------------------------------- conversion
-def functional_controller(policy: Any) -> tuple[ControllerFn, Any] | None:
+def functional_controller(
+    policy: Any, precision: str = "float64"
+) -> tuple[ControllerFn, Any] | None:
     """``(ControllerFn, params)`` of a controller the engine can run, else None.
 
     Known: :class:`~auvpf.control.policy.Policy` (plain-data MLP) and
     :class:`~auvpf.control.pid.PidPolicy` with one gain set, each with its own
-    ``predict`` (a subclass that overrides it is run by its ``predict``).
+    ``predict`` (a subclass that overrides it is run by its ``predict``). An MLP runs
+    in ``precision`` (see the module docstring); the PID always in float64.
     """
+    check_precision(precision)
     from auvpf.control.pid import PidGains, PidPolicy
     from auvpf.control.policy import Policy
 
     if isinstance(policy, Policy) and type(policy).predict is Policy.predict:
         net = policy.meta.get("network", {})
         sizes = (policy.obs_size, *(int(w.shape[1]) for w, _ in policy.layers))
-        fn = mlp_fn(sizes, net.get("activation", "relu"), net.get("output_activation", "tanh"))
-        params = tuple((np.asarray(w, np.float64), np.asarray(b, np.float64))
+        fn = mlp_fn(sizes, net.get("activation", "relu"), net.get("output_activation", "tanh"),
+                    precision)  # fmt: skip
+        dtype = np.float64 if precision == "float64" else np.float32
+        params = tuple((np.asarray(w, dtype), np.asarray(b, dtype))
                        for w, b in policy.layers)  # fmt: skip
         return fn, params
     if (

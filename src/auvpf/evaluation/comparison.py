@@ -128,6 +128,7 @@ def run_comparison(
     command: str | None = None,
     log: Any = None,
     save_trajectories: bool = False,
+    precision: str = "float64",
 ) -> dict[str, Any]:
     """Run every controller on every run of ``scenario``; write results into ``out``.
 
@@ -156,6 +157,9 @@ def run_comparison(
     save_trajectories : bool
         Write every run's ``trajectory.csv``; otherwise only those of the runs
         the figures draw (each controller's first run, with ``figures``).
+    precision : {"float64", "float32"}
+        The MLP lanes' arithmetic (:func:`~auvpf.evaluation.engine.run_policies`);
+        recorded in metrics.json.
 
     Returns
     -------
@@ -184,7 +188,8 @@ def run_comparison(
         else:
             keep.append([])
         shown.add(name)
-    results = run_policies(scenario, [m for _, _, m in flat], keep=keep, log=log)
+    results = run_policies(scenario, [m for _, _, m in flat], keep=keep, log=log,
+                           precision=precision)  # fmt: skip
     trajs: dict[str, dict[str, Trajectory]] = {name: {} for name in controllers}
     by_ctrl: dict[str, dict[str, dict[str, Any]]] = {name: {} for name in controllers}
     for (name, label, _), lanes in zip(flat, results, strict=True):
@@ -207,6 +212,7 @@ def run_comparison(
     metrics = _json_safe({
         "scenario": scenario.describe(),
         "command": command,
+        "precision": precision,
         "definitions": "docs/evaluation.md",
         "controllers": per_ctrl,
     })  # fmt: skip

@@ -706,6 +706,7 @@ def run_policies(
     chunk: int = CHUNK,
     log: Any = None,
     levels: Any = None,
+    precision: str = "float64",
 ) -> list[list[LaneResult]]:
     """Every policy on every run of ``scenario``: ``results[policy][run]``.
 
@@ -732,8 +733,14 @@ def run_policies(
     levels : DisturbanceLevels, optional
         Per-run disturbance levels (leaves of shape (runs,)) for the engine's lanes;
         the Gymnasium loop refuses them.
+    precision : {"float64", "float32"}
+        The arithmetic of the MLP lanes (:mod:`auvpf.control.functional`): float64 is
+        the Gymnasium loop's run; float32 is about twice as fast, within float32
+        rounding of it per step (docs/evaluation.md, *Precision*).
     """
-    from auvpf.control.functional import functional_controller
+    from auvpf.control.functional import check_precision, functional_controller
+
+    check_precision(precision)
     from auvpf.evaluation.controllers import controller_task
 
     runs = scenario.runs
@@ -748,7 +755,7 @@ def run_policies(
     params: list[Any] = []
     where: list[int] = []
     for i, pol in enumerate(policies):
-        conv = functional_controller(pol)
+        conv = functional_controller(pol, precision)
         if conv is None:
             if levels is not None:
                 raise ValueError(f"policy {i}: per-run disturbance levels need the rollout engine")

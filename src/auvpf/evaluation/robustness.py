@@ -224,6 +224,7 @@ def run_robustness(
     overwrite: bool = False,
     command: str | None = None,
     log: Any = None,
+    precision: str = "float64",
 ) -> dict[str, Any]:
     """Sweep every disturbance over its levels for every controller on every scenario.
 
@@ -237,6 +238,8 @@ def run_robustness(
         Sweep name (:data:`SWEEPS`) -> its levels (:func:`parse_levels`).
     out : path, optional
         Output folder (module docstring); nothing is written when None.
+    precision : {"float64", "float32"}
+        The MLP lanes' arithmetic (:func:`~auvpf.evaluation.engine.run_policies`).
 
     Returns
     -------
@@ -262,7 +265,8 @@ def run_robustness(
             check_compatible(name, pol, big.make_core(controller_task(pol)))
         say(f"robustness: {sc.name}: {len(sc.runs)} path(s) x {len(labels) // len(sc.runs)} "
             f"level(s) x {len(names)} controller(s)")  # fmt: skip
-        results = run_policies(big, pols, spectral=False, levels=levels, log=log)
+        results = run_policies(big, pols, spectral=False, levels=levels, log=log,
+                               precision=precision)  # fmt: skip
         for name, lanes in zip(names, results, strict=True):
             for (sweep, level, run_id, seed), lane in zip(labels, lanes, strict=True):
                 m = lane.metrics
@@ -282,7 +286,8 @@ def run_robustness(
                     "duration_s": float(m["duration_s"]), "ended": why,
                 })  # fmt: skip
     rows = [_row(c) for c in cells.values()]
-    result = {"command": command, "sweeps": {k: list(v) for k, v in sweeps.items()},
+    result = {"command": command, "precision": precision,
+              "sweeps": {k: list(v) for k, v in sweeps.items()},
               "scenarios": [s.describe() for s in scenarios], "rows": rows,
               "runs": run_rows}  # fmt: skip
     if out is None:
