@@ -33,8 +33,8 @@ def test_evaluate_pid_on_a_path_file_writes_trajectories_metrics_and_figures(
     assert (run / "waypoints.csv").read_text().startswith("x,y,z\n0,0,20")
     for stem in ("fig7_path_3d", "fig8_path_errors", "fig9_control_inputs",
                  "fig10_kinematic_errors"):  # fmt: skip
-        for ext in ("png", "pdf"):
-            assert (out / "figures" / f"{stem}.{ext}").stat().st_size > 5000
+        assert (out / "figures" / f"{stem}.png").stat().st_size > 5000
+        assert not (out / "figures" / f"{stem}.pdf").exists()  # PDFs only with --pdf
     assert "figures/fig7_path_3d.png" in (out / "report.md").read_text()
 
 
@@ -154,9 +154,9 @@ def test_plot_training_draws_fig6_from_seed_folders(tmp_path):
     single = tmp_path / "ddpg"
     write_episodes(single, {1: list(range(30)), 2: list(range(40))})
     out = tmp_path / "fig6"
-    assert main(["plot-training", str(run), f"DDPG={single}", "--out", str(out)]) == 0
+    assert main(["plot-training", str(run), f"DDPG={single}", "--out", str(out), "--pdf"]) == 0
     assert (out / "fig6_training_rewards.png").stat().st_size > 5000
-    assert (out / "fig6_training_rewards.pdf").stat().st_size > 5000
+    assert (out / "fig6_training_rewards.pdf").read_bytes()[:4] == b"%PDF"
 
 
 def test_plot_training_errors(tmp_path, capsys):

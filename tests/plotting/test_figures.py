@@ -63,9 +63,18 @@ def _pixels(png, hex_color, tol=0.06):
 def test_test_figures_are_written_as_png_and_pdf_at_paper_width(tmp_path):
     from matplotlib.image import imread
 
-    out = draw_test_figures({"td3": fake_run(0.5), "ddpg": fake_run(-1.0)}, tmp_path)
+    runs = {"td3": fake_run(0.5), "ddpg": fake_run(-1.0)}
+    out = draw_test_figures(runs, tmp_path, ("png", "pdf"))
     assert list(out) == ["fig7_path_3d", "fig8_path_errors", "fig9_control_inputs",
                          "fig10_kinematic_errors"]  # fmt: skip
+    # PNG alone by default
+    only = draw_test_figures(runs, tmp_path / "png")
+    assert [p.suffix for paths in only.values() for p in paths] == [".png"] * 4
+    assert sorted(p.name for p in (tmp_path / "png").iterdir()) == sorted(
+        f"{stem}.png" for stem in out
+    )
+    with pytest.raises(ValueError, match="figure format 'jpg' is not known"):
+        draw_test_figures(runs, tmp_path / "x", ("png", "jpg"))
     for png, pdf in out.values():
         assert pdf.read_bytes()[:4] == b"%PDF"
         h, w = imread(png).shape[:2]

@@ -9,11 +9,13 @@ from typing import Any
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
 __all__ = [
+    "add_pdf_argument",
     "add_precision_argument",
     "add_scenario_arguments",
     "add_trajectory_argument",
     "add_vehicle_argument",
     "compare_and_report",
+    "figure_formats",
     "int_range",
     "log",
     "parse_max_time",
@@ -45,7 +47,20 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
+    add_pdf_argument(p)
     add_precision_argument(p)
+
+
+def add_pdf_argument(p: argparse.ArgumentParser) -> None:
+    """``--pdf``: each figure as PDF beside its PNG (``evaluate``, ``compare``, ``paper``,
+    ``plot-training``)."""
+    p.add_argument("--pdf", action="store_true",
+                   help="write each figure as PDF too (PNG alone by default)")  # fmt: skip
+
+
+def figure_formats(args: argparse.Namespace) -> tuple[str, ...]:
+    """The figure formats that ``--pdf`` asks for."""
+    return ("png", "pdf") if getattr(args, "pdf", False) else ("png",)
 
 
 def add_precision_argument(p: argparse.ArgumentParser) -> None:
@@ -157,7 +172,8 @@ def compare_and_report(controllers: dict[str, Any], scenario: Any,
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
                              log=log, save_trajectories=args.save_trajectories,
-                             precision=args.precision)  # fmt: skip
+                             precision=args.precision,
+                             figure_formats=figure_formats(args))  # fmt: skip
     print_summary(metrics, args.out)
     return report_non_finite(metrics, command)
 

@@ -31,6 +31,8 @@ OPTIONAL = ("td3", "ddpg", "td3-residual")
 
 def register(subparsers: Any) -> None:
     """Add the ``paper`` sub-command."""
+    from auvpf.cli.common import add_pdf_argument
+
     p = subparsers.add_parser(
         "paper",
         help="the paper's comparison: shipped TD3, shipped DDPG and the PID on the test path",
@@ -43,6 +45,7 @@ def register(subparsers: Any) -> None:
                         "command's files")  # fmt: skip
     # the old opt-in, now the default: accepted and ignored
     p.add_argument("--no-overwrite", action="store_true", help=argparse.SUPPRESS)
+    add_pdf_argument(p)
     p.set_defaults(func=run)
 
 
@@ -77,6 +80,7 @@ def own_earlier_output(out: str | Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
+    from auvpf.cli.common import figure_formats
     from auvpf.control.policy import available_policies
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
     from auvpf.evaluation.scenarios import make_scenario
@@ -100,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
                    if spec == "pid" or spec in shipped}  # fmt: skip
     metrics = run_comparison(controllers, make_scenario("paper"), args.out,
                              overwrite=args.overwrite, command=invoked_command(),
-                             log=lambda m: print(m, file=sys.stderr))  # fmt: skip
+                             log=lambda m: print(m, file=sys.stderr),
+                             figure_formats=figure_formats(args))  # fmt: skip
     for name, m in metrics["controllers"].items():
         print(
             f"{name:10s} completed={m['completed']} path error RMS "

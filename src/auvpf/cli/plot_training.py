@@ -13,6 +13,7 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf plot-training``."""
+    from auvpf.cli.common import figure_formats
     from auvpf.plotting.training import (
         load_training_run,
         load_validation_run,
@@ -34,9 +35,10 @@ def run(args: argparse.Namespace) -> int:
         if val:
             vals[label] = val
     with staged_output(args.out, args.overwrite) as tmp:
-        paths = save_training_figure(runs, tmp, window=args.window)
+        formats = figure_formats(args)
+        paths = save_training_figure(runs, tmp, window=args.window, formats=formats)
         if vals:  # runs trained with train.validate_every: their validation curves too
-            paths += save_validation_figure(vals, tmp)
+            paths += save_validation_figure(vals, tmp, formats)
     print(f"wrote {', '.join(str(Path(args.out) / p.name) for p in paths)}")
     return 0
 
@@ -53,9 +55,10 @@ def register(subparsers: Any) -> None:
     )  # fmt: skip
     p.add_argument("runs", nargs="+", metavar="[NAME=]RUN_DIR", help="training run folders")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    from auvpf.cli.common import int_range
+    from auvpf.cli.common import add_pdf_argument, int_range
 
     p.add_argument("--window", type=int_range(1, 100_000, "episodes"), default=20,
                    help="moving-average window (episodes, default 20)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
+    add_pdf_argument(p)
     p.set_defaults(func=run)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -129,6 +129,7 @@ def run_comparison(
     log: Any = None,
     save_trajectories: bool = False,
     precision: str = "float64",
+    figure_formats: Sequence[str] = ("png",),
 ) -> dict[str, Any]:
     """Run every controller on every run of ``scenario``; write results into ``out``.
 
@@ -160,6 +161,8 @@ def run_comparison(
     precision : {"float64", "float32"}
         The MLP lanes' arithmetic (:func:`~auvpf.evaluation.engine.run_policies`);
         recorded in metrics.json.
+    figure_formats : sequence of str
+        The formats of Figs. 7-10 (PNG alone by default; ``("png", "pdf")`` adds PDFs).
 
     Returns
     -------
@@ -231,7 +234,7 @@ def run_comparison(
             # a group shows its first member's run
             drawn_runs = {n: t[first] if first in t else next(iter(t.values()))
                           for n, t in trajs.items() if t}  # fmt: skip
-            drawn = draw_test_figures(drawn_runs, tmp / "figures")
+            drawn = draw_test_figures(drawn_runs, tmp / "figures", figure_formats)
             fig_paths = {stem: f"figures/{p[0].name}" for stem, p in drawn.items()}
             if drawn_runs:  # the interactive view of the same runs (docs/viewer.md)
                 from auvpf.plotting.view import SKIPPED, write_view

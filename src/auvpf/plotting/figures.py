@@ -8,7 +8,7 @@ PNG and PDF. Sizes fit a page column pair (6.5 in wide) with 8-9 pt text.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -316,13 +316,25 @@ def plot_kinematic_errors(trajs: Mapping[str, Trajectory]) -> Any:
     return _panels(trajs, rows, "Kinematic errors", 5.4, switches=False)
 
 
-def save_figure(fig: Any, folder: str | Path, stem: str, dpi: int = 150) -> list[Path]:
-    """Write ``stem.png`` and ``stem.pdf`` into ``folder``; returns the paths."""
+#: the formats a figure may be written in; PNG alone by default (a PDF costs as much again)
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+def save_figure(fig: Any, folder: str | Path, stem: str, dpi: int = 150,
+                formats: Sequence[str] = ("png",)) -> list[Path]:  # fmt: skip
+    """Write ``stem.<format>`` into ``folder`` for each of ``formats`` (PNG at ``dpi``);
+    returns the paths, in that order. The layout is solved once, for the first."""
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        raise ValueError(f"figure format {bad[0] if bad else None!r} is not known "
+                         f"(known: {', '.join(FIGURE_FORMATS)})")  # fmt: skip
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / f"{stem}.png", out / f"{stem}.pdf"]
-    fig.savefig(paths[0], dpi=dpi)
-    fig.savefig(paths[1])
+    paths = [out / f"{stem}.{f}" for f in formats]
+    for i, path in enumerate(paths):
+        fig.savefig(path, dpi=dpi if path.suffix == ".png" else "figure")
+        if i == 0 and len(paths) > 1:
+            fig.set_layout_engine("none")  # keep the solved layout for the other formats
     return paths
 
 
@@ -335,8 +347,10 @@ TEST_FIGURES = {
 }
 
 
-def draw_test_figures(trajs: Mapping[str, Trajectory], folder: str | Path) -> dict[str, list[Path]]:
-    """Draw and save Figs. 7-10 for ``trajs``; returns ``{stem: [png, pdf]}``."""
+def draw_test_figures(trajs: Mapping[str, Trajectory], folder: str | Path,
+                      formats: Sequence[str] = ("png",)) -> dict[str, list[Path]]:  # fmt: skip
+    """Draw and save Figs. 7-10 for ``trajs``; returns ``{stem: [paths, one per format]}``."""
     if not trajs:
         raise ValueError("no trajectories to plot")
-    return {stem: save_figure(fn(trajs), folder, stem) for stem, fn in TEST_FIGURES.items()}
+    return {stem: save_figure(fn(trajs), folder, stem, formats=formats)
+            for stem, fn in TEST_FIGURES.items()}  # fmt: skip

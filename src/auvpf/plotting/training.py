@@ -174,10 +174,15 @@ def plot_training(runs: Mapping[str, Sequence[dict[str, dict[str, np.ndarray]]]]
     return fig
 
 
-def save_training_figure(runs: Mapping[str, Sequence[Any]], folder: str | Path,
-                         window: int = 20) -> list[Path]:  # fmt: skip
-    """Draw Fig. 6 and write ``fig6_training_rewards.png`` / ``.pdf`` into ``folder``."""
-    return save_figure(plot_training(runs, window), folder, "fig6_training_rewards")
+def save_training_figure(
+    runs: Mapping[str, Sequence[Any]],
+    folder: str | Path,
+    window: int = 20,
+    formats: Sequence[str] = ("png",),
+) -> list[Path]:
+    """Draw Fig. 6 and write ``fig6_training_rewards.<format>`` into ``folder``."""
+    return save_figure(plot_training(runs, window), folder, "fig6_training_rewards",
+                       formats=formats)  # fmt: skip
 
 
 # ------------------------------------------------------- periodic validation curves
@@ -263,6 +268,7 @@ def plot_validation(runs: Mapping[str, Sequence[dict[str, np.ndarray]]]) -> Any:
     return fig
 
 
-def save_validation_figure(runs: Mapping[str, Sequence[Any]], folder: str | Path) -> list[Path]:
-    """Draw the validation curves and write ``fig6_validation.png`` / ``.pdf`` into ``folder``."""
-    return save_figure(plot_validation(runs), folder, "fig6_validation")
+def save_validation_figure(runs: Mapping[str, Sequence[Any]], folder: str | Path,
+                           formats: Sequence[str] = ("png",)) -> list[Path]:  # fmt: skip
+    """Draw the validation curves and write ``fig6_validation.<format>`` into ``folder``."""
+    return save_figure(plot_validation(runs), folder, "fig6_validation", formats=formats)
