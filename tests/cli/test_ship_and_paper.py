@@ -142,7 +142,8 @@ def paper_run(tmp_path_factory):
 
 def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
     out, metrics = paper_run
-    recipe = {n for n in ("td3", "ddpg", "td3-residual") if n in available_policies()}
+    optional = ("td3", "ddpg", "td3-residual", "ddpg-residual")
+    recipe = {n for n in optional if n in available_policies()}
     assert set(metrics) == {"td3-paper", "ddpg-paper", "pid", *recipe}
     assert metrics["pid"]["completed"] is True
     assert metrics["pid"]["path_error_rms_m"] < 1.0

@@ -23,6 +23,8 @@ ROWS = {
     "L": "E + ILOS + no v, w + mirror + disturbances and surface",
     "M": "L + residual on the PID (±0.3)",
     "N": "E + residual on the PID (±0.3)",
+    "O": "M under DDPG",
+    "P": "M with the smoothing penalty's size on the correction",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",

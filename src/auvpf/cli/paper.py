@@ -22,11 +22,11 @@ __all__ = ["PAPER_CONTROLLERS", "own_earlier_output", "register", "run"]
 #: metrics.json entry -> controller spec (a shipped policy name or ``pid``)
 PAPER_CONTROLLERS: dict[str, str] = {
     "td3": "td3", "ddpg": "ddpg", "td3-paper": "td3-paper", "ddpg-paper": "ddpg-paper",
-    "td3-residual": "td3-residual", "pid": "pid",
+    "td3-residual": "td3-residual", "ddpg-residual": "ddpg-residual", "pid": "pid",
 }  # fmt: skip
 #: the recipe's and the residual policies are shown when shipped; the paper's reproductions
 #: are required
-OPTIONAL = ("td3", "ddpg", "td3-residual")
+OPTIONAL = ("td3", "ddpg", "td3-residual", "ddpg-residual")
 
 
 def register(subparsers: Any) -> None:

@@ -26,6 +26,7 @@ CONTROLLER_COLORS: dict[str, str] = {
     "td3-paper": "#9467bd",  # purple
     "ddpg-paper": "#8c564b",  # brown
     "td3-residual": "#17becf",  # cyan
+    "ddpg-residual": "#ff9896",  # salmon
     "pid-ilos": "#e7ba52",  # gold
 }
 #: the start marker P0 (green; no controller has it)
