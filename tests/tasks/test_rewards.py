@@ -96,8 +96,6 @@ def test_a_new_term_is_one_entry_in_the_registry(tmp_path):
 def test_the_rate_and_correction_terms_by_hand():
     """The two terms beyond the paper: ``tau_rate`` is c1, c2's rate half alone, and
     ``correction`` the size of the residual correction actually applied (after the clip)."""
-    from auvpf.tasks.rewards import RewardWeights
-
     w = RewardWeights(c1=0.0, c2=0.0, c_rate=0.2, c_res=0.5)
     cfg = TaskConfig(filter_time_constant=0.0, residual=0.3, reward=w)
     core = make_core("fixed", cfg, waypoints=WP)
