@@ -68,7 +68,7 @@ def add_precision_argument(p: argparse.ArgumentParser) -> None:
     ``evaluate``, ``robustness``)."""
     p.add_argument("--precision", choices=("float64", "float32"), default="float64",
                    help="arithmetic of the learned controllers' lanes: float64 (default) is "
-                        "the Gymnasium loop's run; float32 is about twice as fast, within "
+                        "the Gymnasium loop's run; float32 is 1.4-2x as fast, within "
                         "float32 rounding per step (docs/evaluation.md, Precision)")  # fmt: skip
 
 

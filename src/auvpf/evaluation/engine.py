@@ -735,7 +735,7 @@ def run_policies(
         the Gymnasium loop refuses them.
     precision : {"float64", "float32"}
         The arithmetic of the MLP lanes (:mod:`auvpf.control.functional`): float64 is
-        the Gymnasium loop's run; float32 is about twice as fast, within float32
+        the Gymnasium loop's run; float32 is 1.4-2x as fast, within float32
         rounding of it per step (docs/evaluation.md, *Precision*).
     """
     from auvpf.control.functional import check_precision, functional_controller
