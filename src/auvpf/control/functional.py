@@ -35,8 +35,9 @@ imports JAX; :mod:`auvpf.control.policy` does not.
 An MLP may instead run in **float32** (``precision="float32"``, the evaluation
 commands' ``--precision float32``): its params are float32 and every layer is a
 float32 product, 1.4-2x faster per lane on a CPU core. Its action then
-differs from ``Policy.predict`` by float32 rounding (at most 1e-5 per action
-component, tested on random observations in the policies' range); a closed loop
+differs from ``Policy.predict`` by float32 rounding (at most 1e-3 per action
+component and 99.9 % of them within 1e-4, tested on random observations over the
+policies' range); a closed loop
 that amplifies rounding no longer follows the reference's run bit for bit, so
 the equivalence with the Gymnasium loop is tested in float64 only, and a
 float32 run's metrics are tested within a stated tolerance of float64's

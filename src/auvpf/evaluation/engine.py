@@ -739,9 +739,9 @@ def run_policies(
         rounding of it per step (docs/evaluation.md, *Precision*).
     """
     from auvpf.control.functional import check_precision, functional_controller
+    from auvpf.evaluation.controllers import controller_task
 
     check_precision(precision)
-    from auvpf.evaluation.controllers import controller_task
 
     runs = scenario.runs
     seeds = [seed for _, seed, _ in runs]
