@@ -87,11 +87,7 @@ def update_flops(agent, obs_size: int) -> dict:
 
     def critic_half(st, bt, key):
         y = agent.critic_target(st, bt, agent.smoothing_noise(key, bt.action.shape))
-
-        def loss(p):
-            return jnp.mean((agent.q_values(p, bt.obs, bt.action) - y[None]) ** 2, -1).sum()
-
-        g = jax.grad(loss)(st.critic)
+        g = jax.grad(lambda p: agent.critic_loss(p, bt, y)[0])(st.critic)
         upd, _ = agent.critic_tx.update(g, st.critic_opt, st.critic)
         return upd
 
@@ -129,10 +125,8 @@ def worker(name: str, steps: int) -> dict:
     if name == "matmul":
         return {"gflops": matmul_rate()}
 
-    from auvpf.agents.td3 import TD3
     from auvpf.training.config import load_config
-    from auvpf.training.loop import init_carry, make_chunk
-    from auvpf.training.run import make_part_core
+    from train_throughput import trainer_chunk  # this folder (sys.path[0] of a script)
 
     v = VARIANTS[name]
     over: dict = {"train": {"learning_starts": 1000, "chunk_steps": 1000, **v.get("train", {})}}
@@ -140,15 +134,8 @@ def worker(name: str, steps: int) -> dict:
         over["agent"] = v["agent"]
     cfg = load_config("td3", str(ROOT / v["config"]) if v["config"] else None,
                       overrides=over)  # fmt: skip
-    core = make_part_core(cfg, 1)
-    agent = TD3(cfg.agent, core.obs_size, 3)
     n = v.get("seeds", 0)
-    if n:
-        keys = jax.random.split(jax.random.PRNGKey(0), n)
-        carry = jax.vmap(lambda k: init_carry(agent, core, k))(keys)
-    else:
-        carry = init_carry(agent, core, jax.random.PRNGKey(0))
-    chunk = make_chunk(agent, core, cfg.train, episodes=10**6, n_seeds=n)
+    agent, core, chunk, carry = trainer_chunk(cfg, n)
     per = cfg.train.chunk_steps
     t0 = time.perf_counter()
     carry, _ = chunk(carry)  # compilation + the random warm-up

@@ -25,6 +25,27 @@ import time
 FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
+def trainer_chunk(cfg, n_seeds: int = 0):
+    """``(agent, core, chunk, carry)``: the real trainer's jitted chunk of ``cfg``'s Part I
+    and a fresh carry from key 0 (``n_seeds`` vmapped seeds; 0 = one, not vmapped).
+    Shared with ``train_profile.py``."""
+    import jax
+
+    from auvpf.agents.td3 import TD3
+    from auvpf.training.loop import init_carry, make_chunk
+    from auvpf.training.run import make_part_core
+
+    core = make_part_core(cfg, 1)
+    agent = TD3(cfg.agent, core.obs_size, 3)
+    if n_seeds:
+        keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
+        carry = jax.vmap(lambda k: init_carry(agent, core, k))(keys)
+    else:
+        carry = init_carry(agent, core, jax.random.PRNGKey(0))
+    chunk = make_chunk(agent, core, cfg.train, episodes=10**6, n_seeds=n_seeds)
+    return agent, core, chunk, carry
+
+
 def worker(kind: str, steps: int) -> dict:
     """Measure one configuration in this (already pinned) process."""
     if kind == "sb3-td3":
@@ -44,22 +65,12 @@ def worker(kind: str, steps: int) -> dict:
 
     import jax
 
-    from auvpf.agents.td3 import TD3
     from auvpf.training.config import load_config
-    from auvpf.training.loop import init_carry, make_chunk
-    from auvpf.training.run import make_part_core
 
     algo = kind.split("-")[1]
     n_seeds = 2 if kind.endswith("vmap2") else 0
     cfg = load_config(algo, overrides={"train": {"learning_starts": 1000, "chunk_steps": 1000}})
-    core = make_part_core(cfg, 1)
-    agent = TD3(cfg.agent, 10, 3)
-    if n_seeds:
-        keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
-        carry = jax.vmap(lambda k: init_carry(agent, core, k))(keys)
-    else:
-        carry = init_carry(agent, core, jax.random.PRNGKey(0))
-    chunk = make_chunk(agent, core, cfg.train, episodes=10**6, n_seeds=n_seeds)
+    _, _, chunk, carry = trainer_chunk(cfg, n_seeds)
     for _ in range(2):  # compile, warm-up (1000 random steps), first updates
         carry, _ = chunk(carry)
     jax.block_until_ready(carry)

@@ -175,6 +175,11 @@ class TD3:
         q_next = self.q_values(state.critic_target, batch.next_obs, next_action).min(axis=0)
         return batch.reward + self.config.gamma * (1.0 - batch.terminated) * q_next
 
+    def critic_loss(self, params: Any, batch: Batch, y: Array) -> tuple[Array, Array]:
+        """``(sum_i mean((Q_i(s, a) - y)^2), mean Q)``: the critic step's loss (step 2)."""
+        q = self.q_values(params, batch.obs, batch.action)
+        return jnp.mean((q - y[None, :]) ** 2, axis=-1).sum(), q.mean()
+
     def update(self, state: AgentState, batch: Batch, key: Array) -> tuple[AgentState, UpdateInfo]:
         """One critic update and, every ``policy_delay`` of them, an actor + target update."""
         c = self.config
@@ -185,12 +190,8 @@ class TD3:
         noise = self.smoothing_noise(key, batch.action.shape)
         y = jax.lax.stop_gradient(self.critic_target(state, batch, noise))
 
-        def critic_loss_fn(params: Any) -> tuple[Array, Array]:
-            q = self.q_values(params, batch.obs, batch.action)
-            return jnp.mean((q - y[None, :]) ** 2, axis=-1).sum(), q.mean()
-
-        (critic_loss, q_mean), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
-            state.critic
+        (critic_loss, q_mean), grads = jax.value_and_grad(self.critic_loss, has_aux=True)(
+            state.critic, batch, y
         )
         upd, critic_opt = self.critic_tx.update(grads, state.critic_opt, state.critic)
         critic = optax.apply_updates(state.critic, upd)

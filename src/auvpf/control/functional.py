@@ -142,7 +142,7 @@ def check_precision(precision: str) -> str:
 
 def _mlp_apply(static: tuple, params: Any, obs: Any) -> Any:
     _, hidden, output, precision = static
-    x = jnp.asarray(obs).astype(jnp.float64 if precision == "float64" else jnp.float32)
+    x = jnp.asarray(obs).astype(precision)
     n = len(params)
     for i, (w, b) in enumerate(params):
         x = x @ w + b
@@ -207,8 +207,7 @@ def functional_controller(
         sizes = (policy.obs_size, *(int(w.shape[1]) for w, _ in policy.layers))
         fn = mlp_fn(sizes, net.get("activation", "relu"), net.get("output_activation", "tanh"),
                     precision)  # fmt: skip
-        dtype = np.float64 if precision == "float64" else np.float32
-        params = tuple((np.asarray(w, dtype), np.asarray(b, dtype))
+        params = tuple((np.asarray(w, precision), np.asarray(b, precision))
                        for w, b in policy.layers)  # fmt: skip
         return fn, params
     if (

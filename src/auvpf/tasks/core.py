@@ -345,7 +345,7 @@ class TaskCore:
         # reward, eqs. (14)-(16); tau normalised by its limit, tau' per second
         scale = jnp.asarray(self.vehicle.tau_scale)
         no_base = jnp.zeros(3, jnp.float32)
-        correction = self.applied_action(s, action) - s.base[1] if c.residual > 0 else no_base
+        correction = plant["applied"] - s.base[1] if c.residual > 0 else no_base
         inputs = RewardInputs(
             theta_e, psi_e, u_e, ns.tau / scale, (ns.tau - s.tau) / scale / c.dt, correction
         )
@@ -368,7 +368,8 @@ class TaskCore:
         """Actuators (residual base, eq. 12, eq. 13), disturbances, one RK4 step and the
         waypoint switch: ``(next state, reached the last waypoint, plant facts)``."""
         c = self.config
-        tau_cmd = self.action_to_tau(self.applied_action(s, action))
+        applied = self.applied_action(s, action)
+        tau_cmd = self.action_to_tau(applied)
         tau = self.filter_tau(s.tau, tau_cmd)
         # the current is static configuration; a zero current (the default) skips its terms
         current = jnp.asarray(c.current, jnp.float32) if any(c.current) else None
@@ -397,7 +398,7 @@ class TaskCore:
         )
         if dc.active:
             ns = ns._replace(dist=d)
-        return ns, reached, {"tau_plant": tau_plant, "current": current}
+        return ns, reached, {"tau_plant": tau_plant, "current": current, "applied": applied}
 
     def _sense(self, s: EnvState, ns: EnvState) -> tuple[EnvState, Array, tuple, Any]:
         """What the controller sees after a step: the guidance state and the residual base
