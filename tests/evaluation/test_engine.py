@@ -222,9 +222,11 @@ def test_float32_lanes_give_the_float64_metrics_within_the_stated_tolerance():
             rms = a.metrics["path_error_rms_m"]
             assert b.metrics["path_error_rms_m"] == pytest.approx(rms, rel=0.02)
             differs += b.metrics["path_error_rms_m"] != rms
-    # the PID runs in float64 either way: its runs are the same to the bit
+    # the PID runs in float64 either way: its runs are the float64 runs (within the
+    # equivalence tests' 1e-6: the two calls compile different programs around it)
     for a, b in zip(exact[2], fast[2], strict=True):
-        assert a.metrics["path_error_rms_m"] == b.metrics["path_error_rms_m"]
+        assert b.metrics["path_error_rms_m"] == pytest.approx(a.metrics["path_error_rms_m"],
+                                                              rel=1e-6)  # fmt: skip
     assert differs > 0
     with pytest.raises(ValueError, match="precision 'half' is not known"):
         run_policies(sc, policies, precision="half")
