@@ -18,12 +18,14 @@ WP = np.array([[0.0, 0.0, 20.0], [200.0, 0.0, 20.0], [200.0, 200.0, 40.0]])
 
 def _reflect(s):
     """The state reflected about the first leg's vertical plane (y = 0): y, ψ, v, r, τ_r
-    and the lateral guidance state change sign."""
+    and the lateral guidance state change sign, and so does the path's y (the next leg's
+    preview)."""
     eta = s.eta * jnp.array([1.0, -1.0, 1.0, 1.0, -1.0])
     nu = s.nu * jnp.array([1.0, -1.0, 1.0, 1.0, -1.0])
     tau = s.tau * jnp.asarray(ACTION_MIRROR)
     guide = None if s.guide is None else s.guide * jnp.array([-1.0, 1.0])
-    return s._replace(eta=eta, nu=nu, tau=tau, guide=guide)
+    wp = s.waypoints * jnp.array([1.0, -1.0, 1.0])
+    return s._replace(eta=eta, nu=nu, tau=tau, guide=guide, waypoints=wp)
 
 
 @pytest.mark.parametrize("name", [n for n, o in OBSERVATIONS.items() if o.mirror is not None])

@@ -156,3 +156,36 @@ def test_a_pitch_past_the_limit_or_a_non_finite_state_ends_the_episode_as_a_fail
     assert np.all(np.isfinite(np.asarray(obs))) and float(r) == -10_000.0
     ns, obs, r, term, trunc, info = core.step(s, jnp.zeros(3))
     assert not bool(term) and int(info["failure"]) == 0
+
+
+def test_the_next_leg_preview_by_hand():
+    """``invariant_tau_uqr_next``: the distance left on the active leg over 40 m, and the
+    next leg's unit direction in the active leg's frame (along, starboard, below)."""
+    import jax
+    import jax.numpy as jnp
+
+    from auvpf.tasks import TaskConfig, make_core
+    from auvpf.tasks.observations import OBSERVATIONS, PREVIEW_HORIZON
+
+    # east-north-down: leg 0 runs north 100 m, leg 1 turns to starboard (east) and dives
+    # 30 m over 40 m horizontally, leg 2 climbs straight up... to the last point
+    wp = np.array([[0, 0, 20], [100, 0, 20], [100, 40, 50], [100, 40, 45]], float)
+    core = make_core("fixed", TaskConfig(observation="invariant_tau_uqr_next"), waypoints=wp)
+    assert core.obs_names[-4:] == ("next_dist", "next_s", "next_e", "next_h")
+    assert core.obs_size == OBSERVATIONS["invariant_tau_uqr"].size + 4
+    s, _ = core.reset(jax.random.key(0))
+
+    def preview(pos, segment):
+        st = s._replace(eta=jnp.array([*pos, 0.0, 0.0]), segment=jnp.asarray(segment))
+        return np.asarray(core.observe(st)[-4:], float)
+
+    # 30 m along leg 0, 2 m off it: 70 m left (clipped to 1); next leg (0, 40, 30)/50
+    np.testing.assert_allclose(preview([30, 2, 20], 0), [1.0, 0.0, 0.8, 0.6], atol=1e-6)
+    # 90 m along: 10 m left
+    np.testing.assert_allclose(preview([90, -1, 21], 0)[0], 10 / PREVIEW_HORIZON, atol=1e-6)
+    # on leg 1 (direction (0, 0.8, 0.6)): leg 2 points up (0, 0, -1); in leg 1's frame
+    # along = -0.6, starboard = 0 (leg 1 heads east, its starboard is south), below = -0.8
+    got = preview([100, 20, 35], 1)
+    np.testing.assert_allclose(got, [25 / PREVIEW_HORIZON, -0.6, 0.0, -0.8], atol=1e-6)
+    # the last leg previews itself: no turn is coming
+    np.testing.assert_allclose(preview([100, 40, 49], 2)[1:], [1.0, 0.0, 0.0], atol=1e-6)

@@ -124,9 +124,31 @@ def test_the_terms_beyond_the_paper_are_off_by_default():
     _, _, reward, _, _, info = core.step(s, jnp.array([0.2, -0.3, 0.5]))
     t = info["reward_terms"]
     assert float(t["tau_rate"]) == 0.0 and float(t["correction"]) == 0.0
+    assert float(t["path_distance"]) == 0.0 and float(info["path_error"]) > 0.0
     paper = ("linear", "theta_atan", "psi_atan", "u_atan", "tau_q", "tau_r")
     pf = np.float32(t["linear"]) + np.float32(t["theta_atan"]) + np.float32(t["psi_atan"])
     pf = pf + np.float32(t["u_atan"])
     sm = np.float32(t["tau_q"]) + np.float32(t["tau_r"])
-    assert set(paper) | {"tau_rate", "correction"} == {x.name for x in REWARD_TERMS}
+    beyond = {"tau_rate", "correction", "path_distance"}
+    assert set(paper) | beyond == {x.name for x in REWARD_TERMS}
     assert float(reward) == pytest.approx(float(pf + sm), rel=1e-6)
+
+
+def test_the_path_distance_term_by_hand():
+    """``path_distance``: c_path times the distance to the polyline that the step's
+    ``path_error`` reports, by hand from the position, and capped at PATH_DISTANCE_CAP."""
+    from auvpf.tasks.rewards import PATH_DISTANCE_CAP
+
+    core = make_core("fixed", TaskConfig(reward=RewardWeights(c_path=0.7)), waypoints=WP)
+    s, _ = core.reset(jax.random.key(0))
+    for start, expect_capped in (([50.0, 3.0, 24.0], False), ([60.0, 30.0, 20.0], True)):
+        s0 = s._replace(eta=jnp.array([*start, 0.0, 0.0]), nu=jnp.array([1.5, 0, 0, 0, 0.0]))
+        s1, _, _, _, _, info = core.step(s0, jnp.zeros(3))
+        x, y, z = np.asarray(s1.eta[:3], float)
+        by_hand = np.hypot(y, z - 20.0)  # the first leg, y = 0 and z = 20 m, is the nearest
+        assert float(info["path_error"]) == pytest.approx(by_hand, rel=1e-5)
+        assert (by_hand > PATH_DISTANCE_CAP) == expect_capped
+        penalty = min(by_hand, PATH_DISTANCE_CAP)
+        assert float(info["reward_terms"]["path_distance"]) == pytest.approx(
+            -0.7 * penalty, rel=1e-5
+        )

@@ -346,8 +346,15 @@ class TaskCore:
         scale = jnp.asarray(self.vehicle.tau_scale)
         no_base = jnp.zeros(3, jnp.float32)
         correction = plant["applied"] - s.base[1] if c.residual > 0 else no_base
+        dist = self._path_error(s, ns, g)
         inputs = RewardInputs(
-            theta_e, psi_e, u_e, ns.tau / scale, (ns.tau - s.tau) / scale / c.dt, correction
+            theta_e,
+            psi_e,
+            u_e,
+            ns.tau / scale,
+            (ns.tau - s.tau) / scale / c.dt,
+            correction,
+            dist if c.reward.c_path != 0 else 0.0,
         )
         reward, terms = reward_terms(c.reward, inputs)
         failure = self._failure(ns)
@@ -361,7 +368,7 @@ class TaskCore:
         reached = reached & ~failed
         terminated = reached | failed  # eq. (17): last waypoint within R_T; or a failure
         truncated = (ns.steps >= c.max_steps) & ~terminated  # eq. (17): T = T_end
-        info = self._info(s, ns, action, errors, g, reached, failure, terms, plant)
+        info = self._info(ns, action, errors, g, dist, reached, failure, terms, plant)
         return ns, obs, reward, terminated, truncated, info
 
     def _advance(self, s: EnvState, action: Array) -> tuple[EnvState, Array, dict[str, Any]]:
@@ -434,18 +441,24 @@ class TaskCore:
             failure = jnp.where(eta[2] < 0.0, FAILURE_SURFACED, failure)
         return jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, failure))
 
+    def _path_error(self, s: EnvState, ns: EnvState, g: Any) -> Array:
+        """The true 3D distance from the vehicle to the path's polyline after a step [m]
+        (0 on the attitude task): the metrics' path error and the ``c_path`` term's input."""
+        if g is None:
+            return jnp.zeros((), jnp.float32)
+        return distance_to_path(ns.eta[:3], s.waypoints, s.n_waypoints)
+
     def _info(
-        self, s: EnvState, ns: EnvState, action: Array, errors: tuple, g: Any,
+        self, ns: EnvState, action: Array, errors: tuple, g: Any, dist: Array,
         reached: Array, failure: Array, terms: dict[str, Any], plant: dict[str, Any],
     ) -> dict[str, Any]:  # fmt: skip
         """The step's ``info``: the state, the errors, the track errors and the terms."""
         theta_e, psi_e, u_e, theta_d, psi_d = errors
         if g is None:
             zero = jnp.zeros((), jnp.float32)
-            along = cross = vert = dist = zero
+            along = cross = vert = zero
         else:
             along, cross, vert = g.along_track, g.cross_track, g.vertical_track
-            dist = distance_to_path(ns.eta[:3], s.waypoints, s.n_waypoints)
         info = {
             "time": ns.time,
             "eta": ns.eta,

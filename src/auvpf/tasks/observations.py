@@ -20,6 +20,14 @@ agent's input size and the policy metadata all come from here.
     ``invariant_tau`` without the sway and heave speeds v, w: the body
     velocities that a current shifts (the vehicle crabs into it) and that a
     policy trained without currents reads as a turn in progress.
+``invariant_tau_uqr_next``
+    ``invariant_tau_uqr`` plus a preview of the next leg (docs/model.md,
+    *Next-leg preview*): the along-track distance left on the active leg,
+    divided by :data:`PREVIEW_HORIZON` and clipped to [0, 1], and the next
+    leg's unit direction in the active leg's path frame (along, to starboard,
+    below). On the last leg the preview is the active leg itself, (1, 0, 0): a
+    turn that will not come. The LOS guidance sees only the active leg; with
+    the preview a controller can anticipate a switch.
 
 Each variant may declare its mirror signs: the reflection about the vertical
 plane through the path maps the vehicle onto a mirror image (v, r, ψ_e and τ_r
@@ -40,16 +48,23 @@ from typing import Any
 import jax.numpy as jnp
 from jax import Array
 
+from auvpf.guidance.los import track_errors
+
 __all__ = [
     "ACTION_MIRROR",
     "OBSERVATIONS",
+    "PREVIEW_HORIZON",
     "Observation",
     "get_observation",
+    "next_leg_preview",
     "register_observation",
 ]
 
 #: sign of each action [τ_u, τ_q, τ_r] under the reflection about the path's vertical plane
 ACTION_MIRROR = (1.0, 1.0, -1.0)
+
+#: the distance over which the next-leg preview's ``next_dist`` runs from 0 to 1 [m]
+PREVIEW_HORIZON = 40.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +143,35 @@ def _invariant_tau_uqr(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Arr
     return jnp.concatenate([full[0:1], full[3:]]).astype(jnp.float32)
 
 
+def next_leg_preview(s: Any, horizon: float = PREVIEW_HORIZON) -> Array:
+    """(4,): ``[d / horizon clipped to [0, 1], n_s, n_e, n_h]`` for the state's active leg
+    P_i -> P_{i+1}: d is the along-track distance left to P_{i+1}, n the unit direction of
+    P_{i+1} -> P_{i+2} in the active leg's path frame (the rotation of eqs. 6-7: along
+    the leg, to starboard of it, below it); ``(1, 0, 0)`` on the last leg."""
+    wp, i = s.waypoints, s.segment
+    p0 = jnp.take(wp, i, axis=0)
+    p1 = jnp.take(wp, i + 1, axis=0)
+    last = wp.shape[0] - 1
+    has_next = i + 2 < s.n_waypoints
+    p2 = jnp.take(wp, jnp.minimum(i + 2, last), axis=0)
+    step = jnp.where(has_next, p2 - p1, p1 - p0)
+    norm = jnp.linalg.norm(step)
+    unit = step / jnp.where(norm > 0, norm, 1.0)
+    along, _, _, length = track_errors(s.eta[:3], p0, p1)
+    n_s, n_e, n_h, _ = track_errors(p0 + unit, p0, p1)
+    left = jnp.clip((length - along) / horizon, 0.0, 1.0)
+    return jnp.stack([left, n_s, n_e, n_h])
+
+
+def _invariant_tau_uqr_next(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
+    base = _invariant_tau_uqr(core, s, theta_e, psi_e, u_e)
+    if core.kind == "attitude":  # no path: the preview of a leg that never ends
+        preview = jnp.asarray([1.0, 1.0, 0.0, 0.0], jnp.float32)
+    else:
+        preview = next_leg_preview(s)
+    return jnp.concatenate([base, preview]).astype(jnp.float32)
+
+
 _KIN = ("u", "v", "w", "q", "r")
 _KIN_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s")
 _INV = (*_KIN, "theta", "theta_e", "sin_psi_e", "cos_psi_e", "u_e")
@@ -171,5 +215,16 @@ register_observation(
         _invariant_tau_uqr,
         "invariant_tau without the sway and heave speeds v, w",
         mirror=(1.0, 1.0, -1.0, *_INV_MIRROR[5:], *ACTION_MIRROR),
+    )
+)
+register_observation(
+    Observation(
+        "invariant_tau_uqr_next",
+        (*OBSERVATIONS["invariant_tau_uqr"].names, "next_dist", "next_s", "next_e", "next_h"),
+        (*OBSERVATIONS["invariant_tau_uqr"].units, "1", "1", "1", "1"),
+        _invariant_tau_uqr_next,
+        "invariant_tau_uqr plus the next leg's preview: distance left on the active leg "
+        f"/ {PREVIEW_HORIZON:g} m, and the next leg's direction in the active leg's frame",
+        mirror=(*OBSERVATIONS["invariant_tau_uqr"].mirror, 1.0, 1.0, -1.0, 1.0),
     )
 )

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 __all__ = [
+    "PATH_DISTANCE_CAP",
     "REWARD_GROUPS",
     "REWARD_TERMS",
     "TERM_NAMES",
@@ -41,6 +42,7 @@ class RewardInputs(NamedTuple):
     tau_n: Any  # (3,) applied torques divided by their limits [1]
     dtau_n: Any  # (3,) their change over the step, per second [1/s]
     correction: Any  # (3,) residual mode: the applied action minus the base PID's [1]; else 0
+    path_error: Any = 0.0  # 3D distance to the path's polyline [m]; 0 unless c_path > 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +73,16 @@ def _abs(x: Any) -> Any:
     return jnp.abs(x)
 
 
+#: the path-distance term's penalty stops growing here [m]
+PATH_DISTANCE_CAP = 10.0
+
+
+def _cap(x: Any) -> Any:
+    import jax.numpy as jnp
+
+    return jnp.minimum(jnp.abs(x), PATH_DISTANCE_CAP)
+
+
 #: the groups, in the order they are summed into the reward
 REWARD_GROUPS = ("path_following", "smoothing")
 
@@ -98,6 +110,10 @@ REWARD_TERMS: tuple[RewardTerm, ...] = (
                "Weight on the residual correction's |Δa_q| + |Δa_r| (action units; "
                "0 unless ``task.residual`` > 0).",
                lambda x: _abs(x.correction[1]) + _abs(x.correction[2])),
+    RewardTerm("path_distance", "path_following", "c_path", 0.0,
+               "Weight on the 3D distance to the path (the metrics' path error), per metre, "
+               f"capped at {PATH_DISTANCE_CAP:g} m; sharp at zero error, unlike the angle terms.",
+               lambda x: _cap(x.path_error)),
 )  # fmt: skip
 
 
