@@ -18,7 +18,7 @@ def test_the_ranges_are_disjoint_and_in_order():
 
 def test_the_scenarios_ship_and_tuning_use_the_split():
     from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario
-    from auvpf.training.ship import VALIDATION_SEED_START, validation_scenario
+    from auvpf.training.ship import VALIDATION_SEED_START, ship_scenario
 
     assert PART2_SEED_START == seeds.EVALUATION.start
     assert VALIDATION_SEED_START == seeds.SHIP_VALIDATION.start
@@ -26,7 +26,7 @@ def test_the_scenarios_ship_and_tuning_use_the_split():
         assert [seed for _, seed, _ in make_scenario(name).runs] == list(rng)
     part2 = [seed for _, seed, _ in make_scenario("part2", seeds=5).runs]
     assert part2 == list(seeds.EVALUATION[:5])
-    ship = [seed for _, seed, _ in validation_scenario("part2", 3, 100.0).runs]
+    ship = [seed for _, seed, _ in ship_scenario("part2", 3, 100.0).runs]
     assert ship == list(seeds.SHIP_VALIDATION[:3])
 
 

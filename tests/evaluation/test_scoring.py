@@ -11,7 +11,7 @@ from auvpf.cli import main
 from auvpf.control.policy import save_policy
 from auvpf.evaluation import score_policies
 from auvpf.evaluation.scenarios import make_scenario
-from auvpf.training.ship import validation_scenario
+from auvpf.training.ship import ship_scenario
 
 
 @pytest.fixture
@@ -86,16 +86,16 @@ def test_score_policies_errors_name_the_bad_input(tmp_path):
 
 
 def test_ship_validates_on_part2_or_the_validation_suite_only(tmp_path, capsys):
-    assert [s for _, s, _ in validation_scenario("part2").runs] == list(range(500, 520))
-    assert [s for _, s, _ in validation_scenario("part2", 3).runs] == [500, 501, 502]
-    val = validation_scenario("suite:val", max_time_s=100.0)
+    assert [s for _, s, _ in ship_scenario("part2").runs] == list(range(500, 520))
+    assert [s for _, s, _ in ship_scenario("part2", 3).runs] == [500, 501, 502]
+    val = ship_scenario("suite:val", max_time_s=100.0)
     assert [s for _, s, _ in val.runs] == list(range(2000, 2050)) and val.max_time_s == 100.0
-    assert len(validation_scenario("suite:val", 5).runs) == 5
+    assert len(ship_scenario("suite:val", 5).runs) == 5
     for bad in ("paper", "suite:test", "my_path.csv"):
         with pytest.raises(ValueError, match="ship validates on part2 or suite:val"):
-            validation_scenario(bad)
+            ship_scenario(bad)
     with pytest.raises(ValueError, match="--validation must be at least 1"):
-        validation_scenario("suite:val", 0)
+        ship_scenario("suite:val", 0)
     out = tmp_path / "o"
     assert (
         main(["ship", "x", str(tmp_path), "--scenario", "suite:test", "--out-dir", str(out)]) == 2

@@ -250,9 +250,9 @@ def score_trial(spec: SweepSpec, folders: list[Path]) -> dict[str, Any]:
     import numpy as np
 
     from auvpf.evaluation.scoring import score_policies
-    from auvpf.training.ship import validation_scenario
+    from auvpf.training.ship import ship_scenario
 
-    scen = validation_scenario(spec.scenario, spec.paths or None, spec.max_time_s)
+    scen = ship_scenario(spec.scenario, spec.paths or None, spec.max_time_s)
     scores = score_policies([str(f) for f in folders], scen, spectral=False)
     rms = [r["path_error_rms_m"] for s in scores for r in s["per_run"].values()]
     chat = [r["chattering_index"] for s in scores for r in s["per_run"].values()]

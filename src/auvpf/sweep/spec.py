@@ -382,10 +382,10 @@ def read_sweep(path: str | Path) -> SweepSpec:
         raise err(f"objective.paths = {paths!r}: expected an integer >= 0 (0 = the default)")
     if not (0 < max_time <= 1e6):
         raise err(f"objective.max_time_s = {max_time!r}: expected a number in (0, 1e6]")
-    from auvpf.training.ship import validation_scenario
+    from auvpf.training.ship import ship_scenario
 
     try:
-        validation_scenario(scenario, paths or None, float(max_time))
+        ship_scenario(scenario, paths or None, float(max_time))
     except (ValueError, FileNotFoundError) as exc:
         raise err(f"objective.scenario = {scenario!r}: {exc}") from None
     return SweepSpec(

@@ -39,7 +39,7 @@ __all__ = [
     "retrain_command",
     "score_key",
     "ship_policy",
-    "validation_scenario",
+    "ship_scenario",
     "validation_scores",
 ]
 
@@ -158,7 +158,7 @@ def _check_finished(seed_dir: Path) -> None:
         )
 
 
-def validation_scenario(spec: str = "part2", n_paths: int | None = None,
+def ship_scenario(spec: str = "part2", n_paths: int | None = None,
                         max_time_s: float = 3000.0) -> Any:  # fmt: skip
     """The scenario ``auvpf ship`` validates on: ``part2`` (reset seeds 500, 501, ...;
     20 paths by default) or a validation suite (``suite:val``; all its paths by default).
@@ -196,9 +196,9 @@ def validation_scores(
 ) -> dict[str, float]:
     """Mean path-error RMS and completion rate on the validation paths.
 
-    The paths are those of :func:`validation_scenario`.
+    The paths are those of :func:`ship_scenario`.
     """
-    return _scores([policy], validation_scenario(scenario, n_paths, max_time_s))[0]
+    return _scores([policy], ship_scenario(scenario, n_paths, max_time_s))[0]
 
 
 def _scores(policies: list[Any], scen: Any) -> list[dict[str, float]]:
@@ -253,7 +253,7 @@ def ship_policy(
     check_name(name, "shipped name")
     for ext in (".json", ".npz"):
         check_file_output(Path(out_dir) / f"{name}{ext}", overwrite)
-    scen = validation_scenario(scenario, validation, max_time)
+    scen = ship_scenario(scenario, validation, max_time)
     if snapshots and from_checkpoint:
         raise ValueError("--snapshots chooses among a finished run's snapshots; it does not "
                          "combine with --from-checkpoint")  # fmt: skip
