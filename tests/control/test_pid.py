@@ -188,3 +188,21 @@ def test_integral_guidance_removes_the_pids_steady_offset_in_a_cross_current(tmp
     assert m["pid"]["straight_leg_median_error_m"] > 0.3
     assert m["pid-ilos"]["straight_leg_median_error_m"] < 0.1
     assert m["pid-alos"]["straight_leg_median_error_m"] < 0.1
+
+
+def test_the_pids_constants_are_the_paper_variants_declaration():
+    """pid.py writes out the paper observation's names and default divisors (it imports no
+    JAX); they are the registry's: the names it registers and the divisors it declares."""
+    import subprocess
+    import sys
+
+    from auvpf.control.pid import DEFAULT_OBS_MAX, PID_OBS_NAMES
+    from auvpf.tasks.config import ObservationScale
+    from auvpf.tasks.observations import get_observation, obs_divisors
+
+    paper = get_observation("paper")
+    assert PID_OBS_NAMES == paper.names
+    assert DEFAULT_OBS_MAX == obs_divisors(paper, ObservationScale(), None)
+    code = "import sys, auvpf.control.policy, auvpf.control.pid; print('jax' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -179,8 +179,23 @@ def test_export_from_a_run_folder_and_a_policy_file(tmp_path):
             ctl.run(np.zeros((1, 13)), np.zeros((1, 3)))
 
 
-def test_unexportable_variant_is_refused():
-    """A variant whose entry is not raw / divisor is refused by name, not exported wrong."""
+def _policy_of(variant: str, n_in: int):
+    """A policy of ``variant`` with td3-paper's metadata and a random first layer."""
+    from auvpf.control.policy import Policy
+
+    td3 = load_policy("td3-paper")
+    meta = json.loads(json.dumps(td3.meta))
+    meta["task"]["config"]["observation"] = variant
+    meta.pop("obs_names")
+    rng = np.random.default_rng(3)
+    layers = [(rng.normal(size=(n_in, 8)).astype(np.float32), np.zeros(8, np.float32)),
+              (rng.normal(size=(8, 3)).astype(np.float32), np.zeros(3, np.float32))]  # fmt: skip
+    return Policy(layers, {**meta, "network": {"layer_sizes": [n_in, 8, 3]}})
+
+
+def test_a_variant_without_declared_divisors_is_refused():
+    """A variant whose function normalises itself (no ``scale``) has no raw form the
+    graph could take: refused by name, not exported wrong."""
     import jax.numpy as jnp
 
     from auvpf.tasks.observations import OBSERVATIONS, Observation, register_observation
@@ -191,18 +206,49 @@ def test_unexportable_variant_is_refused():
     register_observation(Observation("test_sq", ("theta_e", "psi_e", "u_e"),
                                      ("rad", "rad", "m/s"), squared))  # fmt: skip
     try:
-        td3 = load_policy("td3-paper")
-        w = np.zeros((3, 3), np.float32)
-        from auvpf.control.policy import Policy
-
-        meta = json.loads(json.dumps(td3.meta))
-        meta["task"]["config"]["observation"] = "test_sq"
-        meta.pop("obs_names")
-        pol = Policy([(w, np.zeros(3, np.float32))], {**meta, "network": {"layer_sizes": [3, 3]}})
-        with pytest.raises(ValueError, match="entry 'theta_e' is not its raw value"):
-            deployment_contract(pol)
+        with pytest.raises(ValueError, match="observation 'test_sq' declares no divisors"):
+            deployment_contract(_policy_of("test_sq", 3))
     finally:
         OBSERVATIONS.pop("test_sq")
+
+
+def test_a_new_entry_with_declared_divisors_is_exported(tmp_path):
+    """docs/extending.md's ``z_dot`` entry: its declared divisor reaches the contract, and
+    the graph on the raw entries equals Policy.predict on the env's observation."""
+    import jax
+    import jax.numpy as jnp
+
+    from auvpf.tasks import make_core
+    from auvpf.tasks.observations import OBSERVATIONS, Observation, register_observation
+
+    inv = OBSERVATIONS["invariant"]
+
+    def with_depth_rate(core, s, theta_e, psi_e, u_e):
+        base = inv.fn(core, s, theta_e, psi_e, u_e)
+        return jnp.concatenate([base, s.nu[2:3] * jnp.cos(s.eta[3])])
+
+    register_observation(Observation("test_zdot", (*inv.names, "z_dot"), (*inv.units, "m/s"),
+                                     with_depth_rate, scale=(*inv.scale, "w")))  # fmt: skip
+    try:
+        pol = _policy_of("test_zdot", 11)
+        contract = deployment_contract(pol)
+        assert contract["obs_names"][-1] == "z_dot"
+        assert contract["obs_divisors"][-1] == pytest.approx(0.5)  # obs_max.w
+        out = tmp_path / "zdot.onnx"
+        build = build_onnx_model(pol, contract)
+        out.write_bytes(build.SerializeToString())
+        ctl = OnnxController(out)
+        core = make_core("path", TaskConfig(observation="test_zdot"))
+        s, obs = core.reset(jax.random.key(4))
+        s = s._replace(nu=jnp.array([1.2, 0.1, 0.3, 0.02, -0.05]))
+        obs = np.asarray(core.observe(s))
+        raw = np.asarray(with_depth_rate(core, s, *core._errors(s)[:3]), float)
+        assert raw[-1] == pytest.approx(0.3 * np.cos(float(s.eta[3])), rel=1e-6)
+        np.testing.assert_allclose(obs, raw / np.asarray(contract["obs_divisors"]), rtol=1e-6)
+        _, _, action = ctl.run(raw[None], np.zeros((1, 3)))
+        np.testing.assert_allclose(action[0], pol.predict(obs)[0], atol=1e-6)
+    finally:
+        OBSERVATIONS.pop("test_zdot")
 
 
 @pytest.mark.slow

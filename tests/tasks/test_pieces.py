@@ -189,3 +189,24 @@ def test_the_next_leg_preview_by_hand():
     np.testing.assert_allclose(got, [25 / PREVIEW_HORIZON, -0.6, 0.0, -0.8], atol=1e-6)
     # the last leg previews itself: no turn is coming
     np.testing.assert_allclose(preview([100, 40, 49], 2)[1:], [1.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_a_plugin_module_is_imported_by_the_config_that_names_it(tmp_path, fresh_python):
+    """``task.plugins``: the config imports its modules before it checks the observation,
+    so a fresh process knows a variant from the config alone; a module that cannot be
+    imported is a ConfigError naming the field and the module."""
+    (tmp_path / "plug_fresh.py").write_text(
+        "from auvpf.tasks.observations import OBSERVATIONS, Observation, register_observation\n"
+        "o = OBSERVATIONS['invariant']\n"
+        "register_observation(Observation('fresh_obs', o.names, o.units, o.fn, scale=o.scale))\n",
+        encoding="utf-8",
+    )
+    code = (
+        "from auvpf.tasks.config import from_mapping\n"
+        "from auvpf.tasks import make_core\n"
+        "c = from_mapping({'plugins': ['plug_fresh'], 'observation': 'fresh_obs'})\n"
+        "print(c.observation, make_core('path', c).obs_size)\n"
+    )
+    assert fresh_python(code, tmp_path).split() == ["fresh_obs", "10"]
+    with pytest.raises(ConfigError, match=r"plugins = \['no_such_mod'\]: module 'no_such_mod'"):
+        from_mapping({"plugins": ["no_such_mod"]})

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
@@ -53,7 +51,7 @@ def test_the_terms_by_hand():
 
 
 @pytest.mark.slow
-def test_a_new_term_is_one_entry_in_the_registry(tmp_path):
+def test_a_new_term_is_one_entry_in_the_registry(tmp_path, fresh_python):
     """The recipe of docs/extending.md: add one RewardTerm to rewards.py (a copy of the
     package), and the weight parses from a task config, the term reaches the Gymnasium
     info, the packed step and a recorded trajectory's columns."""
@@ -86,11 +84,7 @@ def test_a_new_term_is_one_entry_in_the_registry(tmp_path):
         "traj = rollout(Zero(), env, seed=0)\n"
         "print(float(traj.columns['reward_depth_rate'][0]))\n"
     )
-    env = {"PYTHONPATH": str(pkg), "PATH": "/usr/bin:/bin", "JAX_PLATFORMS": "cpu"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, check=False)  # fmt: skip
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert [float(v) for v in out.stdout.split()] == [-4.0, -4.0]
+    assert [float(v) for v in fresh_python(code, pkg).split()] == [-4.0, -4.0]
 
 
 def test_the_rate_and_correction_terms_by_hand():

@@ -241,3 +241,53 @@ def test_sigkill_then_resume_ends_bitwise_where_the_uninterrupted_run_ends(tmp_p
     ra, rb = rows(full / "episodes.csv"), rows(cut / "episodes.csv")
     assert [[x[k] for k in keep] for x in ra] == [[x[k] for k in keep] for x in rb]
     assert "--resume" in (cut / "command.txt").read_text()
+
+
+PLUGIN = """
+from auvpf.tasks.observations import OBSERVATIONS, Observation, register_observation
+
+inv = OBSERVATIONS["invariant"]
+register_observation(Observation("plug_obs", (*inv.names, "depth"), (*inv.units, "m"),
+                                 lambda core, s, *e: __import__("jax").numpy.concatenate(
+                                     [inv.fn(core, s, *e), s.eta[2:3]]),
+                                 scale=(*inv.scale, 100.0)))
+"""
+
+
+@pytest.mark.slow
+def test_a_plugin_variant_reaches_the_spawned_seeds_and_a_fresh_evaluation(tmp_path):
+    """docs/extending.md: a variant registered by a module of ``task.plugins`` is known
+    to the seeds' own processes (``--parallel processes``) and to a later ``auvpf
+    evaluate`` of their policy in a fresh process, neither of which imports it itself."""
+    (tmp_path / "plug_mod.py").write_text(PLUGIN, encoding="utf-8")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(tmp_path), os.environ.get("PYTHONPATH", "")]).strip(os.pathsep)}  # fmt: skip
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "auvpf.cli", "train", "--part", "1", "--seeds", "0,1",
+           "--parallel", "processes", "--out", str(out), "--episodes", "2",
+           "--max-steps", "50", *TINY, "--set", 'task.plugins=["plug_mod"]',
+           "--set", 'task.observation="plug_obs"']  # fmt: skip
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    for seed in (0, 1):
+        meta = json.loads((out / f"seed_{seed}" / "policy.json").read_text())
+        assert meta["obs_names"][-1] == "depth" and meta["seed"] == seed
+        assert meta["task"]["config"]["plugins"] == ["plug_mod"]
+    ev = [
+        sys.executable,
+        "-m",
+        "auvpf.cli",
+        "evaluate",
+        "--policy",
+        str(out / "seed_0"),
+        "--scenario",
+        "part2",
+        "--seeds",
+        "1",
+        "--out",
+        str(tmp_path / "ev"),
+        "--no-figures",
+    ]
+    done = subprocess.run(ev, env=env, capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "ev" / "metrics.json").is_file()

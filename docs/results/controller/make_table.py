@@ -25,6 +25,7 @@ ROWS = {
     "N": "E + residual on the PID (±0.3)",
     "O": "M under DDPG",
     "P": "M with the smoothing penalty's size on the correction",
+    "Q": "O + the next-leg preview + the path error in the reward",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",

@@ -25,6 +25,8 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from auvpf.mlp import activation, layer_activations
+
 __all__ = ["INITS", "Actor", "Critic", "CriticEnsemble", "dense"]
 
 INITS = ("pytorch", "flax")
@@ -60,10 +62,12 @@ class Actor(nn.Module):
 
     @nn.compact
     def __call__(self, obs: Array) -> Array:
+        # the layers and activations of auvpf.mlp.forward, which the exported policy runs
+        widths = (*self.hidden, self.action_size)
         x = obs
-        for width in self.hidden:
-            x = nn.relu(dense(width, x.shape[-1], self.weight_init)(x))
-        return jnp.tanh(dense(self.action_size, x.shape[-1], self.weight_init)(x))
+        for width, act in zip(widths, layer_activations(len(widths)), strict=True):
+            x = activation(act, jnp)(dense(width, x.shape[-1], self.weight_init)(x))
+        return x
 
 
 class Critic(nn.Module):

@@ -54,6 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvpf.control.pid import PID_OBS_NAMES
+from auvpf.mlp import check_activation, forward
 from auvpf.tasks.pid_law import pid_params as _pid_param_tuple
 from auvpf.tasks.pid_law import pid_step
 
@@ -68,8 +69,6 @@ __all__ = [
 
 #: the arithmetic an MLP controller may run in (the PID always runs in float64)
 PRECISIONS = ("float64", "float32")
-
-_ACT = {"relu": jax.nn.relu, "tanh": jnp.tanh, "identity": lambda x: x}
 
 
 @dataclass(frozen=True)
@@ -125,9 +124,8 @@ def mlp_fn(
 ) -> ControllerFn:
     """The :class:`ControllerFn` of an MLP with these layer sizes and activations, run in
     ``precision`` (one of :data:`PRECISIONS`)."""
-    for a in (activation, output_activation):
-        if a not in _ACT:
-            raise ValueError(f"activation {a!r} is not known (known: {', '.join(_ACT)})")
+    check_activation(activation)
+    check_activation(output_activation)
     check_precision(precision)
     return ControllerFn("mlp", int(sizes[0]), (tuple(int(s) for s in sizes), activation,
                                                output_activation, precision))  # fmt: skip
@@ -142,12 +140,7 @@ def check_precision(precision: str) -> str:
 
 def _mlp_apply(static: tuple, params: Any, obs: Any) -> Any:
     _, hidden, output, precision = static
-    x = jnp.asarray(obs).astype(precision)
-    n = len(params)
-    for i, (w, b) in enumerate(params):
-        x = x @ w + b
-        x = _ACT[output](x) if i == n - 1 else _ACT[hidden](x)
-    return x
+    return forward(params, jnp.asarray(obs).astype(precision), hidden, output, jnp)
 
 
 # ---------------------------------------------------------------------- PID

@@ -47,13 +47,18 @@ from auvpf.tasks.pid_law import PidGains
 
 __all__ = ["DEFAULT_OBS_MAX", "PID_OBS_NAMES", "Pid", "PidGains", "PidPolicy", "load_pid"]
 
-#: eq. (11) maxima in observation order [u, v, w, q, r, θ, ψ, θ_e, ψ_e, u_e] (docs/model.md)
-DEFAULT_OBS_MAX: tuple[float, ...] = (
-    2.5, 0.5, 0.5, 0.5, 0.5, math.pi / 2, math.pi, math.pi, math.pi, 2.5,
-)  # fmt: skip
+# This module stays NumPy-only (no JAX import), so the two constants below are written
+# out; tests/control/test_pid.py holds them equal to the paper variant's registry entry
+# (its names, and the divisors it declares under the default obs_max). A PID built for a
+# task core (``PidPolicy.from_core``) reads the core's own divisors.
 
 #: the observation the PID reads: the paper's eq. (8), in this order
 PID_OBS_NAMES = ("u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e")
+
+#: what the env divides that observation by under the default task config (eq. 11)
+DEFAULT_OBS_MAX: tuple[float, ...] = (
+    2.5, 0.5, 0.5, 0.5, 0.5, math.pi / 2, math.pi, math.pi, math.pi, 2.5,
+)  # fmt: skip
 _U, _Q, _R, _THETA_E, _PSI_E, _U_E = (PID_OBS_NAMES.index(k) for k in
                                       ("u", "q", "r", "theta_e", "psi_e", "u_e"))  # fmt: skip
 
@@ -181,7 +186,7 @@ class PidPolicy:
             gains,
             tau_min=tuple(float(x) for x in core.vehicle.tau_min),
             tau_max=tuple(float(x) for x in core.vehicle.tau_max),
-            obs_max=core.config.obs_max.as_tuple(),
+            obs_max=core.obs_divisors,
             dt=float(core.config.dt),
         )
         if core.config.guidance != "los":
@@ -201,7 +206,7 @@ class PidPolicy:
         if names != PID_OBS_NAMES:
             return (f"the PID reads the paper's observation, but the environment's observation "
                     f"{core.config.observation!r} is {list(names)}")  # fmt: skip
-        env_max = np.asarray(core.config.obs_max.as_tuple(), dtype=float)
+        env_max = np.asarray(core.obs_divisors, dtype=float)
         for i, name in enumerate(PID_OBS_NAMES):
             if abs(self.obs_max[i] - env_max[i]) > 1e-9:
                 return f"the PID has obs_max.{name} = {self.obs_max[i]:g}, the env {env_max[i]:g}"

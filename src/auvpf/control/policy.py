@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from auvpf.mlp import ACTIVATIONS, check_activation, forward
+
 __all__ = [
     "POLICY_FORMAT",
     "POLICY_VERSION",
@@ -49,7 +51,6 @@ __all__ = [
 
 POLICY_FORMAT = "auvpf-policy"
 POLICY_VERSION = 1
-_ACTIVATIONS = {"relu": lambda x: np.maximum(x, 0.0), "tanh": np.tanh, "identity": lambda x: x}
 _SHIPPED = Path(__file__).resolve().parent.parent / "data" / "policies"
 #: ``weights`` of a policy.json: the name of a file beside it, never a path
 _PLAIN_NPZ = re.compile(r"[^/\\.][^/\\]*\.npz")
@@ -77,8 +78,8 @@ class Policy:
         #: the policy.json it was loaded from (None: built in memory)
         self.source: str | None = None
         net = self.meta["network"]
-        self.hidden_activation = _ACTIVATIONS[net.get("activation", "relu")]
-        self.output_activation = _ACTIVATIONS[net.get("output_activation", "tanh")]
+        self.hidden_activation = check_activation(net.get("activation", "relu"))
+        self.output_activation = check_activation(net.get("output_activation", "tanh"))
         self.obs_size = int(self.layers[0][0].shape[0])
         self.action_size = int(self.layers[-1][0].shape[1])
 
@@ -100,17 +101,23 @@ class Policy:
         ``auvpf.tasks.config.CONTROLLER_FIELDS``); a policy from before they
         existed has none (the paper's observation and guidance).
         """
-        from auvpf.tasks.config import CONTROLLER_FIELDS
+        from auvpf.tasks.config import CONTROLLER_FIELDS, ConfigError, import_plugins
         from auvpf.tasks.observations import OBSERVATIONS
 
         task = self.meta.get("task", {})
         cfg = task.get("config", {}) if isinstance(task, dict) else {}
         cfg = cfg if isinstance(cfg, dict) else {}
         out = {k: cfg[k] for k in CONTROLLER_FIELDS if k in cfg}
+        where = self.source or "policy"
+        if "plugins" in out:  # the modules that register its observation, if a plugin's
+            try:
+                import_plugins(out["plugins"], f"{where}: task.config")
+            except ConfigError as exc:
+                raise PolicyError(str(exc)) from None
+            out["plugins"] = tuple(out["plugins"])
         # the observation the metadata names (at the top, in the task config or both) must
         # be one auvpf knows, and the two must agree: an unknown one is refused, not ignored
         top = self.meta.get("observation")
-        where = self.source or "policy"
         name = out.get("observation", "paper")  # what the evaluation builds
         for given in (top, name):
             if given is not None and (not isinstance(given, str) or given not in OBSERVATIONS):
@@ -143,12 +150,9 @@ class Policy:
                 f"observation has shape {x.shape}; the policy expects ({self.obs_size},) or "
                 f"(N, {self.obs_size})"
             )
-        x = x.astype(np.float64)
-        for i, (w, b) in enumerate(self._layers64):
-            x = x @ w + b
-            last = i == len(self.layers) - 1
-            x = self.output_activation(x) if last else self.hidden_activation(x)
-        return x.astype(np.float32), None
+        y = forward(self._layers64, x.astype(np.float64), self.hidden_activation,
+                    self.output_activation)  # fmt: skip
+        return y.astype(np.float32), None
 
     def __call__(self, obs: Any) -> np.ndarray:
         return self.predict(obs)[0]
@@ -335,7 +339,7 @@ def load_policy(path: str | Path) -> Policy:
         )
     for key in ("activation", "output_activation"):
         act = net.get(key, "relu")
-        if not isinstance(act, str) or act not in _ACTIVATIONS:
+        if not isinstance(act, str) or act not in ACTIVATIONS:
             raise PolicyError(f"{js}: unknown {key} {act!r}")
     task = meta.get("task", {})
     if not isinstance(task, dict) or not isinstance(task.get("config", {}), dict):

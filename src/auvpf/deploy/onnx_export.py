@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from auvpf.control.policy import Policy, PolicyError, load_policy
+from auvpf.mlp import layer_activations
 
 __all__ = [
     "CONTRACT_FORMAT",
@@ -59,13 +60,6 @@ CONTRACT_VERSION = 1
 OPSET = 17
 IR_VERSION = 8  # onnxruntime >= 1.10 reads it
 PRECISIONS = ("float64", "float32")
-
-#: observation entries that are divided by an ``obs_max`` field of the same name
-_OBS_MAX_ENTRIES = ("u", "v", "w", "q", "r", "theta", "psi", "theta_e", "psi_e", "u_e")
-#: entries that are not divided (sin/cos of an angle)
-_UNIT_ENTRIES = ("sin_psi_e", "cos_psi_e")
-#: entries divided by the torque scale (the applied torques)
-_TAU_ENTRIES = ("tau_u", "tau_q", "tau_r")
 
 
 def _need(module: str) -> Any:
@@ -112,69 +106,6 @@ def _limits(policy: Policy, where: str) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _divisors(names: tuple[str, ...], config: Any, tau_scale: np.ndarray, variant: str) -> list:
-    out = []
-    for name in names:
-        if name in _OBS_MAX_ENTRIES:
-            out.append(float(getattr(config.obs_max, name)))
-        elif name in _UNIT_ENTRIES:
-            out.append(1.0)
-        elif name in _TAU_ENTRIES:
-            out.append(float(tau_scale[_TAU_ENTRIES.index(name)]))
-        else:
-            known = ", ".join((*_OBS_MAX_ENTRIES, *_UNIT_ENTRIES, *_TAU_ENTRIES))
-            raise ValueError(
-                f"observation {variant!r}: entry {name!r} has no known raw form, so it cannot "
-                f"be exported (exportable entries: {known})"
-            )
-    return out
-
-
-def _check_variant(config: Any, divisors: list[float], names: tuple[str, ...]) -> None:
-    """Check on random states that the variant really is ``raw entry / divisor``.
-
-    A registered variant that reuses an entry name for something else (say a
-    squared error) would otherwise be exported wrong without a word.
-    """
-    import jax
-    import jax.numpy as jnp
-
-    from auvpf.tasks.core import make_core
-
-    core = make_core("path", config)
-    rng = np.random.default_rng(0)
-    n = 8
-    states, _ = jax.vmap(core.reset)(jax.random.split(jax.random.key(0), n))
-    f32 = jnp.float32
-    nu = rng.uniform(-1, 1, (n, 5)) * [2, 0.4, 0.4, 0.4, 0.4]
-    att = rng.uniform(-1, 1, (n, 2)) * [1.2, 3.0]
-    tau = rng.uniform(-1, 1, (n, 3)) * [5, 4, 4] + [5, 0, 0]
-    states = states._replace(
-        nu=jnp.asarray(nu, f32),
-        eta=states.eta.at[:, 3:5].set(jnp.asarray(att, f32)),
-        tau=jnp.asarray(tau, f32),
-    )
-    got = np.asarray(jax.vmap(core.observe)(states), dtype=float)
-    errs = jax.vmap(core._errors)(states)
-    nu, eta, tau = (np.asarray(a, float) for a in (states.nu, states.eta, states.tau))
-    te, pe, ue = (np.asarray(a, float) for a in errs[:3])
-    raw = {
-        "u": nu[:, 0], "v": nu[:, 1], "w": nu[:, 2], "q": nu[:, 3], "r": nu[:, 4],
-        "theta": eta[:, 3], "psi": eta[:, 4], "theta_e": te, "psi_e": pe, "u_e": ue,
-        "sin_psi_e": np.sin(pe), "cos_psi_e": np.cos(pe),
-        "tau_u": tau[:, 0], "tau_q": tau[:, 1], "tau_r": tau[:, 2],
-    }  # fmt: skip
-    want = np.stack([raw[k] for k in names], axis=1) / np.asarray(divisors)
-    bad = np.argwhere(~np.isclose(got, want, rtol=1e-5, atol=1e-6))
-    if bad.size:
-        i, j = (int(v) for v in bad[0])
-        raise ValueError(
-            f"observation {config.observation!r}: entry {names[j]!r} is not its raw value "
-            f"divided by {divisors[j]:g} (got {got[i, j]:.6g}, expected {want[i, j]:.6g}); "
-            "this variant cannot be exported"
-        )
-
-
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -189,7 +120,7 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
     files : dict, optional
         ``{"npz": path, "json": path}`` of the policy, whose SHA-256 are recorded.
     """
-    from auvpf.tasks.observations import get_observation
+    from auvpf.tasks.observations import get_observation, obs_divisors
 
     where = str(files["json"]) if files else repr(policy)
     config = _task_config(policy, where)
@@ -221,9 +152,13 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
         config = config.replace(obs_max=ObservationScale(**policy.obs_max))
     lo, hi = _limits(policy, where)
     tau_scale = np.maximum(np.abs(lo), np.abs(hi))
-    # the env divides in float32, by the float32 roundings of these (π as 3.1415927...)
-    divisors = [float(np.float32(d)) for d in _divisors(obs.names, config, tau_scale, variant)]
-    _check_variant(config, divisors, obs.names)
+    # the divisors the variant declares (Observation.scale), which the env divides its raw
+    # entries by in float32: by the float32 roundings of these (π as 3.1415927...)
+    try:
+        declared = obs_divisors(obs, config.obs_max, tau_scale)
+    except ValueError as exc:
+        raise PolicyError(f"{where}: {exc}; this variant cannot be exported") from None
+    divisors = [float(np.float32(d)) for d in declared]
     alpha = float(config.filter_alpha)
     alphas = [alpha if config.filter_surge else 1.0, alpha, alpha]
     contract: dict[str, Any] = {
@@ -284,11 +219,11 @@ def build_onnx_model(policy: Policy, contract: dict[str, Any], precision: str = 
     else:
         nodes.append(helper.make_node("Identity", ["obs_q"], ["h0"]))
     x = "h0"
-    acts = {"relu": "Relu", "tanh": "Tanh", "identity": None}
-    net = policy.meta["network"]
-    for i, (w, b) in enumerate(policy.layers):
-        last = i == len(policy.layers) - 1
-        act = acts[net.get("output_activation", "tanh") if last else net.get("activation", "relu")]
+    ops = {"relu": "Relu", "tanh": "Tanh", "identity": None}
+    plan = layer_activations(len(policy.layers), policy.hidden_activation,
+                             policy.output_activation)  # fmt: skip
+    for i, ((w, b), name) in enumerate(zip(policy.layers, plan, strict=True)):
+        act = ops[name]
         lin = f"lin{i}"
         nodes.append(
             helper.make_node(

@@ -30,11 +30,14 @@ __all__ = [
     "RewardWeights",
     "TaskConfig",
     "from_mapping",
+    "import_plugins",
 ]
 
 #: task fields that belong to the controller (its input and its guidance), not to the
 #: scenario: an evaluation builds each learned controller's env with its own values
-CONTROLLER_FIELDS = ("observation", "theta_d_max", "guidance", "guidance_gain", "residual")
+CONTROLLER_FIELDS = (
+    "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "plugins",
+)  # fmt: skip
 
 #: guidance laws of :mod:`auvpf.guidance.los` (docs/model.md): ``los`` (eqs. 4-5),
 #: ``ilos`` (integral LOS, Børhaug, Pavlov and Pettersen 2008), ``alos`` (adaptive LOS,
@@ -182,8 +185,15 @@ class TaskConfig:
     """End the episode as a failure ("floor") when z exceeds this depth [m]; 0 = no floor."""
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     """Disturbance models (:mod:`auvpf.tasks.disturbances`); all off by default."""
+    plugins: tuple[str, ...] = ()
+    """Python modules to import before the config is checked: modules that register
+    observation variants or path generators (docs/extending.md). They are part of the
+    config, so every process that builds it imports them: a run's child processes and
+    sweep workers (from the run's config.json) and every evaluation of its policies (from
+    the policy's task config)."""
 
     def __post_init__(self) -> None:
+        self._import_plugins()
         for name in ("dt", "lookahead", "switch_radius"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -288,6 +298,9 @@ class TaskConfig:
                 f"(known: {', '.join(sorted(PATH_GENERATORS))})"
             )
 
+    def _import_plugins(self) -> None:
+        import_plugins(self.plugins, "task config")
+
     @property
     def filter_alpha(self) -> float:
         """α = Δt / (T_f + Δt) of eq. (13)."""
@@ -300,6 +313,23 @@ class TaskConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (JSON-ready)."""
         return dataclasses.asdict(self)
+
+
+def import_plugins(modules: Any, where: str) -> None:
+    """Import the modules of ``task.plugins`` (``TaskConfig.plugins``); ConfigError naming
+    ``where``, the field and the module when one cannot be imported."""
+    import importlib
+
+    if isinstance(modules, str) or not all(isinstance(m, str) for m in modules):
+        raise ConfigError(f"{where}: plugins = {modules!r} must be a list of module names")
+    for module in modules:
+        try:
+            importlib.import_module(module)
+        except Exception as exc:  # an ImportError, or the plugin's own failure
+            raise ConfigError(
+                f"{where}: plugins = {list(modules)!r}: module {module!r} cannot be imported "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
 
 
 def from_mapping(data: Any, where: str = "task config") -> TaskConfig:

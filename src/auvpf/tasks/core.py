@@ -39,7 +39,7 @@ from auvpf.guidance.los import (
 from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
 from auvpf.tasks import disturbances as _dist
 from auvpf.tasks.config import TaskConfig
-from auvpf.tasks.observations import Observation, get_observation
+from auvpf.tasks.observations import Observation, get_observation, obs_divisors
 from auvpf.tasks.paths import get_path_generator
 from auvpf.tasks.pid_law import PidGains, pid_params, pid_step
 from auvpf.tasks.rewards import RewardInputs, reward_terms
@@ -266,8 +266,19 @@ class TaskCore:
         prev = jnp.where(ns.segment != s.segment, 0.0, s.guide)
         return guidance_advance(c.guidance, e, h, prev, c.lookahead, c.guidance_gain, c.dt)
 
+    @property
+    def obs_divisors(self) -> tuple[float, ...]:
+        """What each observation entry is divided by (``Observation.scale``: eq. 11's
+        ``obs_max``, the torque limits; ValueError for a variant that declares none)."""
+        return obs_divisors(self.observation, self.config.obs_max, self.vehicle.tau_scale)
+
     def _obs(self, s: EnvState, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
-        return self.observation.fn(self, s, theta_e, psi_e, u_e)
+        """The observation: the variant's raw entries divided by their divisors, in float32."""
+        obs = self.observation
+        raw = obs.fn(self, s, theta_e, psi_e, u_e).astype(jnp.float32)
+        if obs.scale is None:  # the variant normalises itself
+            return raw
+        return raw / jnp.asarray(self.obs_divisors, jnp.float32)
 
     def measured(self, s: EnvState) -> EnvState:
         """The state as the controller's sensors report it (``s`` itself without noise)."""

@@ -29,6 +29,13 @@ agent's input size and the policy metadata all come from here.
     turn that will not come. The LOS guidance sees only the active leg; with
     the preview a controller can anticipate a switch.
 
+Each variant declares where each entry's divisor comes from (``Observation.scale``): a
+field of ``TaskConfig.obs_max`` (eq. 11's maxima), a torque's name (its limit,
+``vehicle.tau_scale``) or a number. Its function returns the *raw* entries in their
+units, and the core divides them by :func:`obs_divisors` in float32: the env, the
+PID (which reads the paper variant's divisors back) and the ONNX export (whose
+graph takes the raw entries) all read that one declaration.
+
 Each variant may declare its mirror signs: the reflection about the vertical
 plane through the path maps the vehicle onto a mirror image (v, r, ψ_e and τ_r
 change sign), and ``mirror[i]`` is the sign entry i takes; with
@@ -41,6 +48,7 @@ A new variant is one :func:`register_observation` call (docs/extending.md).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -54,14 +62,19 @@ __all__ = [
     "ACTION_MIRROR",
     "OBSERVATIONS",
     "PREVIEW_HORIZON",
+    "TAU_NAMES",
     "Observation",
     "get_observation",
     "next_leg_preview",
+    "obs_divisors",
     "register_observation",
 ]
 
 #: sign of each action [τ_u, τ_q, τ_r] under the reflection about the path's vertical plane
 ACTION_MIRROR = (1.0, 1.0, -1.0)
+
+#: the torques, in action order: as a scale source, each names its limit (tau_scale)
+TAU_NAMES = ("tau_u", "tau_q", "tau_r")
 
 #: the distance over which the next-leg preview's ``next_dist`` runs from 0 to 1 [m]
 PREVIEW_HORIZON = 40.0
@@ -77,11 +90,17 @@ class Observation:
     units: tuple[str, ...]
     """Unit of each raw entry before normalisation ("1" for sin/cos or a ratio)."""
     fn: Callable[..., Array]
-    """``fn(core, state, theta_e, psi_e, u_e) -> (size,) float32``."""
+    """``fn(core, state, theta_e, psi_e, u_e) -> (size,) float32``: the raw entries (in
+    ``units``) when ``scale`` is given, else the observation itself."""
     doc: str = ""
     mirror: tuple[float, ...] | None = None
     """Sign of each entry under the reflection about the path's vertical plane (module
     docstring); None = the variant is not mirror-symmetric (absolute ψ)."""
+    scale: tuple[str | float, ...] | None = None
+    """Divisor of each entry: the name of a ``TaskConfig.obs_max`` field, a name of
+    :data:`TAU_NAMES` (that torque's limit) or a positive number (1.0: none). None = ``fn``
+    returns the normalised observation itself; such a variant cannot be exported to ONNX,
+    whose graph takes the raw entries."""
 
     @property
     def size(self) -> int:
@@ -101,6 +120,17 @@ def register_observation(obs: Observation) -> Observation:
         len(obs.mirror) != len(obs.names) or any(m not in (1.0, -1.0) for m in obs.mirror)
     ):
         raise ValueError(f"observation {obs.name!r}: mirror needs one sign (+1 or -1) per entry")
+    if obs.scale is not None:
+        if len(obs.scale) != len(obs.names):
+            raise ValueError(
+                f"observation {obs.name!r}: {len(obs.names)} names, {len(obs.scale)} scales"
+            )
+        for name, src in zip(obs.names, obs.scale, strict=True):
+            if not isinstance(src, str) and not (float(src) > 0 and math.isfinite(float(src))):
+                raise ValueError(
+                    f"observation {obs.name!r}: entry {name!r} has scale {src!r}; a divisor "
+                    "is an obs_max field's name, a torque's name or a positive number"
+                )
     OBSERVATIONS[obs.name] = obs
     return obs
 
@@ -115,32 +145,52 @@ def get_observation(name: str) -> Observation:
         ) from None
 
 
-def _scale(core: Any, *names: str) -> Array:
-    m = core.config.obs_max
-    return jnp.asarray([getattr(m, n) for n in names], jnp.float32)
+def obs_divisors(obs: Observation, obs_max: Any, tau_scale: Any) -> tuple[float, ...]:
+    """The divisor of each entry of ``obs`` (``Observation.scale``) under the maxima
+    ``obs_max`` (an ``ObservationScale``) and the torque limits ``tau_scale`` (None: the
+    variant has no torque entries).
+
+    Raises ValueError for a variant that declares none, or a name that is neither an
+    ``obs_max`` field nor a torque."""
+    if obs.scale is None:
+        raise ValueError(
+            f"observation {obs.name!r} declares no divisors (Observation.scale): its function "
+            "returns the normalised observation, not the raw entries"
+        )
+    out = []
+    for name, src in zip(obs.names, obs.scale, strict=True):
+        if not isinstance(src, str):
+            out.append(float(src))
+        elif src in TAU_NAMES:
+            if tau_scale is None:
+                raise ValueError(f"observation {obs.name!r}: entry {name!r} needs tau_scale")
+            out.append(float(tau_scale[TAU_NAMES.index(src)]))
+        elif hasattr(obs_max, src):
+            out.append(float(getattr(obs_max, src)))
+        else:
+            raise ValueError(
+                f"observation {obs.name!r}: entry {name!r} is divided by {src!r}, which is "
+                f"neither an obs_max field nor one of {list(TAU_NAMES)}"
+            )
+    return tuple(out)
 
 
 def _paper(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
-    raw = jnp.concatenate([s.nu, s.eta[3:5], jnp.stack([theta_e, psi_e, u_e])])
-    return (raw / jnp.asarray(core.config.obs_max.as_tuple())).astype(jnp.float32)
+    return jnp.concatenate([s.nu, s.eta[3:5], jnp.stack([theta_e, psi_e, u_e])])
 
 
 def _invariant(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
-    scaled = jnp.concatenate([s.nu, s.eta[3:4], jnp.stack([theta_e])]) / _scale(
-        core, "u", "v", "w", "q", "r", "theta", "theta_e"
-    )
-    extra = jnp.stack([jnp.sin(psi_e), jnp.cos(psi_e), u_e / core.config.obs_max.u_e])
-    return jnp.concatenate([scaled, extra]).astype(jnp.float32)
+    extra = jnp.stack([theta_e, jnp.sin(psi_e), jnp.cos(psi_e), u_e])
+    return jnp.concatenate([s.nu, s.eta[3:4], extra])
 
 
 def _invariant_tau(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
-    tau_n = s.tau / jnp.asarray(core.vehicle.tau_scale, jnp.float32)
-    return jnp.concatenate([_invariant(core, s, theta_e, psi_e, u_e), tau_n]).astype(jnp.float32)
+    return jnp.concatenate([_invariant(core, s, theta_e, psi_e, u_e), s.tau])
 
 
 def _invariant_tau_uqr(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e: Array) -> Array:
     full = _invariant_tau(core, s, theta_e, psi_e, u_e)
-    return jnp.concatenate([full[0:1], full[3:]]).astype(jnp.float32)
+    return jnp.concatenate([full[0:1], full[3:]])
 
 
 def next_leg_preview(s: Any, horizon: float = PREVIEW_HORIZON) -> Array:
@@ -169,7 +219,7 @@ def _invariant_tau_uqr_next(core: Any, s: Any, theta_e: Array, psi_e: Array, u_e
         preview = jnp.asarray([1.0, 1.0, 0.0, 0.0], jnp.float32)
     else:
         preview = next_leg_preview(s)
-    return jnp.concatenate([base, preview]).astype(jnp.float32)
+    return jnp.concatenate([base, preview.astype(base.dtype)])
 
 
 _KIN = ("u", "v", "w", "q", "r")
@@ -177,6 +227,8 @@ _KIN_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s")
 _INV = (*_KIN, "theta", "theta_e", "sin_psi_e", "cos_psi_e", "u_e")
 _INV_UNITS = (*_KIN_UNITS, "rad", "rad", "1", "1", "m/s")
 _INV_MIRROR = (1.0, -1.0, 1.0, 1.0, -1.0, 1.0, 1.0, -1.0, 1.0, 1.0)
+_PAPER_SCALE = (*_KIN, "theta", "psi", "theta_e", "psi_e", "u_e")  # obs_max's fields
+_INV_SCALE = (*_KIN, "theta", "theta_e", 1.0, 1.0, "u_e")
 
 register_observation(
     Observation(
@@ -185,6 +237,7 @@ register_observation(
         (*_KIN_UNITS, "rad", "rad", "rad", "rad", "m/s"),
         _paper,
         "eq. (8), each entry divided by obs_max (eq. 11)",
+        scale=_PAPER_SCALE,
     )
 )
 register_observation(
@@ -195,6 +248,7 @@ register_observation(
         _invariant,
         "eq. (8) without ψ; ψ_e as sin/cos; the rest divided by obs_max",
         mirror=_INV_MIRROR,
+        scale=_INV_SCALE,
     )
 )
 register_observation(
@@ -205,6 +259,7 @@ register_observation(
         _invariant_tau,
         "invariant plus the applied (filtered) torques divided by their limits",
         mirror=(*_INV_MIRROR, *ACTION_MIRROR),
+        scale=(*_INV_SCALE, *TAU_NAMES),
     )
 )
 register_observation(
@@ -215,6 +270,7 @@ register_observation(
         _invariant_tau_uqr,
         "invariant_tau without the sway and heave speeds v, w",
         mirror=(1.0, 1.0, -1.0, *_INV_MIRROR[5:], *ACTION_MIRROR),
+        scale=("u", "q", "r", *_INV_SCALE[5:], *TAU_NAMES),
     )
 )
 register_observation(
@@ -226,5 +282,6 @@ register_observation(
         "invariant_tau_uqr plus the next leg's preview: distance left on the active leg "
         f"/ {PREVIEW_HORIZON:g} m, and the next leg's direction in the active leg's frame",
         mirror=(*OBSERVATIONS["invariant_tau_uqr"].mirror, 1.0, 1.0, -1.0, 1.0),
+        scale=(*OBSERVATIONS["invariant_tau_uqr"].scale, 1.0, 1.0, 1.0, 1.0),
     )
 )

@@ -15,16 +15,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from auvpf.mlp import forward
+
 __all__ = ["episode_returns", "mlp_apply"]
 
 
 def mlp_apply(layers: Sequence[tuple[Any, Any]], obs: jax.Array) -> jax.Array:
-    """The policy MLP of :mod:`auvpf.control.policy` (ReLU hidden, tanh output) in JAX."""
-    x = obs
-    for i, (w, b) in enumerate(layers):
-        x = x @ w + b
-        x = jnp.tanh(x) if i == len(layers) - 1 else jax.nn.relu(x)
-    return x
+    """The policy MLP (:func:`auvpf.mlp.forward`: ReLU hidden, tanh output) in JAX."""
+    return forward(layers, obs, "relu", "tanh", jnp)
 
 
 def episode_returns(
