@@ -52,10 +52,10 @@ FRAME_MARGIN = 0.15
 MIN_MARGIN = 10.0  # [m]
 
 
-def _figure(height: float) -> Any:
+def _figure(height: float, layout: str | None = "constrained") -> Any:
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(WIDTH, height), layout="constrained")
+    return Figure(figsize=(WIDTH, height), layout=layout)
 
 
 #: most points drawn per line (6.5 in at 150 dpi is about 1,000 pixels wide)
@@ -286,8 +286,13 @@ def plot_inputs(trajs: Mapping[str, Trajectory]) -> Any:
     lost = lost_times(trajs)
     names = [n for n in trajs if lost[n] is None] + [n for n in trajs if lost[n] is not None]
     colors = controller_colors(trajs)
+    height = max(2.4, 0.7 + 0.95 * len(names))
     with mpl.rc_context(STYLE):
-        fig = _figure(max(2.4, 0.7 + 0.95 * len(names)))
+        # a fixed grid, margins in inches: the constrained-layout solver took most of this
+        # figure's time (≈ 6 of 10 s for seven rows) for a grid whose sizes never change
+        fig = _figure(height, layout=None)
+        fig.subplots_adjust(left=0.9 / WIDTH, right=1 - 0.1 / WIDTH, bottom=0.42 / height,
+                            top=1 - 0.5 / height, wspace=0.3, hspace=0.3)  # fmt: skip
         axes = fig.subplots(len(names), len(cols), sharex=True, sharey="col", squeeze=False)
         for i, name in enumerate(names):
             tr = trajs[name]
