@@ -147,7 +147,8 @@ def build_view(
     max_points: int = MAX_POINTS,
     slider_steps: int = SLIDER_STEPS,
 ) -> tuple[Any, dict[str, Any]]:
-    """The plotly figure and the page's data block for ``{controller: Trajectory}``.
+    """The plotly figure (as plotly JSON data: ``data``, ``layout``, ``frames``) and the
+    page's data block for ``{controller: Trajectory}``.
 
     The first trajectory's path and switching radius are drawn (every
     controller ran the same path).
@@ -258,19 +259,20 @@ def build_view(
             pad = 0.08 * (b - a) if b > a else 1.0
             fig.update_yaxes(range=[a - pad, b + pad], row=p + 1, col=2)
         moving.append(len(fig.data) - 1)
+    # the frames as plain plotly JSON: built as graph objects, their validation took ~7 of
+    # the page's ~9 s for seven controllers, for traces of two points each
     frames, steps = [], []
     for k, tk in enumerate(times):
         data = []
         for tr in trajs.values():
             i = min(int(np.searchsorted(tr["time"], tk)), len(tr) - 1)
             hx, hy, hz = _heading(tr, i, arrow)
-            data.append(go.Scatter3d(x=hx, y=hy, z=hz))
-        data += [go.Scatter(x=[tk, tk], y=list(lim)) for lim in lims]
-        frames.append(go.Frame(data=data, traces=moving, name=f"f{k}"))
+            data.append({"type": "scatter3d", "x": hx, "y": hy, "z": hz})
+        data += [{"type": "scatter", "x": [float(tk)] * 2, "y": list(lim)} for lim in lims]
+        frames.append({"data": data, "traces": list(moving), "name": f"f{k}"})
         steps.append({"label": f"{tk:.0f} s", "method": "animate",
                       "args": [[f"f{k}"], {"mode": "immediate", "transition": {"duration": 0},
                                            "frame": {"duration": 0, "redraw": True}}]})  # fmt: skip
-    fig.frames = frames
     play = {"frame": {"duration": 80, "redraw": True}, "transition": {"duration": 0},
             "fromcurrent": True, "mode": "immediate"}  # fmt: skip
     # the camera fits the path's frame (a lost run leaves it and is cut at its edge)
@@ -303,6 +305,7 @@ def build_view(
                       ]}],
     )  # fmt: skip
     fig.update_xaxes(title_text="time [s]", row=n_panels, col=2)
+    figure = {**fig.to_plotly_json(), "frames": frames}
     data_block = {
         "format": "auvpf-view",
         "version": 1,
@@ -312,7 +315,7 @@ def build_view(
         "frame_times_s": times.tolist(),
         "controllers": ctrl_meta,
     }
-    return fig, data_block
+    return figure, data_block
 
 
 def _json_for_script(obj: Any) -> str:
@@ -390,6 +393,7 @@ def render_view(
     slider_steps: int = SLIDER_STEPS,
 ) -> str:
     """The whole page as text (see :func:`write_view`)."""
+    import plotly.io as pio
     from plotly.offline import get_plotlyjs
 
     fig, data = build_view(trajs, metrics, max_points=max_points, slider_steps=slider_steps)
@@ -406,7 +410,7 @@ def render_view(
         plotlyjs=get_plotlyjs(),
         table=_table(trajs, data),
         decimation=html.escape(dec),
-        figure=_json_for_script(fig.to_json()),
+        figure=_json_for_script(pio.to_json(fig, validate=False)),
         data=_json_for_script(data),
     )
 
