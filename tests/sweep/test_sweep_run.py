@@ -56,7 +56,7 @@ def tree(folder):
 def test_a_grid_on_two_workers_sharing_one_storage(tmp_path, capsys):
     from auvpf.evaluation.scoring import score_policies
     from auvpf.sweep.spec import objective_value
-    from auvpf.training.ship import validation_scenario
+    from auvpf.training.ship import ship_scenario
 
     f = tmp_path / "grid.toml"
     f.write_text("[sweep]\nseeds = [0]\npart = 1\n[grid]\nagent.caps_temporal = [0.0, 2.0]\n"
@@ -73,7 +73,7 @@ def test_a_grid_on_two_workers_sharing_one_storage(tmp_path, capsys):
     assert [r["number"] for r in got] == ["0", "1"]
     assert sorted(float(r["agent.caps_temporal"]) for r in got) == [0.0, 2.0]  # no point twice
     assert {r["agent.tau"] for r in got} == {"0.005"}
-    scen = validation_scenario("part2", 2, 30.0)
+    scen = ship_scenario("part2", 2, 30.0)
     for r in got:
         folder = out / r["folder"] / "seed_0"
         assert r["folder"] == f"trials/{r['number']}" and (folder / "policy.json").is_file()
