@@ -48,6 +48,7 @@ A new variant is one :func:`register_observation` call (docs/extending.md).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -165,7 +166,7 @@ def obs_divisors(obs: Observation, obs_max: Any, tau_scale: Any) -> tuple[float,
             if tau_scale is None:
                 raise ValueError(f"observation {obs.name!r}: entry {name!r} needs tau_scale")
             out.append(float(tau_scale[TAU_NAMES.index(src)]))
-        elif hasattr(obs_max, src):
+        elif src in {f.name for f in dataclasses.fields(obs_max)}:
             out.append(float(getattr(obs_max, src)))
         else:
             raise ValueError(
