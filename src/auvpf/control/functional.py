@@ -196,10 +196,8 @@ def functional_controller(
     from auvpf.control.policy import Policy
 
     if isinstance(policy, Policy) and type(policy).predict is Policy.predict:
-        net = policy.meta.get("network", {})
         sizes = (policy.obs_size, *(int(w.shape[1]) for w, _ in policy.layers))
-        fn = mlp_fn(sizes, net.get("activation", "relu"), net.get("output_activation", "tanh"),
-                    precision)  # fmt: skip
+        fn = mlp_fn(sizes, policy.hidden_activation, policy.output_activation, precision)
         params = tuple((np.asarray(w, precision), np.asarray(b, precision))
                        for w, b in policy.layers)  # fmt: skip
         return fn, params

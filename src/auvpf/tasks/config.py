@@ -193,7 +193,7 @@ class TaskConfig:
     the policy's task config)."""
 
     def __post_init__(self) -> None:
-        self._import_plugins()
+        import_plugins(self.plugins, "task config")
         for name in ("dt", "lookahead", "switch_radius"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -297,9 +297,6 @@ class TaskConfig:
                 f"task config: paths.generator = {self.paths.generator!r} "
                 f"(known: {', '.join(sorted(PATH_GENERATORS))})"
             )
-
-    def _import_plugins(self) -> None:
-        import_plugins(self.plugins, "task config")
 
     @property
     def filter_alpha(self) -> float:

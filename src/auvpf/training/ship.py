@@ -159,7 +159,7 @@ def _check_finished(seed_dir: Path) -> None:
 
 
 def ship_scenario(spec: str = "part2", n_paths: int | None = None,
-                        max_time_s: float = 3000.0) -> Any:  # fmt: skip
+                  max_time_s: float = 3000.0) -> Any:  # fmt: skip
     """The scenario ``auvpf ship`` validates on: ``part2`` (reset seeds 500, 501, ...;
     20 paths by default) or a validation suite (``suite:val``; all its paths by default).
 
