@@ -27,6 +27,7 @@ ROWS = {
     "P": "M with the smoothing penalty's size on the correction",
     "Q": "O + the next-leg preview + the path error in the reward",
     "R": "Q with the path-error weight tripled (c_path = 3)",
+    "S": "R with the angle terms off (the path distance as the reward)",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
