@@ -28,6 +28,7 @@ ROWS = {
     "Q": "O + the next-leg preview + the path error in the reward",
     "R": "Q with the path-error weight tripled (c_path = 3)",
     "S": "R with the angle terms off (the path distance as the reward)",
+    "T": "O with the discount 0.998 (a 50 s horizon)",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
