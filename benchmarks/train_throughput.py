@@ -6,11 +6,12 @@ pinned to one core (``taskset``-style affinity, XLA and torch single-threaded):
 
 - ours TD3, ours DDPG, Stable-Baselines3 TD3 (same envs, networks, hyperparameters);
 - two of our TD3 runs at once on two cores (the aggregate);
-- two seeds vmapped in one process on one core (the alternative for ``--seeds``).
+- K seeds vmapped in one process on one core (the alternative for ``--seeds``), for each K
+  of ``--vmap`` (default 2), reported in all and per seed.
 
 Run by hand (not part of the tests)::
 
-    python benchmarks/train_throughput.py [--steps 10000] [--skip-sb3]
+    python benchmarks/train_throughput.py [--steps 10000] [--skip-sb3] [--vmap 1,2,4]
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def worker(kind: str, steps: int) -> dict:
     from auvpf.training.config import load_config
 
     algo = kind.split("-")[1]
-    n_seeds = 2 if kind.endswith("vmap2") else 0
+    n_seeds = int(kind.rsplit("vmap", 1)[1]) if "-vmap" in kind else 0
     cfg = load_config(algo, overrides={"train": {"learning_starts": 1000, "chunk_steps": 1000}})
     _, _, chunk, carry = trainer_chunk(cfg, n_seeds)
     for _ in range(2):  # compile, warm-up (1000 random steps), first updates
@@ -106,6 +107,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10_000, help="timed env steps per run")
     ap.add_argument("--skip-sb3", action="store_true")
+    ap.add_argument("--vmap", default="2", help="seed counts K to vmap on one core (e.g. 1,2,4)")
+    ap.add_argument("--only-vmap", action="store_true", help="skip the single-run rows")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -115,19 +118,24 @@ def main() -> None:
     one = cores[-1]
     print(f"load average before: {os.getloadavg()}", flush=True)
     rows = []
-    kinds = ["ours-td3", "ours-ddpg"] + ([] if args.skip_sb3 else ["sb3-td3"])
+    # with --only-vmap, one unvmapped seed alone: the baseline of the per-seed ratios
+    kinds = ["ours-td3"] if args.only_vmap else ["ours-td3", "ours-ddpg"]
+    kinds += [] if args.skip_sb3 or args.only_vmap else ["sb3-td3"]
     for kind in kinds:
         rate = result(spawn(kind, one, args.steps if kind != "sb3-td3" else args.steps // 3))
         rows.append((kind, "1 core", rate))
         print(f"{kind:12s} 1 core   {rate:8.0f} steps/s", flush=True)
-    if len(cores) >= 2:
+    if len(cores) >= 2 and not args.only_vmap:
         pair = [spawn("ours-td3", c, args.steps) for c in cores[:2]]
         rates = [result(p) for p in pair]
         rows.append(("ours-td3 x2", "2 cores", sum(rates)))
         print(f"ours-td3 x2  2 cores  {sum(rates):8.0f} steps/s ({rates[0]:.0f} + {rates[1]:.0f})")
-    rate = result(spawn("ours-td3-vmap2", one, args.steps))
-    rows.append(("ours-td3 vmap 2 seeds", "1 core", rate))
-    print(f"ours-td3 vmap2 1 core {rate:8.0f} steps/s (both seeds together)")
+    single = rows[0][2]
+    for k in (int(x) for x in args.vmap.split(",") if x):
+        rate = result(spawn(f"ours-td3-vmap{k}", one, args.steps))
+        rows.append((f"ours-td3 vmap {k} seeds", "1 core", rate))
+        print(f"ours-td3 vmap{k} 1 core {rate:8.0f} steps/s in all, {rate / k:.0f} per seed "
+              f"({rate / k / single:.2f}x one unvmapped seed)", flush=True)  # fmt: skip
     print(f"load average after: {os.getloadavg()}")
     sb3 = next((r for k, _, r in rows if k == "sb3-td3"), None)
     print("\n| trainer | cores | env steps/s (1 update/step) | vs SB3 TD3 |\n|---|---|---|---|")
