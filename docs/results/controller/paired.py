@@ -2,7 +2,8 @@
 
 ``python paired.py A.json B.json [...]``: for each file after the first, the mean over the
 runs both entries share (the same member and reset seed) of RMS(B) − RMS(A), with a 95 %
-bootstrap interval (10,000 resamples of the runs, seed 0), and the share of runs where B is
+bootstrap interval (``auvpf.evaluation.stats.bootstrap_ci``, 10,000 resamples of the runs,
+seed 0), and the share of runs where B is
 lower. Each file is a ``metrics.json`` of ``auvpf compare`` with one pooled controller.
 """
 
@@ -13,6 +14,8 @@ import sys
 
 import numpy as np
 
+from auvpf.evaluation.stats import bootstrap_ci
+
 
 def _runs(path: str) -> dict[str, float]:
     (entry,) = json.load(open(path))["controllers"].values()
@@ -21,15 +24,15 @@ def _runs(path: str) -> dict[str, float]:
 
 def main(argv: list[str]) -> int:
     base = _runs(argv[0])
-    rng = np.random.default_rng(0)
     for other in argv[1:]:
         b = _runs(other)
         keys = sorted(set(base) & set(b))
+        if not keys:
+            raise SystemExit(f"{other}: no run in common with {argv[0]} (another scenario?)")
         d = np.array([b[k] - base[k] for k in keys])
         if not np.isfinite(d).all():
             raise SystemExit(f"{other}: a non-finite RMS among the shared runs")
-        boot = d[rng.integers(0, len(d), (10_000, len(d)))].mean(axis=1)
-        lo, hi = np.percentile(boot, [2.5, 97.5])
+        lo, hi = bootstrap_ci(d, n_boot=10_000, seed=0)
         print(f"{other}: n = {len(d)}, mean ΔRMS = {d.mean():+.4f} m [{lo:+.4f}, {hi:+.4f}], "
               f"lower on {(d < 0).mean():.0%} of runs")  # fmt: skip
     return 0

@@ -1,8 +1,9 @@
 """Copy a residual policy with its correction bound scaled by k (a diagnostic, not a controller).
 
-``python scale_correction.py POLICY K OUT_DIR`` writes ``OUT_DIR/policy_best.{npz,json}``: the
-same weights, with ``task.config.residual`` multiplied by K, so that an evaluation applies
-K times the learned correction on top of the base PID's torques. K must be > 0 (a bound of 0
+``python scale_correction.py POLICY K OUT_DIR`` writes the policy's pair under its own stem
+(e.g. ``OUT_DIR/policy_best.{npz,json}``): the same weights, with ``task.config.residual``
+multiplied by K, so that an evaluation applies K times the learned correction on top of the
+base PID's torques. K must be > 0 (a bound of 0
 is not residual mode: the actor would act alone).
 """
 
@@ -27,8 +28,8 @@ def main(argv: list[str]) -> int:
         return 2
     meta["task"]["config"]["residual"] = bound * k
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src.with_suffix(".npz"), out / "policy_best.npz")
-    (out / "policy_best.json").write_text(json.dumps(meta, indent=1))
+    shutil.copyfile(src.with_suffix(".npz"), out / f"{src.name}.npz")  # the metadata names it
+    (out / f"{src.name}.json").write_text(json.dumps(meta, indent=1))
     return 0
 
 
