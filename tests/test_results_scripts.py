@@ -1,0 +1,49 @@
+"""The results scripts under docs/results/ that compute published figures."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script(rel: str):
+    spec = importlib.util.spec_from_file_location(Path(rel).stem, ROOT / rel)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+sat = _script("docs/results/controller/saturation_budget.py")
+
+
+def test_saturated_reads_either_torque_at_either_bound():
+    lo, hi = (-5.0, -4.0), (5.0, 4.0)
+    tau_q = np.array([0.0, -4.995, 4.98, 0.0, 5.0])
+    tau_r = np.array([4.0, 0.0, 0.0, -3.0, 0.0])
+    # 4.0 is τ_r's bound; -4.995 is within 0.01 of τ_q's; 4.98 is not; 5.0 is τ_q's bound
+    assert sat.saturated(tau_q, tau_r, lo, hi).tolist() == [True, True, False, False, True]
+
+
+def test_widen_extends_forward_only_and_stays_in_the_run():
+    m = np.array([False, True, False, False, False, True])
+    assert sat.widen(m, 2).tolist() == [False, True, True, True, False, True]
+    assert sat.widen(m, 0).tolist() == m.tolist()
+    assert sat.widen(m, 10).tolist() == [False] + [True] * 5
+
+
+def test_shares_are_the_hand_computed_sums():
+    e = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 0.0])
+    m = np.array([False, True, False, False, False, False])
+    got = sat.shares(e, m, 2)
+    # Σe² = 1+4+9+16+25 = 55; on the saturated step 4; with 2 steps after it 4+9+16 = 29
+    assert got == {"steps": 6.0, "sat_steps": 1.0, "e2": 55.0, "e2_sat": 4.0, "e2_window": 29.0}
+
+
+def test_budget_refuses_a_folder_without_runs(tmp_path):
+    with pytest.raises(ValueError, match="no run folders"):
+        sat.budget(tmp_path, (-5.0, -5.0), (5.0, 5.0), 5.0)
