@@ -146,3 +146,56 @@ def test_a_residual_policy_is_refused_by_an_env_without_its_pid():
             load_policy("td3"),
             make_core("fixed", TaskConfig(observation="invariant_tau", residual=0.3), waypoints=WP),
         )
+
+
+def test_a_surge_bound_of_its_own_scales_only_the_surge_correction():
+    """``residual_surge`` bounds τ_u's correction; τ_q and τ_r keep ``residual``."""
+    r, rs = 0.3, 1.0
+    cfg = TaskConfig(residual=r, residual_surge=rs, filter_time_constant=0.0)
+    core = make_core("fixed", cfg, waypoints=WP)
+    s, _ = core.reset(jax.random.key(5))
+    a = jnp.array([-0.5, 0.5, -1.0])
+    s1, *_ = core.step(s, a)
+    base = np.asarray(s.base[1])
+    want = np.clip(base + np.array([rs * -0.5, r * 0.5, r * -1.0]), -1.0, 1.0)
+    lo, hi = np.asarray(core.vehicle.tau_min), np.asarray(core.vehicle.tau_max)
+    np.testing.assert_allclose(np.asarray(s1.tau), lo + 0.5 * (want + 1.0) * (hi - lo), atol=1e-5)
+    # against the one bound on every channel: τ_q and τ_r agree, τ_u is lower by
+    # (rs - r) · 0.5 = 0.35 action units, i.e. 0.35 · 0.5 · 10 N = 1.75 N (not clipped)
+    assert -1.0 < want[0] < 1.0
+    plain, *_ = make_core("fixed", cfg.replace(residual_surge=None), waypoints=WP).step(s, a)
+    np.testing.assert_allclose(np.asarray(s1.tau)[1:], np.asarray(plain.tau)[1:], atol=1e-6)
+    drop = (rs - r) * 0.5 * 0.5 * (hi[0] - lo[0])
+    assert float(plain.tau[0] - s1.tau[0]) == pytest.approx(drop, abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"residual": 0.3, "residual_surge": 2.5}, r"residual_surge = 2\.5 must be in \[0, 2\]"),
+        ({"residual": 0.3, "residual_surge": True}, r"residual_surge = True must be in \[0, 2\]"),
+        ({"residual_surge": 1.0}, r"residual_surge = 1\.0 needs residual > 0"),
+    ],
+)
+def test_a_bad_surge_bound_is_refused(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        TaskConfig(**kwargs)
+
+
+def test_a_policy_with_a_surge_bound_needs_an_env_with_it(tmp_path):
+    """The surge bound is a controller field: the policy carries it, and an env built
+    without it (or with another) is refused in one line naming both."""
+    from auvpf.control.policy import load_policy, save_policy
+    from auvpf.evaluation.controllers import check_compatible, controller_task
+
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(size=(10, 4)), np.zeros(4)), (rng.normal(size=(4, 3)), np.zeros(3))]
+    meta = {"algorithm": "td3", "task": {"config": {"residual": 0.3, "residual_surge": 1.0}}}
+    save_policy(tmp_path / "rs", layers, meta)
+    policy = load_policy(tmp_path / "rs.json")
+    assert controller_task(policy)["residual_surge"] == 1.0
+    cfg = TaskConfig(residual=0.3)
+    with pytest.raises(ValueError, match=r"residual_surge = 1 .* has residual = 0\.3 "):
+        check_compatible("rs", policy, make_core("fixed", cfg, waypoints=WP))
+    check_compatible("rs", policy, make_core("fixed", cfg.replace(residual_surge=1.0),
+                                             waypoints=WP))  # fmt: skip

@@ -2,9 +2,9 @@
 
 ``python scale_correction.py POLICY K OUT_DIR`` writes the policy's pair under its own stem
 (e.g. ``OUT_DIR/policy_best.{npz,json}``): the same weights, with ``task.config.residual``
-multiplied by K, so that an evaluation applies K times the learned correction on top of the
-base PID's torques. K must be > 0 (a bound of 0
-is not residual mode: the actor would act alone).
+(and ``residual_surge``, where set) multiplied by K, so that an evaluation applies K times
+the learned correction on top of the base PID's torques. K must be > 0 (a bound of 0 is not
+residual mode: the actor would act alone).
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ def main(argv: list[str]) -> int:
               file=sys.stderr)  # fmt: skip
         return 2
     meta["task"]["config"]["residual"] = bound * k
+    if meta["task"]["config"].get("residual_surge") is not None:  # the surge bound, if its own
+        meta["task"]["config"]["residual_surge"] *= k
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src.with_suffix(".npz"), out / f"{src.name}.npz")  # the metadata names it
     (out / f"{src.name}.json").write_text(json.dumps(meta, indent=1))

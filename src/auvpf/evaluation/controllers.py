@@ -161,11 +161,24 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
                     f"vehicle has {key} = {want} (retrain it for this vehicle)"
                 )
     overrides = getattr(policy, "task_overrides", None)
-    want_r = float(overrides.get("residual", 0.0)) if isinstance(overrides, Mapping) else 0.0
-    if core is not None and abs(want_r - float(core.config.residual)) > 1e-12:
+    overrides = overrides if isinstance(overrides, Mapping) else {}
+    want_r = float(overrides.get("residual", 0.0))
+    want_s = overrides.get("residual_surge")
+    have_s = core.config.residual_surge if core is not None else None
+    if core is not None and (
+        abs(want_r - float(core.config.residual)) > 1e-12
+        or (want_s is None) != (have_s is None)
+        or (want_s is not None and abs(float(want_s) - float(have_s)) > 1e-12)
+    ):
+        trained = f"residual = {want_r:g}" + (
+            "" if want_s is None else f", residual_surge = {float(want_s):g}"
+        )
+        built = f"residual = {core.config.residual:g}" + (
+            "" if have_s is None else f", residual_surge = {float(have_s):g}"
+        )
         raise ValueError(
-            f"controller {name}: trained with residual = {want_r:g} (a correction of the "
-            f"LOS + PID's action), but the environment has residual = {core.config.residual:g}"
+            f"controller {name}: trained with {trained} (a correction of the LOS + PID's "
+            f"action), but the environment has {built}"
             " (build it with the controller's task settings: Scenario.make_env(controller_task))"
         )
     size = getattr(policy, "obs_size", None)

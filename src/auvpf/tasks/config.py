@@ -36,7 +36,8 @@ __all__ = [
 #: task fields that belong to the controller (its input and its guidance), not to the
 #: scenario: an evaluation builds each learned controller's env with its own values
 CONTROLLER_FIELDS = (
-    "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "plugins",
+    "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
+    "plugins",
 )  # fmt: skip
 
 #: guidance laws of :mod:`auvpf.guidance.los` (docs/model.md): ``los`` (eqs. 4-5),
@@ -169,6 +170,11 @@ class TaskConfig:
     action is a correction of at most ±r (action units, so the torque range's fraction
     r/2) added to the action of the LOS + PID with its tuned gains under this config's
     guidance, the sum clipped to [-1, 1]; docs/model.md, *Residual control*."""
+    residual_surge: float | None = None
+    """Residual control's bound on the surge channel (τ_u) alone [action units]: ``None``
+    (the default) = ``residual``, the bound of all three channels. Only with ``residual``
+    > 0. A wider surge bound lets the correction change the speed, which sets the error
+    of a turn at the torque limits (docs/model.md, *Residual control*)."""
     paths: PathConfig = field(default_factory=PathConfig)
     """Random paths of the ``path`` task and the start displacement."""
     max_pitch: float = math.radians(85.0)
@@ -265,6 +271,17 @@ class TaskConfig:
             raise ConfigError(
                 f"task config: residual = {r!r} must be in [0, 2] action units (0 = off)"
             )
+        rs = self.residual_surge
+        if rs is not None:
+            if isinstance(rs, bool) or not isinstance(rs, int | float) or not (0 <= rs <= 2):
+                raise ConfigError(
+                    f"task config: residual_surge = {rs!r} must be in [0, 2] action units"
+                )
+            if r == 0:
+                raise ConfigError(
+                    f"task config: residual_surge = {rs!r} needs residual > 0 "
+                    "(it bounds a residual correction)"
+                )
         if not isinstance(self.terminate_at_surface, bool):
             raise ConfigError(
                 f"task config: terminate_at_surface = {self.terminate_at_surface!r} "

@@ -315,13 +315,17 @@ class TaskCore:
 
     def applied_action(self, s: EnvState, action: Array) -> Array:
         """The action the actuators get: ``action`` itself (eq. 12 clips it), or in residual
-        mode the base PID's action plus ``residual`` times ``action`` (each clipped to
-        [-1, 1])."""
-        r = self.config.residual
-        if r == 0:
+        mode the base PID's action plus the bound times ``action`` (each clipped to
+        [-1, 1]); the bound is ``residual`` on every channel, or ``residual_surge`` on τ_u."""
+        c = self.config
+        if c.residual == 0:
             return action
         a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
-        return jnp.clip(s.base[1] + jnp.float32(r) * a, -1.0, 1.0)
+        if c.residual_surge is None:
+            bound = jnp.float32(c.residual)
+        else:
+            bound = jnp.asarray([c.residual_surge, c.residual, c.residual], jnp.float32)
+        return jnp.clip(s.base[1] + bound * a, -1.0, 1.0)
 
     # ------------------------------------------------------------------ actions
     def action_to_tau(self, action: Array) -> Array:
