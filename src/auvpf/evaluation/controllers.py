@@ -128,6 +128,12 @@ def fit_pid(controller: Any, scenario: Any) -> Any:
     return controller
 
 
+def _residual_text(residual: float, surge: Any) -> str:
+    """``residual = r`` (and ``, residual_surge = r_u`` where the surge bound is its own)."""
+    text = f"residual = {float(residual):g}"
+    return text if surge is None else f"{text}, residual_surge = {float(surge):g}"
+
+
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
     or a PID whose observation maxima, torque limits or Δt differ from the env's.
@@ -170,15 +176,10 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
         or (want_s is None) != (have_s is None)
         or (want_s is not None and abs(float(want_s) - float(have_s)) > 1e-12)
     ):
-        trained = f"residual = {want_r:g}" + (
-            "" if want_s is None else f", residual_surge = {float(want_s):g}"
-        )
-        built = f"residual = {core.config.residual:g}" + (
-            "" if have_s is None else f", residual_surge = {float(have_s):g}"
-        )
         raise ValueError(
-            f"controller {name}: trained with {trained} (a correction of the LOS + PID's "
-            f"action), but the environment has {built}"
+            f"controller {name}: trained with {_residual_text(want_r, want_s)} (a correction "
+            f"of the LOS + PID's action), but the environment has "
+            f"{_residual_text(core.config.residual, have_s)}"
             " (build it with the controller's task settings: Scenario.make_env(controller_task))"
         )
     size = getattr(policy, "obs_size", None)
