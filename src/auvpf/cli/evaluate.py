@@ -19,15 +19,15 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf evaluate``."""
-    from auvpf.control.pid import PID_GUIDANCE
+    from auvpf.control.pid import PID_VARIANTS
     from auvpf.storage import NAME_PATTERN, check_name, check_output
 
     check_output(args.out, args.overwrite)  # before any computing
     if args.name:
         name = check_name(args.name, "--name")  # a folder of the output: runs/<name>/
-    elif args.policy in PID_GUIDANCE:
+    elif args.policy in PID_VARIANTS:
         name = args.policy
-    elif args.policy == "pid" or args.policy.startswith("pid:"):
+    elif args.policy.startswith("pid:"):
         name = "pid"
     else:
         stem = Path(args.policy).stem

@@ -263,20 +263,59 @@ class PidPolicy:
 #: with the same ≈ 40 s time constant for ALOS
 PID_GUIDANCE = {"pid-ilos": ("ilos", 0.1), "pid-alos": ("alos", 0.02)}
 
+#: the task fields a PID may carry as its own (its guidance and its speed schedule): the
+#: controller fields of ``auvpf.tasks.config.CONTROLLER_FIELDS`` that do not change what
+#: it reads (the observation) or what it outputs (residual control is a learned policy's)
+PID_TASK_FIELDS = ("guidance", "guidance_gain", "theta_d_max", "turn_speed", "turn_angle",
+                   "turn_preview")  # fmt: skip
+
+#: the speed schedule of ``pid-slow`` (docs/model.md, *Slowing for turns*): chosen on 50
+#: ``suite:val`` paths by the rule of docs/results/controller/turn_speed_grid.py (the lowest
+#: RMS within 1.10 x the plain PID's time), never on a test scenario
+PID_SLOW = {"turn_speed": 0.5, "turn_angle": 1.0, "turn_preview": 20.0}
+
+#: every named PID: name -> its task overrides (``PidPolicy.task_overrides``)
+PID_VARIANTS: dict[str, dict[str, Any]] = {
+    "pid": {},
+    **{k: {"guidance": law, "guidance_gain": gain} for k, (law, gain) in PID_GUIDANCE.items()},
+    "pid-slow": dict(PID_SLOW),
+}
+
+
+def _pid_task(data: Any, path: Path) -> dict[str, Any]:
+    """A gains file's ``task`` mapping, checked: only :data:`PID_TASK_FIELDS`, and values a
+    :class:`~auvpf.tasks.config.TaskConfig` accepts (the error names the file and field)."""
+    from auvpf.tasks.config import ConfigError, TaskConfig
+
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: task must be a mapping of task fields, got {data!r}")
+    bad = sorted(set(data) - set(PID_TASK_FIELDS))
+    if bad:
+        raise ValueError(
+            f"{path}: task.{bad[0]} is not a PID's own task field (known: "
+            f"{', '.join(PID_TASK_FIELDS)})"
+        )
+    try:
+        TaskConfig(**data)
+    except (ConfigError, TypeError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return dict(data)
+
 
 def load_pid(spec: str | Path | None = None, **kwargs: Any) -> PidPolicy:
-    """A :class:`PidPolicy` from ``None``/``"pid"`` (tuned defaults), ``"pid-ilos"`` or
-    ``"pid-alos"`` (the tuned defaults under integral / adaptive LOS) or a JSON gains file.
+    """A :class:`PidPolicy` from ``None``/``"pid"`` (tuned defaults), a name of
+    :data:`PID_VARIANTS` (the tuned defaults under integral / adaptive LOS, or slowing for
+    turns) or a JSON file.
 
     The file holds a mapping of gain names to values (missing names keep their
-    defaults), or ``{"gains": {...}}`` as written by the tuning procedure.
+    defaults), or ``{"gains": {...}}`` as written by the tuning procedure (its other keys,
+    the tuning's record, are not read), optionally with
+    ``"task": {...}``: the PID's own guidance and speed schedule (:data:`PID_TASK_FIELDS`,
+    e.g. ``{"turn_speed": 0.6, "turn_angle": 1.0}``; docs/model.md, *Slowing for turns*).
     """
-    if spec is None or str(spec) == "pid":
-        return PidPolicy(**kwargs)
-    if str(spec) in PID_GUIDANCE:
-        law, gain = PID_GUIDANCE[str(spec)]
+    if spec is None or str(spec) in PID_VARIANTS:
         pid = PidPolicy(**kwargs)
-        pid.task_overrides = {"guidance": law, "guidance_gain": gain}
+        pid.task_overrides = dict(PID_VARIANTS[str(spec or "pid")])
         return pid
     path = Path(spec)
     if not path.is_file():
@@ -285,6 +324,13 @@ def load_pid(spec: str | Path | None = None, **kwargs: Any) -> PidPolicy:
         data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path}: not valid JSON: {exc}") from None
+    task: dict[str, Any] = {}
     if isinstance(data, dict) and "gains" in data:
+        if "task" in data:
+            task = _pid_task(data["task"], path)
         data = data["gains"]
-    return PidPolicy(gains=PidGains.from_dict(data, source=str(path)), **kwargs)
+    elif isinstance(data, dict) and "task" in data:
+        raise ValueError(f"{path}: a file with task settings holds its gains under 'gains'")
+    pid = PidPolicy(gains=PidGains.from_dict(data, source=str(path)), **kwargs)
+    pid.task_overrides = task
+    return pid

@@ -35,9 +35,9 @@ def resolve_policy(spec: str) -> Policy:
     ValueError
         When it cannot be loaded (the message says why).
     """
-    from auvpf.control.pid import PID_GUIDANCE, load_pid
+    from auvpf.control.pid import PID_VARIANTS, load_pid
 
-    if spec == "pid" or spec in PID_GUIDANCE:
+    if spec in PID_VARIANTS:
         return load_pid(spec)
     if spec.startswith("pid:"):
         return load_pid(spec[4:])
@@ -93,9 +93,9 @@ def resolve_controller(spec: str) -> Policy | PolicyGroup:
 def parse_named_policy(text: str) -> tuple[str, str]:
     """``NAME=PATH|pid`` → (name, spec); a bare ``pid`` is named ``pid``."""
     if "=" not in text:
-        from auvpf.control.pid import PID_GUIDANCE
+        from auvpf.control.pid import PID_VARIANTS
 
-        if text == "pid" or text in PID_GUIDANCE:
+        if text in PID_VARIANTS:
             return text, text
         if text.startswith("pid:"):
             return "pid", text

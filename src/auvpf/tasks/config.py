@@ -37,7 +37,7 @@ __all__ = [
 #: scenario: an evaluation builds each learned controller's env with its own values
 CONTROLLER_FIELDS = (
     "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
-    "plugins",
+    "turn_speed", "turn_angle", "turn_preview", "plugins",
 )  # fmt: skip
 
 #: guidance laws of :mod:`auvpf.guidance.los` (docs/model.md): ``los`` (eqs. 4-5),
@@ -175,6 +175,18 @@ class TaskConfig:
     (the default) = ``residual``, the bound of all three channels. Only with ``residual``
     > 0. A wider surge bound lets the correction change the speed, which sets the error
     of a turn at the torque limits (docs/model.md, *Residual control*)."""
+    turn_speed: float | None = None
+    """Slowing for turns: ``None`` (the default) = the controller is given the episode's
+    desired speed u_d throughout; f in (0, 1] = it is given u_d (1 - (1 - f) ρ), where the
+    turn demand ρ in [0, 1] grows with the guidance errors and, within ``turn_preview``
+    of a waypoint, with the turn there (docs/model.md, *Slowing for turns*). The speed
+    error u_e of the observation, the reward and the base PID is then relative to it."""
+    turn_angle: float = 1.0
+    """χ_0 [rad]: the heading or pitch error (or the turn angle at the next waypoint) at
+    which the turn demand ρ is full (1); only with ``turn_speed``."""
+    turn_preview: float = 0.0
+    """D [m]: how far before the active leg's end the next turn's demand ramps in (0 =
+    the demand reads the guidance errors alone); only with ``turn_speed``."""
     paths: PathConfig = field(default_factory=PathConfig)
     """Random paths of the ``path`` task and the start displacement."""
     max_pitch: float = math.radians(85.0)
@@ -282,6 +294,7 @@ class TaskConfig:
                     f"task config: residual_surge = {rs!r} needs residual > 0 "
                     "(it bounds a residual correction)"
                 )
+        self._check_turn()
         if not isinstance(self.terminate_at_surface, bool):
             raise ConfigError(
                 f"task config: terminate_at_surface = {self.terminate_at_surface!r} "
@@ -319,6 +332,25 @@ class TaskConfig:
     def filter_alpha(self) -> float:
         """α = Δt / (T_f + Δt) of eq. (13)."""
         return self.dt / (self.filter_time_constant + self.dt)
+
+    def _check_turn(self) -> None:
+        """The speed schedule's three fields (``turn_speed``, ``turn_angle``, ``turn_preview``)."""
+        f, a, d = self.turn_speed, self.turn_angle, self.turn_preview
+        if f is not None and (
+            isinstance(f, bool) or not isinstance(f, int | float) or not (0 < f <= 1)
+        ):
+            raise ConfigError(
+                f"task config: turn_speed = {f!r} must be a fraction of u_d in (0, 1] (or unset)"
+            )
+        if isinstance(a, bool) or not isinstance(a, int | float) or not (0 < a <= math.pi):
+            raise ConfigError(f"task config: turn_angle = {a!r} must be in (0, pi] rad")
+        if isinstance(d, bool) or not isinstance(d, int | float) or not (0 <= d <= 1000):
+            raise ConfigError(f"task config: turn_preview = {d!r} must be in [0, 1000] m")
+        if f is None and (a != 1.0 or d != 0.0):
+            name, v = ("turn_angle", a) if a != 1.0 else ("turn_preview", d)
+            raise ConfigError(
+                f"task config: {name} = {v!r} needs turn_speed (it shapes the speed schedule)"
+            )
 
     def replace(self, **changes: Any) -> TaskConfig:
         """A copy with some fields changed."""

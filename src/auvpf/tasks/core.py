@@ -39,7 +39,11 @@ from auvpf.guidance.los import (
 from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
 from auvpf.tasks import disturbances as _dist
 from auvpf.tasks.config import TaskConfig
-from auvpf.tasks.observations import Observation, get_observation, obs_divisors
+from auvpf.tasks.observations import (
+    Observation,
+    get_observation,
+    obs_divisors,
+)
 from auvpf.tasks.paths import get_path_generator
 from auvpf.tasks.pid_law import PidGains, pid_params, pid_step
 from auvpf.tasks.rewards import RewardInputs, reward_terms
@@ -252,8 +256,39 @@ class TaskCore:
         theta_d, psi_d, g = self._desired(s)
         theta_e = theta_d - s.eta[3]
         psi_e = wrap_angle(psi_d - s.eta[4])  # eq. (10)
-        u_e = s.u_d - s.nu[0]
+        if g is None or self.config.turn_speed is None:
+            u_e = s.u_d - s.nu[0]
+        else:  # slowing for turns: the speed the controller is given
+            u_e = self.turn_speed(s, theta_e, psi_e) - s.nu[0]
         return theta_e, psi_e, u_e, theta_d, psi_d, g
+
+    def turn_speed(self, s: EnvState, theta_e: Array, psi_e: Array) -> Array:
+        """The desired speed under ``TaskConfig.turn_speed`` (docs/model.md, *Slowing for
+        turns*): ``u_d (1 - (1 - f) ρ)`` with the turn demand
+        ``ρ = max(min(1, max(|ψ_e|, |θ_e|) / χ_0), ρ_end, ρ_start)``; for D > 0 the two
+        corners of the active leg add ``ρ_end = (1 - min(1, (L - s) / D)) min(1, α_end / χ_0)``
+        and ``ρ_start = (1 - min(1, max(s, 0) / D)) min(1, α_start / χ_0)``, with s the
+        along-track position on the leg, L its length and α the angle between the legs
+        that meet at its end (0 on the last leg) and at its start (0 on the first)."""
+        c = self.config
+        dtype = s.u_d.dtype
+        chi = jnp.maximum(jnp.abs(psi_e), jnp.abs(theta_e)).astype(dtype)
+        rho = jnp.minimum(1.0, chi / c.turn_angle)
+        if c.turn_preview > 0:
+            wp, i, n = s.waypoints, s.segment, s.n_waypoints
+            last = wp.shape[0] - 1
+            pick = lambda k: jnp.take(wp, jnp.clip(k, 0, last), axis=0)  # noqa: E731
+            p_prev, p0, p1, p2 = pick(i - 1), pick(i), pick(i + 1), pick(i + 2)
+            along, _, _, length = track_errors(s.eta[:3], p0, p1)
+            a_start = jnp.where(i >= 1, _corner_angle(p_prev, p0, p1), 0.0)
+            a_end = jnp.where(i + 2 < n, _corner_angle(p0, p1, p2), 0.0)
+            d = c.turn_preview
+            near_end = 1.0 - jnp.clip((length - along) / d, 0.0, 1.0)
+            near_start = 1.0 - jnp.clip(along / d, 0.0, 1.0)
+            for near, angle in ((near_end, a_end), (near_start, a_start)):
+                demand = near * jnp.minimum(1.0, angle / c.turn_angle)
+                rho = jnp.maximum(rho, demand.astype(dtype))
+        return (s.u_d * (1.0 - (1.0 - c.turn_speed) * rho)).astype(dtype)
 
     def _advance_guidance(self, s: EnvState, ns: EnvState, m: EnvState) -> Array:
         """The ILOS / ALOS state after a step: zero on a new segment, then one Euler step
@@ -501,6 +536,16 @@ class TaskCore:
             if dc.current is not None:
                 info["current"] = plant["current"]
         return info
+
+
+def _corner_angle(p0: Array, p1: Array, p2: Array) -> Array:
+    """The turn angle [rad] at ``p1`` between the legs p0 -> p1 and p1 -> p2 (0 when either
+    has no length)."""
+    a, b = p1 - p0, p2 - p1
+    na, nb = jnp.linalg.norm(a), jnp.linalg.norm(b)
+    ok = (na > 0) & (nb > 0)
+    cos = jnp.dot(a, b) / jnp.where(ok, na * nb, 1.0)
+    return jnp.where(ok, jnp.arccos(jnp.clip(cos, -1.0, 1.0)), 0.0)
 
 
 def make_core(
