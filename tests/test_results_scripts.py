@@ -47,3 +47,24 @@ def test_shares_are_the_hand_computed_sums():
 def test_budget_refuses_a_folder_without_runs(tmp_path):
     with pytest.raises(ValueError, match="no run folders"):
         sat.budget(tmp_path, (-5.0, -5.0), (5.0, 5.0), 5.0)
+
+
+def _grid_row(f, angle, preview, rms, time, completed=50):
+    return {"f": f, "angle": angle, "preview": preview, "rms": rms, "time": time,
+            "completed": completed, "runs": 50}  # fmt: skip
+
+
+def test_the_turn_speed_rule_takes_the_lowest_rms_within_the_time_bound():
+    grid = _script("docs/results/controller/turn_speed_grid.py")
+    rows = [
+        _grid_row(0.5, 1.0, 40.0, 0.30, 751.0),  # lowest RMS, but 751 > 1.10 x 680 = 748
+        _grid_row(0.5, 1.0, 20.0, 0.35, 700.0),  # chosen
+        _grid_row(0.6, 1.0, 0.0, 0.34, 690.0, completed=49),  # lower, but one run failed
+        _grid_row(0.8, 1.0, 0.0, 0.50, 681.0),
+    ]
+    assert grid.choose(rows, 680.0) is rows[1]
+    # a tie on the RMS goes to the gentler schedule: the larger f, then the smaller D
+    tie = [_grid_row(0.5, 1.0, 20.0, 0.35, 700.0), _grid_row(0.6, 1.0, 20.0, 0.35, 700.0),
+           _grid_row(0.6, 1.0, 0.0, 0.35, 700.0)]  # fmt: skip
+    assert grid.choose(tie, 680.0) is tie[2]
+    assert grid.choose([rows[0]], 680.0) is None

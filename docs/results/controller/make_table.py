@@ -32,10 +32,14 @@ ROWS = {
     "U": "T with the discount 0.999 (a 100 s horizon)",
     "W": "S with the discount 0.998 (the preview and path reward, 50 s)",
     "V": "M with the discount 0.998 (row T under TD3)",
+    "X": "T with residual_surge = 1.0 (±5 N on τ_u)",
+    "Y": "X with the speed term k3 = 3 (30)",
+    "Z": "T with pid-slow's speed schedule for turns",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
     "pid-ilos": "ILOS + PID",
+    "pid-slow": "LOS + PID slowing for turns (f 0.5, χ_0 1 rad, D 20 m)",
 }
 
 
