@@ -68,3 +68,15 @@ def test_the_turn_speed_rule_takes_the_lowest_rms_within_the_time_bound():
            _grid_row(0.6, 1.0, 0.0, 0.35, 700.0)]  # fmt: skip
     assert grid.choose(tie, 680.0) is tie[2]
     assert grid.choose([rows[0]], 680.0) is None
+
+
+def test_paired_pairs_a_single_controller_with_every_member_on_its_seed():
+    paired = _script("docs/results/controller/paired.py")
+    single = {"seed_1": 1.0, "seed_2": 2.0}
+    pooled = {"s0-seed_1": 1.5, "s1-seed_1": 0.5, "s0-seed_2": 2.5, "s0-seed_3": 9.0}
+    assert paired.pairs(single, pooled) == [(1.0, 1.5), (2.0, 2.5), (1.0, 0.5)]
+    assert paired.pairs(pooled, single) == [(1.5, 1.0), (2.5, 2.0), (0.5, 1.0)]
+    # two pooled entries pair on the whole run id
+    other = {"s0-seed_1": 1.0, "s1-seed_1": 1.0}
+    assert paired.pairs(pooled, other) == [(1.5, 1.0), (0.5, 1.0)]
+    assert paired.pairs({"s0-seed_7": 1.0}, {"s1-seed_8": 1.0}) == []
