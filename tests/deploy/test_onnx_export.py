@@ -126,6 +126,9 @@ def test_metadata_contract(tmp_path):
     assert contract["tau_min"] == [0.0, -5.0, -5.0] and contract["tau_max"] == [10.0, 5.0, 5.0]
     assert contract["dt"] == 0.1 and contract["filter_time_constant"] == 0.2
     assert contract["guidance"] == "los" and contract["guidance_gain"] == 0.0
+    # td3 was trained at the episode's speed throughout: no schedule, the defaults
+    assert contract["turn_speed"] is None
+    assert contract["turn_angle"] == 1.0 and contract["turn_preview"] == 0.0
     import hashlib
 
     from auvpf.control.policy import _SHIPPED

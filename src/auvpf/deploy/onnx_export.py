@@ -182,6 +182,9 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
         "theta_d_max": float(config.theta_d_max),
         "guidance": str(config.guidance),
         "guidance_gain": float(config.guidance_gain),
+        "turn_speed": None if config.turn_speed is None else float(config.turn_speed),
+        "turn_angle": float(config.turn_angle),
+        "turn_preview": float(config.turn_preview),
         "package_version": str(policy.meta.get("package_version", "")),
         "weights_sha256": str(policy.meta.get("sha256", "")),
     }
