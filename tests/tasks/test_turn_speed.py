@@ -127,6 +127,12 @@ def test_the_schedule_is_a_controller_field_a_pid_file_can_carry(tmp_path):
     assert controller_task(resolve_policy("pid-slow")) == PID_SLOW
     assert resolve_policy("pid-slow").gains == load_pid().gains
     TaskConfig(**PID_SLOW)  # a valid schedule
+    # a PID rebuilt for a core (another vehicle's limits) keeps that core's schedule
+    from auvpf.control.pid import PidPolicy
+
+    core = make_core("path", TaskConfig(turn_speed=0.6, turn_preview=20.0))
+    assert controller_task(PidPolicy.for_core(core)) == {
+        "turn_speed": 0.6, "turn_angle": 1.0, "turn_preview": 20.0}  # fmt: skip
     task = {"turn_speed": 0.6, "turn_angle": 1.0, "turn_preview": 20.0}
     path = tmp_path / "slow.json"
     path.write_text(json.dumps({"gains": {"heading_kp": 40.0}, "task": task}))

@@ -189,11 +189,12 @@ class PidPolicy:
             obs_max=core.obs_divisors,
             dt=float(core.config.dt),
         )
-        if core.config.guidance != "los":
-            pid.task_overrides = {
-                "guidance": core.config.guidance,
-                "guidance_gain": core.config.guidance_gain,
-            }
+        c = core.config
+        if c.guidance != "los":
+            pid.task_overrides = {"guidance": c.guidance, "guidance_gain": c.guidance_gain}
+        if c.turn_speed is not None:  # its speed schedule (docs/model.md, Slowing for turns)
+            pid.task_overrides.update(turn_speed=c.turn_speed, turn_angle=c.turn_angle,
+                                      turn_preview=c.turn_preview)  # fmt: skip
         return pid
 
     def mismatch(self, core: Any) -> str | None:
