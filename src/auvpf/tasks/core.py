@@ -39,11 +39,7 @@ from auvpf.guidance.los import (
 from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
 from auvpf.tasks import disturbances as _dist
 from auvpf.tasks.config import TaskConfig
-from auvpf.tasks.observations import (
-    Observation,
-    get_observation,
-    obs_divisors,
-)
+from auvpf.tasks.observations import Observation, get_observation, obs_divisors
 from auvpf.tasks.paths import get_path_generator
 from auvpf.tasks.pid_law import PidGains, pid_params, pid_step
 from auvpf.tasks.rewards import RewardInputs, reward_terms
