@@ -255,17 +255,18 @@ class TaskCore:
         if g is None or self.config.turn_speed is None:
             u_e = s.u_d - s.nu[0]
         else:  # slowing for turns: the speed the controller is given
-            u_e = self.turn_speed(s, theta_e, psi_e) - s.nu[0]
+            u_e = self.turn_speed(s, theta_e, psi_e, g) - s.nu[0]
         return theta_e, psi_e, u_e, theta_d, psi_d, g
 
-    def turn_speed(self, s: EnvState, theta_e: Array, psi_e: Array) -> Array:
+    def turn_speed(self, s: EnvState, theta_e: Array, psi_e: Array, g: Any) -> Array:
         """The desired speed under ``TaskConfig.turn_speed`` (docs/model.md, *Slowing for
         turns*): ``u_d (1 - (1 - f) ρ)`` with the turn demand
         ``ρ = max(min(1, max(|ψ_e|, |θ_e|) / χ_0), ρ_end, ρ_start)``; for D > 0 the two
         corners of the active leg add ``ρ_end = (1 - min(1, (L - s) / D)) min(1, α_end / χ_0)``
         and ``ρ_start = (1 - min(1, max(s, 0) / D)) min(1, α_start / χ_0)``, with s the
         along-track position on the leg, L its length and α the angle between the legs
-        that meet at its end (0 on the last leg) and at its start (0 on the first)."""
+        that meet at its end (0 on the last leg) and at its start (0 on the first); s and L
+        are the guidance's own (``g``, :func:`~auvpf.guidance.los.los_guidance` of ``s``)."""
         c = self.config
         dtype = s.u_d.dtype
         chi = jnp.maximum(jnp.abs(psi_e), jnp.abs(theta_e)).astype(dtype)
@@ -275,7 +276,7 @@ class TaskCore:
             last = wp.shape[0] - 1
             pick = lambda k: jnp.take(wp, jnp.clip(k, 0, last), axis=0)  # noqa: E731
             p_prev, p0, p1, p2 = pick(i - 1), pick(i), pick(i + 1), pick(i + 2)
-            along, _, _, length = track_errors(s.eta[:3], p0, p1)
+            along, length = g.along_track, g.segment_length
             a_start = jnp.where(i >= 1, _corner_angle(p_prev, p0, p1), 0.0)
             a_end = jnp.where(i + 2 < n, _corner_angle(p0, p1, p2), 0.0)
             d = c.turn_preview
