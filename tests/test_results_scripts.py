@@ -70,6 +70,21 @@ def test_the_turn_speed_rule_takes_the_lowest_rms_within_the_time_bound():
     assert grid.choose([rows[0]], 680.0) is None
 
 
+def test_the_disturbed_turn_speed_rule_keeps_the_unscheduled_pids_completions():
+    grid = _script("docs/results/controller/turn_speed_grid.py")
+    rows = [
+        dict(_grid_row(0.4, 1.0, 20.0, 0.30, 700.0), disturbed_completed=95),  # one short
+        dict(_grid_row(0.5, 1.0, 20.0, 0.35, 700.0), disturbed_completed=96),  # chosen
+        dict(_grid_row(0.6, 1.0, 20.0, 0.40, 690.0), disturbed_completed=99),  # higher RMS
+        dict(_grid_row(0.3, 1.0, 40.0, 0.25, 760.0), disturbed_completed=99),  # over the time bound
+    ]
+    assert grid.choose_robust(rows, 680.0, 96) is rows[1]
+    # the nominal rule alone would take the lower RMS that loses a disturbed run
+    assert grid.choose(rows, 680.0) is rows[0]
+    assert grid.choose_robust(rows, 680.0, 100) is None
+    assert 0.3 in grid.GRID_F_WIDE and set(grid.GRID_F) <= set(grid.GRID_F_WIDE)
+
+
 def test_paired_pairs_a_single_controller_with_every_member_on_its_seed():
     paired = _script("docs/results/controller/paired.py")
     single = {"seed_1": 1.0, "seed_2": 2.0}

@@ -44,6 +44,7 @@ __all__ = [
     "DEFAULT_LEVELS",
     "LEVEL_LIMITS",
     "SWEEPS",
+    "expand_levels",
     "parse_levels",
     "run_robustness",
     "suite_scenarios",
@@ -193,8 +194,15 @@ class _Cell:
     """each run's straight-leg median path error (NaN where it has none)"""
 
 
-def _expand(scenario: Any, sweeps: Mapping[str, Sequence[float]]) -> tuple[Any, Any, list[Any]]:
-    """The scenario with every run repeated per (sweep, level), its levels and its labels."""
+def expand_levels(
+    scenario: Any, sweeps: Mapping[str, Sequence[float]]
+) -> tuple[Any, Any, list[Any]]:
+    """The scenario with every run repeated per (sweep, level), its levels and its labels.
+
+    Returns the widened scenario (every run once per sweep and level, ``sweep=L/run_id``,
+    in :func:`sweep_config`'s task), the per-run
+    :class:`~auvpf.tasks.disturbances.DisturbanceLevels` for ``run_policies(levels=...)``
+    and one ``(sweep, level, run_id, seed)`` label per run."""
     from auvpf.tasks.config import TaskConfig
     from auvpf.tasks.disturbances import DisturbanceLevels
 
@@ -260,7 +268,7 @@ def run_robustness(
     cells: dict[tuple[str, str, float, str], _Cell] = {}
     run_rows: list[dict[str, Any]] = []
     for sc in scenarios:
-        big, levels, labels = _expand(sc, sweeps)
+        big, levels, labels = expand_levels(sc, sweeps)
         for name, pol in zip(names, pols, strict=True):
             check_compatible(name, pol, big.make_core(controller_task(pol)))
         say(f"robustness: {sc.name}: {len(sc.runs)} path(s) x {len(labels) // len(sc.runs)} "
