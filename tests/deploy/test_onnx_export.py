@@ -129,6 +129,7 @@ def test_metadata_contract(tmp_path):
     # td3 was trained at the episode's speed throughout: no schedule, the defaults
     assert contract["turn_speed"] is None
     assert contract["turn_angle"] == 1.0 and contract["turn_preview"] == 0.0
+    assert contract["waypoint_switching"] == "sphere"  # eqs. 6-7, as it was trained
     import hashlib
 
     from auvpf.control.policy import _SHIPPED

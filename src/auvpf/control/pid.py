@@ -195,6 +195,8 @@ class PidPolicy:
         if c.turn_speed is not None:  # its speed schedule (docs/model.md, Slowing for turns)
             pid.task_overrides.update(turn_speed=c.turn_speed, turn_angle=c.turn_angle,
                                       turn_preview=c.turn_preview)  # fmt: skip
+        if c.waypoint_switching != "sphere":
+            pid.task_overrides["waypoint_switching"] = c.waypoint_switching
         return pid
 
     def mismatch(self, core: Any) -> str | None:
@@ -268,7 +270,7 @@ PID_GUIDANCE = {"pid-ilos": ("ilos", 0.1), "pid-alos": ("alos", 0.02)}
 #: controller fields of ``auvpf.tasks.config.CONTROLLER_FIELDS`` that do not change what
 #: it reads (the observation) or what it outputs (residual control is a learned policy's)
 PID_TASK_FIELDS = ("guidance", "guidance_gain", "theta_d_max", "turn_speed", "turn_angle",
-                   "turn_preview")  # fmt: skip
+                   "turn_preview", "waypoint_switching")  # fmt: skip
 
 #: the speed schedule of ``pid-slow`` (docs/model.md, *Slowing for turns*): chosen on 50
 #: ``suite:val`` paths by the rule of docs/results/controller/turn_speed_grid.py (the lowest

@@ -179,6 +179,7 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
         "filter_alpha": alphas,
         "lookahead": float(config.lookahead),
         "switch_radius": float(config.switch_radius),
+        "waypoint_switching": str(config.waypoint_switching),
         "theta_d_max": float(config.theta_d_max),
         "guidance": str(config.guidance),
         "guidance_gain": float(config.guidance_gain),

@@ -118,11 +118,14 @@ def los_guidance(
     law: str = "los",
     state: Array | None = None,
     gain: float = 0.0,
+    hold_end: Array | None = None,
 ) -> Guidance:
     """Desired heading and pitch toward the LOS point on segment i (eqs. 4-5).
 
     The LOS point is the projection of ``pos`` onto the segment's line moved
-    ``lookahead`` metres further along it. In NED (z down) eq. (5) becomes
+    ``lookahead`` metres further along it; where ``hold_end`` is true (the last leg
+    under ``waypoint_switching="passing"``) it moves no further than the segment's end,
+    so that a vehicle past the last waypoint aims back at it. In NED (z down) eq. (5) becomes
     theta_d = atan2(-(z_LOS - z), horizontal distance): a deeper LOS point
     commands nose-down (docs/model.md). With ``law="ilos"`` the LOS point is
     moved by -σ g_e across and -σ g_h below the path (the vehicle aims at the
@@ -132,7 +135,10 @@ def los_guidance(
     p0, p1 = _segment(wp, i)
     s, e, h, length = track_errors(pos, p0, p1)
     t_hat = (p1 - p0) / length[..., None]
-    los = p0 + (s + lookahead)[..., None] * t_hat
+    ahead = s + lookahead
+    if hold_end is not None:
+        ahead = jnp.where(hold_end, jnp.minimum(ahead, length), ahead)
+    los = p0 + ahead[..., None] * t_hat
     if law == "ilos":
         e_y, e_z = _path_axes(p0, p1)
         los = los - gain * (state[..., 0:1] * e_y + state[..., 1:2] * e_z)
@@ -172,6 +178,7 @@ def switch_waypoint(
     n: Array,
     radius: float,
     along_track_switching: bool = False,
+    passing: bool = False,
 ) -> tuple[Array, Array]:
     """Waypoint switching (eqs. 6-7).
 
@@ -179,7 +186,10 @@ def switch_waypoint(
     distance to P_{i+1} is below ``radius`` (and, with
     ``along_track_switching``, also when the along-track position passes the
     segment's end). On the last segment, the same condition means the last
-    waypoint is reached (eq. 17) and i stays.
+    waypoint is reached (eq. 17) and i stays. With ``passing``
+    (``waypoint_switching="passing"``) an intermediate segment also advances when the
+    along-track position passes its end, and the last waypoint is reached within
+    ``radius`` only.
     """
     p0, p1 = _segment(wp, i)
     dist = jnp.linalg.norm(p1 - pos, axis=-1)
@@ -188,7 +198,11 @@ def switch_waypoint(
         s, _, _, length = track_errors(pos, p0, p1)
         hit = hit | (s >= length)
     last = i >= n - 2
-    i_new = jnp.where(hit & ~last, i + 1, i)
+    advance = hit
+    if passing:
+        s, _, _, length = track_errors(pos, p0, p1)
+        advance = hit | (s >= length)
+    i_new = jnp.where(advance & ~last, i + 1, i)
     return i_new, hit & last
 
 

@@ -24,6 +24,7 @@ from auvpf.tasks.rewards import RewardWeights
 __all__ = [
     "CONTROLLER_FIELDS",
     "GUIDANCE_LAWS",
+    "SWITCHING_RULES",
     "ConfigError",
     "ObservationScale",
     "PathConfig",
@@ -37,8 +38,13 @@ __all__ = [
 #: scenario: an evaluation builds each learned controller's env with its own values
 CONTROLLER_FIELDS = (
     "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
-    "turn_speed", "turn_angle", "turn_preview", "plugins",
+    "turn_speed", "turn_angle", "turn_preview", "waypoint_switching", "plugins",
 )  # fmt: skip
+
+#: waypoint switching rules (docs/model.md, *Switching*): ``sphere`` (eqs. 6-7) and
+#: ``passing`` (intermediate waypoints also by the along-track position; the last one by
+#: the sphere alone, with the LOS point held at it)
+SWITCHING_RULES = ("sphere", "passing")
 
 #: guidance laws of :mod:`auvpf.guidance.los` (docs/model.md): ``los`` (eqs. 4-5),
 #: ``ilos`` (integral LOS, Børhaug, Pavlov and Pettersen 2008), ``alos`` (adaptive LOS,
@@ -137,6 +143,13 @@ class TaskConfig:
     """Waypoint switching radius R_T [m] (Table 1)."""
     along_track_switching: bool = False
     """Also switch when the along-track position passes the segment's end (docs/model.md)."""
+    waypoint_switching: str = "sphere"
+    """``"sphere"``: eqs. 6-7 (a waypoint is passed within ``switch_radius`` of it).
+    ``"passing"``: an intermediate waypoint is also passed when the along-track position
+    passes its leg's end; the last waypoint only within ``switch_radius`` (eq. 17 is
+    unchanged), and on the last leg the LOS point is held at it, so that a vehicle that
+    passes it outside the sphere turns back (docs/model.md, *Switching*). A controller
+    field."""
     filter_time_constant: float = 0.2
     """First-order action filter time constant T_f [s] (eq. 13); 0 disables it."""
     filter_surge: bool = False
@@ -219,6 +232,16 @@ class TaskConfig:
         if not (math.isfinite(self.filter_time_constant) and self.filter_time_constant >= 0):
             raise ConfigError(
                 f"task config: filter_time_constant = {self.filter_time_constant!r} must be >= 0"
+            )
+        if self.waypoint_switching not in SWITCHING_RULES:
+            raise ConfigError(
+                f"task config: waypoint_switching = {self.waypoint_switching!r} must be one of "
+                f"{', '.join(SWITCHING_RULES)}"
+            )
+        if self.waypoint_switching == "passing" and self.along_track_switching:
+            raise ConfigError(
+                "task config: waypoint_switching = 'passing' and along_track_switching = True "
+                "contradict each other on the last waypoint (use one)"
             )
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ConfigError(f"task config: substeps = {self.substeps!r} must be an integer >= 1")

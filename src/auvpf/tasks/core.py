@@ -241,9 +241,11 @@ class TaskCore:
         if self.kind == "attitude":
             return s.theta_target, s.psi_target, None
         c = self.config
+        hold = s.segment >= s.n_waypoints - 2 if c.waypoint_switching == "passing" else None
         g = los_guidance(
-            s.eta[:3], s.waypoints, s.segment, c.lookahead, c.guidance, s.guide, c.guidance_gain
-        )
+            s.eta[:3], s.waypoints, s.segment, c.lookahead, c.guidance, s.guide, c.guidance_gain,
+            hold,
+        )  # fmt: skip
         lim = self.config.theta_d_max
         theta_d = g.theta_d if lim >= np.pi / 2 else jnp.clip(g.theta_d, -lim, lim)
         return theta_d, g.psi_d, g
@@ -445,7 +447,7 @@ class TaskCore:
         else:
             segment, reached = switch_waypoint(
                 eta[:3], s.waypoints, s.segment, s.n_waypoints,
-                c.switch_radius, c.along_track_switching,
+                c.switch_radius, c.along_track_switching, c.waypoint_switching == "passing",
             )  # fmt: skip
         ns = s._replace(
             eta=eta, nu=nu, tau=tau, time=s.time + c.dt, steps=s.steps + 1, segment=segment
