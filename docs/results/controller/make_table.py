@@ -35,6 +35,7 @@ ROWS = {
     "X": "T with residual_surge = 1.0 (±5 N on τ_u)",
     "Y": "X with the speed term k3 = 3 (30)",
     "Z": "T with pid-slow's speed schedule for turns",
+    "AA": "Z with P's smoothing penalty on the correction",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
