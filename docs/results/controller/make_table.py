@@ -36,6 +36,7 @@ ROWS = {
     "Y": "X with the speed term k3 = 3 (30)",
     "Z": "T with pid-slow's speed schedule for turns",
     "AA": "Z with P's smoothing penalty on the correction",
+    "AAP": "AA with switching by passing (shipped as ddpg-residual)",
     "td3": "shipped td3 (the recipe, 1.0 M steps)",
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
