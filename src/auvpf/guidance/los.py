@@ -193,15 +193,14 @@ def switch_waypoint(
     """
     p0, p1 = _segment(wp, i)
     dist = jnp.linalg.norm(p1 - pos, axis=-1)
-    hit = dist < radius
-    if along_track_switching:
-        s, _, _, length = track_errors(pos, p0, p1)
-        hit = hit | (s >= length)
-    last = i >= n - 2
-    advance = hit
-    if passing:
+    hit = dist < radius  # within the sphere: what reaches the last waypoint
+    advance = hit  # what takes the next segment
+    if along_track_switching or passing:
         s, _, _, length = track_errors(pos, p0, p1)
         advance = hit | (s >= length)
+        if along_track_switching:  # passing the last segment's end also reaches it
+            hit = advance
+    last = i >= n - 2
     i_new = jnp.where(advance & ~last, i + 1, i)
     return i_new, hit & last
 
