@@ -81,6 +81,20 @@ def test_ship_refuses_to_replace_a_shipped_policy_without_overwrite(tmp_path, ca
     assert "nowhere" in one_error(capsys.readouterr().err, "ship")
 
 
+@pytest.mark.parametrize("item, msg", [
+    ("waypoint_switching=bogus", "waypoint_switching"),
+    ("observation=paper", "'observation' is not a guidance field"),
+    ("turn_speed", "expected FIELD=VALUE"),
+])  # fmt: skip
+def test_ship_refuses_a_bad_guidance_change_before_anything_is_read(tmp_path, capsys, item, msg):
+    out = tmp_path / "od"
+    assert main(["ship", "mine", str(tmp_path / "nowhere"), "--out-dir", str(out),
+                 "--guidance-change", item]) == 2  # fmt: skip
+    err = one_error(capsys.readouterr().err, "ship")
+    assert "--guidance-change" in err and msg in err
+    assert not out.exists()
+
+
 # ------------------------------------------------------------------- tune-pid
 def test_tune_pid_refuses_to_replace_its_out_file_before_the_search(tmp_path, capsys):
     out = tmp_path / "gains.json"

@@ -10,7 +10,13 @@ import pytest
 
 from auvpf.cli import main
 from auvpf.control.policy import available_policies, load_policy
-from auvpf.training.ship import median_index, score_key
+from auvpf.training.ship import (
+    median_index,
+    parse_guidance_change,
+    score_key,
+    validation_scores,
+    with_guidance,
+)
 
 
 def test_median_index_picks_the_middle_and_the_better_of_two_middles():
@@ -89,6 +95,61 @@ def test_ship_snapshots_chooses_each_seeds_best_checkpoint_on_validation(tmp_pat
     assert main(["ship", "x", str(run), "--snapshots", "--from-checkpoint",
                  "--out-dir", str(out)]) == 2  # fmt: skip
     assert "does not combine" in capsys.readouterr().err
+
+
+def test_ship_guidance_change_scores_and_ships_every_candidate_under_the_change(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", "--algo", "td3", "--part", "1", "--total-steps", "400",
+                 "--max-steps", "200", "--set", "train.learning_starts=200",
+                 "--set", "train.chunk_steps=200", "--out", str(run), "--quiet"]) == 0  # fmt: skip
+    out = tmp_path / "policies"
+    assert main(["ship", "mine", str(run), "--validation", "2", "--max-time", "40",
+                 "--guidance-change", "waypoint_switching=passing",
+                 "--guidance-change", "turn_speed=0.3", "--out-dir", str(out)]) == 0  # fmt: skip
+    meta = json.loads((out / "mine.json").read_text())
+    change = {"waypoint_switching": "passing", "turn_speed": 0.3}
+    assert meta["shipping"]["guidance_change"] == change
+    assert "scored with" in meta["shipping"]["rule"]
+    shipped = load_policy(out / "mine.json")
+    assert shipped.task_overrides["waypoint_switching"] == "passing"
+    assert shipped.task_overrides["turn_speed"] == 0.3
+    trained = load_policy(run)
+    # the run folder is left as it was
+    assert trained.task_overrides["turn_speed"] is None  # no speed schedule
+    assert trained.task_overrides["waypoint_switching"] == "sphere"
+    for (w1, b1), (w2, b2) in zip(shipped.layers, trained.layers, strict=True):
+        np.testing.assert_array_equal(w1, w2)
+        np.testing.assert_array_equal(b1, b2)
+    # the recorded score is the changed policy's (the same computation, so exact), and the
+    # 0.3 speed factor in turns changes what the untrained actor does on these paths
+    recorded = meta["shipping"]["candidates"][0]["path_error_rms_m"]
+    changed = validation_scores(with_guidance(trained, change), 2, 40.0)["path_error_rms_m"]
+    plain = validation_scores(trained, 2, 40.0)["path_error_rms_m"]
+    assert recorded == changed
+    assert abs(changed - plain) > 1e-6
+
+
+def test_parse_guidance_change_reads_values_and_refuses_by_name():
+    assert parse_guidance_change(["waypoint_switching=passing", "guidance_gain=0.2"]) == {
+        "waypoint_switching": "passing", "guidance_gain": 0.2,
+    }  # fmt: skip
+    assert parse_guidance_change([]) == {}
+    for item, msg in [
+        ("waypoint_switching", "expected FIELD=VALUE"),
+        ("observation=paper", "'observation' is not a guidance field"),
+        ("waypoint_switching=bogus", "bogus"),
+        ("turn_speed=fast", "turn_speed"),
+    ]:
+        with pytest.raises(ValueError, match=msg):
+            parse_guidance_change([item])
+    with pytest.raises(ValueError, match="given twice"):
+        parse_guidance_change(["turn_speed=0.5", "turn_speed=0.4"])
+    policy = load_policy("td3")
+    before = json.dumps(policy.meta, sort_keys=True)
+    changed = with_guidance(policy, {"waypoint_switching": "passing"})
+    assert changed.task_overrides["waypoint_switching"] == "passing"
+    assert json.dumps(policy.meta, sort_keys=True) == before  # the original is not touched
+    assert with_guidance(policy, {}) is policy
 
 
 def test_score_key_ranks_completion_before_rms():

@@ -19,6 +19,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``auvpf ship``."""
     from auvpf.storage import invoked_command
 
+    change = ship.parse_guidance_change(args.guidance_change or [])  # checked before scoring
     ship.ship_policy(
         args.name,
         args.runs,
@@ -30,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
         from_checkpoint=args.from_checkpoint,
         command=invoked_command(),
         overwrite=args.overwrite,
+        guidance_change=change,
     )
     return 0
 
@@ -66,6 +68,11 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="use each seed's latest checkpoint (a run stopped before its end)",
     )
+    p.add_argument("--guidance-change", action="append", metavar="FIELD=VALUE",
+                   help="score every candidate and ship the chosen one with this guidance "
+                        "setting, without retraining (repeatable; "
+                        f"{', '.join(ship.GUIDANCE_FIELDS)}; "
+                        "e.g. waypoint_switching=passing)")  # fmt: skip
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing shipped policy NAME.json / NAME.npz")  # fmt: skip
     p.set_defaults(func=run)

@@ -17,6 +17,13 @@ final policy, the one with the best validation score, i.e. the highest
 completion rate and, among equal rates, the lowest mean 3D path-error RMS; the
 seeds are then ranked by the same score and the median one is shipped.
 
+With ``--guidance-change FIELD=VALUE`` (repeatable; the fields of
+:data:`GUIDANCE_FIELDS`) every candidate is scored, and the chosen one shipped,
+with that guidance setting in its task config instead of the one it was trained
+with: a change of the guidance law around a trained network, without retraining
+(docs/model.md; e.g. ``waypoint_switching=passing``). The change is recorded
+under ``shipping.guidance_change``.
+
 ``auvpf ship td3-paper runs/paper/td3 --out-dir src/auvpf/data/policies``
 """
 
@@ -34,17 +41,82 @@ from auvpf import seeds
 from auvpf.training.validation import score_key  # the ranking rule, shared with training
 
 __all__ = [
+    "GUIDANCE_FIELDS",
     "VALIDATION_SEED_START",
     "median_index",
+    "parse_guidance_change",
     "retrain_command",
     "score_key",
     "ship_policy",
     "ship_scenario",
     "validation_scores",
+    "with_guidance",
 ]
 
 VALIDATION_SEED_START = seeds.SHIP_VALIDATION.start
 _META_DROP = ("format", "version", "network", "weights", "sha256")
+
+#: task fields ``--guidance-change`` may set on a trained policy: they change the
+#: guidance around the network (switching, the integral gain, the speed schedule), not
+#: the inputs it reads or their scaling
+GUIDANCE_FIELDS = (
+    "waypoint_switching", "guidance_gain", "turn_speed", "turn_angle", "turn_preview",
+)  # fmt: skip
+
+
+def parse_guidance_change(items: Sequence[str]) -> dict[str, Any]:
+    """``["FIELD=VALUE", ...]`` as a mapping, each value read as JSON (a number, ``true``)
+    or else as a plain string, and checked by the task config's own parser.
+
+    Raises
+    ------
+    ValueError
+        Naming the item: no ``=``, a field outside :data:`GUIDANCE_FIELDS`, a field given
+        twice, or a value the task config refuses.
+    """
+    from auvpf.tasks.config import ConfigError, from_mapping
+
+    out: dict[str, Any] = {}
+    for item in items:
+        field, sep, text = item.partition("=")
+        field = field.strip()
+        if not sep or not field or not text.strip():
+            raise ValueError(f"--guidance-change {item!r}: expected FIELD=VALUE")
+        if field not in GUIDANCE_FIELDS:
+            raise ValueError(
+                f"--guidance-change {item!r}: {field!r} is not a guidance field "
+                f"(one of: {', '.join(GUIDANCE_FIELDS)})"
+            )
+        if field in out:
+            raise ValueError(f"--guidance-change {item!r}: {field} is given twice")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text.strip()
+        try:
+            from_mapping({field: value}, "--guidance-change")
+        except (ConfigError, TypeError, ValueError) as exc:
+            raise ValueError(f"--guidance-change {item!r}: {exc}") from None
+        out[field] = value
+    return out
+
+
+def with_guidance(policy: Any, change: dict[str, Any]) -> Any:
+    """A copy of ``policy`` whose task config carries ``change`` (its weights shared);
+    ``policy`` itself for an empty change."""
+    from auvpf.control.policy import Policy
+
+    if not change:
+        return policy
+    meta = json.loads(json.dumps(policy.meta))  # a deep copy of plain data
+    task = meta.get("task")
+    task = task if isinstance(task, dict) else {}
+    cfg = task.get("config")
+    task["config"] = {**(cfg if isinstance(cfg, dict) else {}), **change}
+    meta["task"] = task
+    out = Policy(policy.layers, meta)
+    out.source = policy.source
+    return out
 
 
 def export_checkpoint_policy(seed_dir: str | Path) -> Path:
@@ -240,13 +312,16 @@ def ship_policy(
     command: str = "",
     say: Callable[[str], Any] = print,
     overwrite: bool = False,
+    guidance_change: dict[str, Any] | None = None,
 ) -> Path:
     """Choose one policy among ``runs`` by the module docstring's rule and save it as
     ``out_dir/name`` with the choice under ``shipping`` in its metadata; returns the
     written ``.json``. ``command`` is recorded as the shipping command line, ``say``
     gets one line per candidate and one for the result. ``name`` is a plain name
     (:func:`auvpf.storage.check_name`), and an existing ``name.json`` / ``name.npz`` is
-    replaced only with ``overwrite``; both are checked before anything is scored."""
+    replaced only with ``overwrite``; both are checked before anything is scored.
+    ``guidance_change`` (from :func:`parse_guidance_change`) is applied to every
+    candidate before it is scored and to the shipped policy."""
     from auvpf.control.policy import load_policy, save_policy
     from auvpf.storage import check_file_output, check_name, read_commands
 
@@ -257,13 +332,21 @@ def ship_policy(
     if snapshots and from_checkpoint:
         raise ValueError("--snapshots chooses among a finished run's snapshots; it does not "
                          "combine with --from-checkpoint")  # fmt: skip
+    change = dict(guidance_change or {})
+    bad = sorted(set(change) - set(GUIDANCE_FIELDS))
+    if bad:
+        raise ValueError(f"guidance_change {bad}: only {', '.join(GUIDANCE_FIELDS)} may be set")
+
+    def load(f: Any) -> Any:
+        return with_guidance(load_policy(f), change)
+
     folders = _candidates(list(runs), from_checkpoint)
     table: list[dict[str, Any]] = []
     chosen_files: list[Path] = list(folders)
     if snapshots:
         cands = [snapshot_candidates(folder) for folder in folders]
         flat = [f for c in cands for f in c]
-        all_scores = _scores([load_policy(f) for f in flat], scen)
+        all_scores = _scores([load(f) for f in flat], scen)
         scores, i = [], 0
         snapshot_tables = []
         for k, c in enumerate(cands):
@@ -274,7 +357,7 @@ def ship_policy(
             scores.append(sc[best])
             snapshot_tables.append([{"policy": str(f), **x} for f, x in zip(c, sc, strict=True)])
     else:
-        scores = _scores([load_policy(folder) for folder in folders], scen)
+        scores = _scores([load(folder) for folder in folders], scen)
     for k, (folder, score) in enumerate(zip(folders, scores, strict=True)):
         commands = read_commands(folder, up=2)
         row = {"run": str(folder), "policy": str(chosen_files[k]), **score,
@@ -293,7 +376,7 @@ def ship_policy(
         chosen = table[median_index([t["path_error_rms_m"] for t in table])]
         rule = (f"median of {len(table)} candidate(s) by mean 3D path-error RMS on "
                 f"{_describe(scen)}")  # fmt: skip
-    policy = load_policy(chosen["policy"])
+    policy = load(chosen["policy"])
     meta = {k: v for k, v in policy.meta.items() if k not in _META_DROP}
     meta["shipping"] = {
         "name": name,
@@ -304,6 +387,10 @@ def ship_policy(
         "candidates": table,
         "command": command,
     }
+    if change:
+        meta["shipping"]["guidance_change"] = change
+        rule += f", every candidate scored with {change} (the guidance change)"
+        meta["shipping"]["rule"] = rule
     target = save_policy(Path(out_dir) / name, policy.layers, meta)
     say(f"shipped {chosen['run']} as {name}: {target}")
     return target
