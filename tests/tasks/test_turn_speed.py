@@ -124,7 +124,11 @@ def test_the_schedule_is_a_controller_field_a_pid_file_can_carry(tmp_path):
 
     # the named pid-slow: the tuned gains under the schedule docs/results/controller chose
     assert parse_named_policy("pid-slow") == ("pid-slow", "pid-slow")
-    assert controller_task(resolve_policy("pid-slow")) == PID_SLOW
+    assert controller_task(resolve_policy("pid-slow")) == {
+        **PID_SLOW, "waypoint_switching": "passing",
+    }  # fmt: skip
+    assert controller_task(resolve_policy("pid-slow-sphere")) == PID_SLOW
+    assert PID_SLOW == {"turn_speed": 0.5, "turn_angle": 1.0, "turn_preview": 20.0}
     assert resolve_policy("pid-slow").gains == load_pid().gains
     TaskConfig(**PID_SLOW)  # a valid schedule
     # a PID rebuilt for a core (another vehicle's limits) keeps that core's schedule

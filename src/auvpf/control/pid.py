@@ -277,11 +277,15 @@ PID_TASK_FIELDS = ("guidance", "guidance_gain", "theta_d_max", "turn_speed", "tu
 #: RMS within 1.10 x the plain PID's time), never on a test scenario
 PID_SLOW = {"turn_speed": 0.5, "turn_angle": 1.0, "turn_preview": 20.0}
 
-#: every named PID: name -> its task overrides (``PidPolicy.task_overrides``)
+#: every named PID: name -> its task overrides (``PidPolicy.task_overrides``).
+#: ``pid-slow`` switches waypoints by passing (docs/model.md, *Switching by passing*;
+#: chosen on validation data, docs/results/controller, round 8); ``pid-slow-sphere`` is
+#: the same schedule under the sphere rule alone, as first shipped
 PID_VARIANTS: dict[str, dict[str, Any]] = {
     "pid": {},
     **{k: {"guidance": law, "guidance_gain": gain} for k, (law, gain) in PID_GUIDANCE.items()},
-    "pid-slow": dict(PID_SLOW),
+    "pid-slow": {**PID_SLOW, "waypoint_switching": "passing"},
+    "pid-slow-sphere": dict(PID_SLOW),
 }
 
 

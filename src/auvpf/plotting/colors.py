@@ -29,6 +29,7 @@ CONTROLLER_COLORS: dict[str, str] = {
     "ddpg-residual": "#ff9896",  # salmon
     "pid-ilos": "#e7ba52",  # gold
     "pid-slow": "#7f7f00",  # olive
+    "pid-slow-sphere": "#dbdb8d",  # pale olive
 }
 #: the start marker P0 (green; no controller has it)
 START_COLOR = "#2ca02c"
