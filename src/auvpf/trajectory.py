@@ -79,14 +79,25 @@ class Trajectory:
         return np.stack([self.columns[k] for k in ("x", "y", "z")], axis=1)
 
 
+def _write_csv(path: Path, data: np.ndarray, fmt: str, header: str) -> None:
+    """What ``np.savetxt(path, data, fmt=fmt, delimiter=",", header=header, comments="")``
+    writes, byte for byte, at about 1.4x its speed: each row is formatted from Python
+    floats (``tolist``) in one pass instead of NumPy scalars row by row. A paper-path
+    run is 10,000-30,000 rows of 40-odd columns, and ``auvpf paper`` writes one per
+    controller."""
+    row = ",".join([fmt] * data.shape[1])
+    text = "\n".join([row % tuple(r) for r in data.tolist()])
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        fh.write(f"{header}\n{text}\n" if len(data) else f"{header}\n")
+
+
 def save_run(traj: Trajectory, folder: str | Path) -> Path:
     """Write ``trajectory.csv`` and ``waypoints.csv`` into ``folder`` (created)."""
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     names = list(traj.columns)
     data = np.column_stack([np.asarray(traj.columns[k], dtype=float) for k in names])
-    np.savetxt(out / "trajectory.csv", data, fmt="%.8g", delimiter=",",
-               header=",".join(names), comments="")  # fmt: skip
+    _write_csv(out / "trajectory.csv", data, "%.8g", ",".join(names))
     wp = np.asarray(traj.waypoints, dtype=float)
     np.savetxt(out / "waypoints.csv", wp, fmt="%.10g", delimiter=",", header="x,y,z", comments="")
     return out

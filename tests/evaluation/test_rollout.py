@@ -41,6 +41,32 @@ def test_rollout_records_every_step_and_matches_the_env_geometry(short_path_file
         assert back[c] == pytest.approx(tr[c], rel=1e-7, abs=1e-9), c
 
 
+def test_save_run_writes_what_numpy_savetxt_writes_byte_for_byte(tmp_path):
+    from auvpf.trajectory import Trajectory
+
+    rng = np.random.default_rng(7)
+    cols = {
+        "time": 0.1 * np.arange(1, 301),
+        "x": rng.normal(size=300) * 1e3,
+        "y": rng.normal(size=300) * 1e-6,
+        "z": rng.integers(-5, 5, 300).astype(float),
+    }
+    cols["x"][[3, 4, 5, 6]] = [np.nan, np.inf, -np.inf, -0.0]
+    tr = Trajectory(cols, np.array([[0.0, 0.0, 10.0], [1 / 3, 2e-9, 12.5]]))
+    save_run(tr, tmp_path / "new")
+    data = np.column_stack(list(cols.values()))
+    np.savetxt(tmp_path / "ref.csv", data, fmt="%.8g", delimiter=",",
+               header="time,x,y,z", comments="")  # fmt: skip
+    assert (tmp_path / "new" / "trajectory.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes()
+    empty = Trajectory({k: v[:0] for k, v in cols.items()}, tr.waypoints)
+    save_run(empty, tmp_path / "empty")
+    np.savetxt(tmp_path / "ref0.csv", data[:0], fmt="%.8g", delimiter=",",
+               header="time,x,y,z", comments="")  # fmt: skip
+    assert (tmp_path / "empty" / "trajectory.csv").read_bytes() == (
+        tmp_path / "ref0.csv"
+    ).read_bytes()
+
+
 def test_rollout_refuses_a_nan_action(short_path_file):
     class Broken:
         def predict(self, obs, deterministic=True):
