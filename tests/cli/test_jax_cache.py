@@ -31,9 +31,9 @@ def test_a_command_compiles_into_the_cache_and_the_next_one_reads_it(tmp_path):
     env = {**os.environ, "AUVPF_JAX_CACHE": str(cache),
            "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}  # fmt: skip
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
-    # JAX caches only compilations slower than this (1 s by default); a fast machine
-    # compiles this small command quicker, so the mechanism is tested at 0 s.
-    env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    # JAX alone caches only compilations slower than 1 s; the command line caches every
+    # one (this small command compiles faster than that on a fast machine)
+    env.pop("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", None)
     cmd = [sys.executable, "-m", "auvpf.cli", "simulate", "--controller", "zero",
            "--steps", "50", "--out", str(tmp_path / "a")]  # fmt: skip
     first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)

@@ -74,10 +74,19 @@ def _enable_jax_cache() -> None:
         os.makedirs(path, exist_ok=True)
     except OSError:
         return  # an unwritable home: compile every time, as without the cache
+    # JAX caches only compilations slower than 1 s by default; the engine's and the
+    # trainer's smaller ones (0.3-1 s each) were then redone by every command
+    # (benchmarks/paper_profile.py), so every compilation is cached unless the user's
+    # own JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS says otherwise
+    own_min = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ
     if "jax" in sys.modules:  # called in a process that already uses JAX
         sys.modules["jax"].config.update("jax_compilation_cache_dir", path)
+        if not own_min:
+            sys.modules["jax"].config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     else:  # read by JAX when it is imported (commands that never need it do not pay)
         os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+        if not own_min:
+            os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
