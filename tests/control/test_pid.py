@@ -168,6 +168,15 @@ def test_pid_ilos_and_pid_alos_carry_their_guidance_into_the_evaluation():
     # a PID rebuilt for a core keeps that core's guidance
     core = make_core("path", TaskConfig(guidance="alos", guidance_gain=0.05))
     assert controller_task(PidPolicy.for_core(core)) == {"guidance": "alos", "guidance_gain": 0.05}
+    # and every other PID task field it sets, the θ_d limit included
+    task = {"guidance": "ilos", "guidance_gain": 0.1, "theta_d_max": 0.4, "turn_speed": 0.5,
+            "turn_angle": 0.8, "turn_preview": 15.0, "waypoint_switching": "passing"}  # fmt: skip
+    from auvpf.control.pid import PID_TASK_FIELDS
+
+    assert sorted(task) == sorted(PID_TASK_FIELDS)
+    core = make_core("path", TaskConfig(**task))
+    assert controller_task(PidPolicy.for_core(core)) == task
+    assert controller_task(PidPolicy.for_core(make_core("path", TaskConfig()))) == {}
 
 
 @pytest.mark.slow

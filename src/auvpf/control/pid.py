@@ -189,14 +189,14 @@ class PidPolicy:
             obs_max=core.obs_divisors,
             dt=float(core.config.dt),
         )
-        c = core.config
-        if c.guidance != "los":
-            pid.task_overrides = {"guidance": c.guidance, "guidance_gain": c.guidance_gain}
-        if c.turn_speed is not None:  # its speed schedule (docs/model.md, Slowing for turns)
-            pid.task_overrides.update(turn_speed=c.turn_speed, turn_angle=c.turn_angle,
-                                      turn_preview=c.turn_preview)  # fmt: skip
-        if c.waypoint_switching != "sphere":
-            pid.task_overrides["waypoint_switching"] = c.waypoint_switching
+        from auvpf.tasks.config import TaskConfig
+
+        c, default = core.config, TaskConfig()
+        # every PID task field the core sets: a group (the law and its gain, the speed
+        # schedule) is copied whole when its first field differs from the default
+        for group in _PID_TASK_GROUPS:
+            if getattr(c, group[0]) != getattr(default, group[0]):
+                pid.task_overrides.update({k: getattr(c, k) for k in group})
         return pid
 
     def mismatch(self, core: Any) -> str | None:
@@ -271,6 +271,15 @@ PID_GUIDANCE = {"pid-ilos": ("ilos", 0.1), "pid-alos": ("alos", 0.02)}
 #: it reads (the observation) or what it outputs (residual control is a learned policy's)
 PID_TASK_FIELDS = ("guidance", "guidance_gain", "theta_d_max", "turn_speed", "turn_angle",
                    "turn_preview", "waypoint_switching")  # fmt: skip
+
+#: :data:`PID_TASK_FIELDS` in the groups that ``PidPolicy.for_core`` copies together
+_PID_TASK_GROUPS = (
+    ("guidance", "guidance_gain"),
+    ("theta_d_max",),
+    ("turn_speed", "turn_angle", "turn_preview"),
+    ("waypoint_switching",),
+)
+assert sorted(k for g in _PID_TASK_GROUPS for k in g) == sorted(PID_TASK_FIELDS)
 
 #: the speed schedule of ``pid-slow`` (docs/model.md, *Slowing for turns*): chosen on 50
 #: ``suite:val`` paths by the rule of docs/results/controller/turn_speed_grid.py (the lowest
