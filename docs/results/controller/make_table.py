@@ -41,8 +41,20 @@ ROWS = {
     "ddpg": "shipped ddpg (the recipe)",
     "pid": "LOS + PID",
     "pid-ilos": "ILOS + PID",
-    "pid-slow": "LOS + PID slowing for turns (f 0.5, χ_0 1 rad, D 20 m)",
+    "AB": "AA under TD3",
+    "ABP": "AB with switching by passing",
+    "pid-slow": "LOS + PID slowing for turns (f 0.5, χ_0 1 rad, D 20 m), switching by passing",
+    "pid-slow-sphere": "pid-slow under the sphere rule alone (as in rounds 7-8)",
 }
+
+#: artefacts written before a controller's name changed: file-name tag -> {old: new}.
+#: ``pid-slow`` switched by the sphere rule until round 8 and is ``pid-slow-sphere`` now.
+RENAMED = {"pidslow": {"pid-slow": "pid-slow-sphere"}}
+
+
+def _renames(path: Path) -> dict[str, str]:
+    tag = path.stem.removesuffix("_runs").rsplit("_", 1)[-1]
+    return RENAMED.get(tag, {})
 
 
 def _load(name: str) -> dict:
@@ -51,7 +63,9 @@ def _load(name: str) -> dict:
     if ablation.is_file():
         out["E"] = json.loads(ablation.read_text())["controllers"]["E"]
     for path in sorted(HERE.glob(f"{name}_metrics*.json")):
-        out.update(json.loads(path.read_text())["controllers"])
+        ren = _renames(path)
+        for key, entry in json.loads(path.read_text())["controllers"].items():
+            out[ren.get(key, key)] = entry
     return out
 
 
@@ -114,11 +128,17 @@ def _robustness(paths: list[Path], title: str) -> str:
 
     if not paths:
         return ""
-    groups: dict[tuple[str, float, str], list[dict[str, str]]] = {}
+    # the same run of the same controller in two files (a controller run again beside
+    # another) counts once, the later file's
+    by_run: dict[tuple[str, float, str], dict[tuple[str, str, str], dict[str, str]]] = {}
     for path in paths:
+        ren = _renames(path)
         for r in csv.DictReader(path.open()):
-            name = re.sub(r"-s[0-9]+$", "", r["controller"])
-            groups.setdefault((r["sweep"], float(r["level"]), name), []).append(r)
+            ctrl = ren.get(r["controller"], r["controller"])
+            name = re.sub(r"-s[0-9]+$", "", ctrl)
+            key = (r["sweep"], float(r["level"]), name)
+            by_run.setdefault(key, {})[(ctrl, r["scenario"], r["run"])] = r
+    groups = {k: list(v.values()) for k, v in by_run.items()}
     out = [f"\n**Disturbed, {title}**\n",
            "| sweep | level | controller | completed | 3D RMS mean [95 % CI] (m) "
            "| straight-leg median (m) | surfaced |",
