@@ -19,8 +19,9 @@ machine CPU time does not count slices given to other processes):
 * ``engine``: the rollout engine's groups (``simulate_group``), imports
   excluded, and within it from JAX's own monitoring events (wall time; the
   union of each kind's spans, so nested traces count once): ``tracing``,
-  ``lowering`` (jaxpr to MLIR), ``XLA compilation`` and ``cache load``; the
-  rest of the engine (the stepping itself and the metrics) is the remainder;
+  ``lowering`` (jaxpr to MLIR) and ``XLA compilation``, which holds the
+  ``cache load`` (a cache hit is read and deserialised inside it); the rest
+  of the engine (the stepping itself and the metrics) is the remainder;
 * ``trajectory CSVs`` (``save_run``), ``figures`` (``draw_test_figures``) and
   ``view.html`` (``write_view``), imports excluded;
 * ``other``: the whole command's time less the phases above.
@@ -130,7 +131,8 @@ def one_run(tmp: str, env: dict[str, str]) -> dict[str, list[float | None]]:
     if out.pop("rc") != 0:
         raise SystemExit(f"auvpf paper failed: {res.stderr[-2000:]}")
     eng = out.get("engine", [0.0, 0.0])
-    jax_parts = sum(out[k][0] for k in ("tracing", "lowering", "XLA compilation", "cache load"))
+    # the compilation span holds the cache load (a hit is deserialised inside it)
+    jax_parts = sum(out[k][0] for k in ("tracing", "lowering", "XLA compilation"))
     out["rest of the engine"] = [eng[0] - jax_parts, None]
     named = ("imports", "engine", "trajectory CSVs", "figures", "view.html")
     out["other"] = [out["total"][i] - sum(out.get(k, [0.0, 0.0])[i] for k in named)
@@ -160,6 +162,8 @@ def main() -> None:
             w, c = r.get(name, [0.0, 0.0])
             cells.append(f"{w:.2f}" + ("" if c is None else f" / {c:.2f}"))
         label = f"&nbsp;&nbsp;{name}" if name in INDENTED else name
+        if name == "cache load":  # a part of the XLA compilation span
+            label = "&nbsp;&nbsp;" + label
         print(f"| {label} | " + " | ".join(cells) + " |")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
