@@ -74,10 +74,10 @@ def _enable_jax_cache() -> None:
         os.makedirs(path, exist_ok=True)
     except OSError:
         return  # an unwritable home: compile every time, as without the cache
-    # JAX caches only compilations slower than 1 s by default; the engine's and the
-    # trainer's smaller ones (0.3-1 s each) were then redone by every command
-    # (benchmarks/paper_profile.py), so every compilation is cached unless the user's
-    # own JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS says otherwise
+    # JAX caches only compilations slower than 1 s by default, so every command redid
+    # the smaller ones (2-3.5 s of a warm auvpf paper, benchmarks/paper_profile.py):
+    # every compilation is cached unless the user's own
+    # JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS says otherwise
     own_min = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" in os.environ
     if "jax" in sys.modules:  # called in a process that already uses JAX
         sys.modules["jax"].config.update("jax_compilation_cache_dir", path)
