@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 import numbers
 import types
@@ -31,13 +32,23 @@ import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-__all__ = ["ConfigError", "dataclass_from_mapping"]
+__all__ = ["ConfigError", "dataclass_from_mapping", "read_value"]
 
 T = TypeVar("T")
 
 
 class ConfigError(ValueError):
     """An unknown key or an invalid value in a configuration (any auvpf config or file)."""
+
+
+def read_value(text: str) -> Any:
+    """The value of a command line's ``KEY=VALUE``: JSON where the text parses as JSON (a
+    number, ``true``, ``null``, a list), else the text itself as a string
+    (``auvpf train --set``, ``auvpf ship --guidance-change``)."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
 
 
 @functools.cache

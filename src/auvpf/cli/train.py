@@ -19,7 +19,6 @@ any other non-empty folder. One process at a time writes a run folder (``.auvpf.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -90,16 +89,15 @@ def _command(args: argparse.Namespace) -> str:
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """The config overrides of ``--set``, ``--vehicle`` and the per-part budget options."""
+    from auvpf.mapping import read_value
+
     ov: dict[str, dict[str, Any]] = {}
     for item in args.set:
         key, sep, value = item.partition("=")
         section, dot, name = key.partition(".")
         if not sep or not dot:
             raise ValueError(f"--set expects SECTION.KEY=VALUE, got '{item}'")
-        try:
-            ov.setdefault(section, {})[name] = json.loads(value)
-        except ValueError:
-            ov.setdefault(section, {})[name] = value
+        ov.setdefault(section, {})[name] = read_value(value)
     if args.vehicle is not None:
         from auvpf.vehicle.params import available_vehicles, load_vehicle
 

@@ -74,6 +74,7 @@ def parse_guidance_change(items: Sequence[str]) -> dict[str, Any]:
         Naming the item: no ``=``, a field outside :data:`GUIDANCE_FIELDS`, a field given
         twice, or a value the task config refuses.
     """
+    from auvpf.mapping import read_value
     from auvpf.tasks.config import ConfigError, from_mapping
 
     out: dict[str, Any] = {}
@@ -89,10 +90,7 @@ def parse_guidance_change(items: Sequence[str]) -> dict[str, Any]:
             )
         if field in out:
             raise ValueError(f"--guidance-change {item!r}: {field} is given twice")
-        try:
-            value: Any = json.loads(text)
-        except json.JSONDecodeError:
-            value = text.strip()
+        value = read_value(text.strip())
         try:
             from_mapping({field: value}, "--guidance-change")
         except (ConfigError, TypeError, ValueError) as exc:
