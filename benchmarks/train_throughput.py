@@ -9,6 +9,10 @@ pinned to one core (``taskset``-style affinity, XLA and torch single-threaded):
 - K seeds vmapped in one process on one core (the alternative for ``--seeds``), for each K
   of ``--vmap`` (default 2), reported in all and per seed.
 
+Every worker runs with the XLA flags of auvpf's own processes (:mod:`auvpf.xla`);
+``--baseline-flags`` adds the TD3 rows again without :data:`auvpf.xla.DEFAULT_FLAGS`
+(XLA's defaults), measured in the same run.
+
 Run by hand (not part of the tests)::
 
     python benchmarks/train_throughput.py [--steps 10000] [--skip-sb3] [--vmap 1,2,4]
@@ -23,7 +27,10 @@ import subprocess
 import sys
 import time
 
-FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+from auvpf.xla import DEFAULT_FLAGS, ONE_THREAD, with_flags
+
+FLAGS = with_flags("", DEFAULT_FLAGS + ONE_THREAD)
+BASELINE_FLAGS = with_flags("", ONE_THREAD)
 
 
 def trainer_chunk(cfg, n_seeds: int = 0):
@@ -85,8 +92,8 @@ def worker(kind: str, steps: int) -> dict:
     return {"steps_per_s": total / dt, "updates": int(jax.device_get(carry.agent.n_updates).max())}
 
 
-def spawn(kind: str, core: int, steps: int) -> subprocess.Popen:
-    env = {**os.environ, "XLA_FLAGS": FLAGS, "OMP_NUM_THREADS": "1"}
+def spawn(kind: str, core: int, steps: int, flags: str = FLAGS) -> subprocess.Popen:
+    env = {**os.environ, "XLA_FLAGS": flags, "OMP_NUM_THREADS": "1"}
     return subprocess.Popen(
         [sys.executable, __file__, "--worker", kind, "--steps", str(steps)],
         env=env,
@@ -109,6 +116,8 @@ def main() -> None:
     ap.add_argument("--skip-sb3", action="store_true")
     ap.add_argument("--vmap", default="2", help="seed counts K to vmap on one core (e.g. 1,2,4)")
     ap.add_argument("--only-vmap", action="store_true", help="skip the single-run rows")
+    ap.add_argument("--baseline-flags", action="store_true",
+                    help="also run the TD3 rows with XLA's default flags")  # fmt: skip
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -136,6 +145,16 @@ def main() -> None:
         rows.append((f"ours-td3 vmap {k} seeds", "1 core", rate))
         print(f"ours-td3 vmap{k} 1 core {rate:8.0f} steps/s in all, {rate / k:.0f} per seed "
               f"({rate / k / single:.2f}x one unvmapped seed)", flush=True)  # fmt: skip
+    if args.baseline_flags:
+        base = result(spawn("ours-td3", one, args.steps, BASELINE_FLAGS))
+        rows.append(("ours-td3, XLA's default flags", "1 core", base))
+        print(f"ours-td3 XLA defaults 1 core {base:8.0f} steps/s", flush=True)
+        for k in (int(x) for x in args.vmap.split(",") if x):
+            rate = result(spawn(f"ours-td3-vmap{k}", one, args.steps, BASELINE_FLAGS))
+            rows.append((f"ours-td3 vmap {k} seeds, XLA's default flags", "1 core", rate))
+            print(f"ours-td3 vmap{k} XLA defaults 1 core {rate:8.0f} steps/s in all, "
+                  f"{rate / k:.0f} per seed ({rate / k / base:.2f}x one unvmapped seed, "
+                  "same flags)", flush=True)  # fmt: skip
     print(f"load average after: {os.getloadavg()}")
     sb3 = next((r for k, _, r in rows if k == "sb3-td3"), None)
     print("\n| trainer | cores | env steps/s (1 update/step) | vs SB3 TD3 |\n|---|---|---|---|")

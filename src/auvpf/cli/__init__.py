@@ -91,6 +91,9 @@ def _enable_jax_cache() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
+    from auvpf.xla import use_default_flags
+
+    use_default_flags()  # before JAX starts its backend
     _enable_jax_cache()
     command = next((a for a in args_list if not a.startswith("-")), None)
     parser = build_parser(only=command if command in COMMANDS else None)

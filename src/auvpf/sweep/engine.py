@@ -403,5 +403,6 @@ def optimize(
 
 def worker_env(core: int | None) -> dict[str, str]:
     """One worker per core: XLA single-threaded, as auvpf train's per-core processes."""
-    flags = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-    return {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip()}
+    from auvpf.xla import flags_env
+
+    return flags_env(one_thread=True)

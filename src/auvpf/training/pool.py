@@ -18,8 +18,6 @@ __all__ = ["CHILD_ENV", "cores", "is_child", "spawn"]
 
 #: set in a child's environment: the parent prints where the seeds' files are
 CHILD_ENV = "AUVPF_TRAIN_CHILD"
-#: one XLA thread per child (it has a core of its own)
-_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
 def cores() -> list[int]:
@@ -38,9 +36,11 @@ def is_child() -> bool:
 def spawn(commands: list[list[str]]) -> int:
     """Run ``commands``, at most one per core, each pinned to its own core; returns the
     first non-zero exit status (0 when every one succeeded)."""
+    from auvpf.xla import flags_env
+
     free, running, rc = cores(), {}, 0
-    env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {_ONE_THREAD}".strip(),
-           CHILD_ENV: "1"}  # fmt: skip
+    # one XLA thread per child (it has a core of its own), and auvpf's XLA flags
+    env = {**flags_env(one_thread=True), CHILD_ENV: "1"}
     pending = list(commands)
     while pending or running:
         while pending and len(running) < len(free):
