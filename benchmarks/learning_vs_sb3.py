@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+FLAGS = "--xla_cpu_multi_thread_eigen=false"
 
 
 def config(algo: str, steps: int, max_steps: int):

@@ -42,7 +42,7 @@ import sys
 import time
 from pathlib import Path
 
-FLAGS = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+FLAGS = "--xla_cpu_multi_thread_eigen=false"
 ROOT = Path(__file__).resolve().parents[1]
 
 VARIANTS: dict[str, dict] = {

@@ -199,7 +199,7 @@ def test_sigkill_then_resume_ends_bitwise_where_the_uninterrupted_run_ends(tmp_p
         **os.environ,
         "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax-cache"),
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1",
+        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
     }
     full, cut = tmp_path / "full", tmp_path / "cut"
     ref = subprocess.Popen(_cmd(full), env=env)
