@@ -22,7 +22,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "auvpf"
 
 #: the declared order, bottom first: a unit may import only from units in lower layers
 LAYERS: list[set[str]] = [
-    {"storage", "seeds", "registration", "mapping", "mlp"},  # plain utilities, no auvpf imports
+    {"storage", "seeds", "registration", "mapping", "mlp", "xla"},  # utilities, no auvpf imports
     {"vehicle"},  # parameters and 5-DOF dynamics
     {"guidance"},  # paths and 3D line-of-sight
     {"tasks", "trajectory"},  # the task core; the recorded-run type
