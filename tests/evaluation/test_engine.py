@@ -197,6 +197,50 @@ def test_plan_groups_merges_cheap_controllers_into_the_mlp_group_of_their_core()
     assert [g[1] for g in plan_groups([(a, mlp), (a, pid)], 1)] == [(mlp, pid)]
 
 
+def test_tasks_that_differ_in_switching_and_speed_schedule_share_one_group():
+    """pid and pid-slow (switching by passing, the speed schedule), td3-residual and
+    ddpg-residual (its schedule and passing): two groups of lane-guidance cores, not four,
+    and every lane is its own task's run in the Gymnasium loop."""
+    from auvpf.evaluation.comparison import resolve_policy
+
+    sc = make_scenario("suite:val", seeds=2, max_time_s=150.0)
+    names = ["pid", "pid-slow", "td3-residual", "ddpg-residual"]
+    policies = [resolve_policy(n) for n in names]
+    tasks = [controller_task(p) for p in policies]
+    assert tasks[1]["waypoint_switching"] == "passing" and tasks[1]["turn_speed"] == 0.5
+    assert tasks[3]["turn_preview"] == 20.0 and "turn_speed" not in tasks[2]
+    lines = []
+    lanes = run_policies(sc, policies, keep=[[0, 1]] * 4, log=lines.append)
+    starts = [line for line in lines if "controller(s) x" in line]
+    assert len(starts) == 2, starts
+    for pol, runs in zip(policies, lanes, strict=True):
+        for lane, (tr, m) in zip(runs, reference(pol, sc), strict=True):
+            assert_same_run(lane, tr, m)
+    # the schedule slows pid-slow down: in the same time it travels less far than pid
+    for slow, plain in zip(lanes[1], lanes[0], strict=True):
+        assert slow.metrics["distance_travelled_m"] < plain.metrics["distance_travelled_m"]
+
+
+def test_merge_lanes_moves_only_cores_that_share_a_lane_core():
+    from auvpf.evaluation.engine import merge_lanes
+    from auvpf.tasks.core import lane_core, lane_vector
+
+    mlp, _ = functional_controller(load_policy("td3-paper"))
+    sc = make_scenario("part2")
+    a, b = sc.make_core(), sc.make_core({"turn_speed": 0.6, "waypoint_switching": "passing"})
+    c = sc.make_core({"observation": "invariant", "theta_d_max": 0.5})
+    entries, lanes = merge_lanes([(a, mlp), (b, mlp), (c, mlp), (a, mlp)])
+    assert lane_core(a) == lane_core(b) != lane_core(c)
+    assert [e[0] for e in entries] == [lane_core(a), lane_core(a), c, lane_core(a)]
+    assert lanes[2] is None
+    np.testing.assert_array_equal(lanes[0], [0.0, 0.0, 1.0, 0.0])
+    # 1 - turn_speed taken in float64, as the core's own constant (not 1 - float32(0.6))
+    np.testing.assert_array_equal(lanes[1], np.float32([1.0, 1.0 - 0.6, 1.0, 0.0]))
+    np.testing.assert_array_equal(lanes[3], lane_vector(a.config))
+    # one core alone is left as it is
+    assert merge_lanes([(a, mlp), (a, mlp)]) == ([(a, mlp), (a, mlp)], [None, None])
+
+
 @pytest.mark.parametrize("spec", ["paper", "part2", "suite:val", "FILE"])
 def test_a_scenarios_core_is_its_environments_core(spec, short_path_file):
     sc = make_scenario(short_path_file if spec == "FILE" else spec, current=(0.1, 0.0, 0.0))

@@ -35,6 +35,18 @@ def test_an_intermediate_waypoint_passed_outside_the_sphere_switches():
     assert int(switch_waypoint(before, WP, jnp.array(0), N, 5.0, passing=True)[0]) == 0
 
 
+def test_the_rule_may_be_each_episodes_own_boolean():
+    """A lane-guidance core passes the rule as an array (vmapped over episodes)."""
+    pos = jnp.array([[100.5, -6.0, 20.0]] * 2)  # past WP1's leg end, outside the sphere
+    rule = jnp.array([True, False])
+    i, done = jax.vmap(lambda p, r: switch_waypoint(p, WP, jnp.array(0), N, 5.0, passing=r))(
+        pos, rule
+    )
+    assert i.tolist() == [1, 0] and done.tolist() == [False, False]
+    i, _ = switch_waypoint(pos[0], WP, jnp.array(0), N, 5.0, passing=jnp.array(False))
+    assert int(i) == 0  # a false array is the sphere rule
+
+
 def test_the_last_waypoint_is_reached_within_the_sphere_only():
     past = jnp.array([100.0, 100.5, 20.0])  # 0.5 m past WP2, on the leg
     i, done = switch_waypoint(past, WP, jnp.array(1), N, 5.0, passing=True)

@@ -70,6 +70,7 @@ __all__ = [
     "LaneResult",
     "MixedFn",
     "gym_reset_key",
+    "merge_lanes",
     "plan_groups",
     "row_interval",
     "run_policies",
@@ -226,7 +227,9 @@ def _reset_states(
     return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *outs)
 
 
-def _init_lane(ctrl: MixedFn, params: Any, s: Any, obs: Any) -> _Lane:
+def _init_lane(core: Any, ctrl: MixedFn, params: Any, s: Any, obs: Any) -> _Lane:
+    if "lane" in params:  # a lane-guidance core: the member's own switching and schedule
+        s, obs = core.with_lane(s, params["lane"])
     f32 = jnp.float32
     z = jnp.zeros((), f32)
     nan = jnp.full((), jnp.nan, f32)
@@ -317,7 +320,7 @@ def _compiled(core: Any, ctrl: MixedFn, chunk: int, spectral: bool, keep: bool) 
     """The jitted init and chunk functions of one group (cached per structure)."""
 
     def init(params: Any, states: Any, obs: Any) -> _Lane:
-        runs = jax.vmap(lambda p, s, o: _init_lane(ctrl, p, s, o), in_axes=(None, 0, 0))
+        runs = jax.vmap(lambda p, s, o: _init_lane(core, ctrl, p, s, o), in_axes=(None, 0, 0))
         return jax.vmap(runs, in_axes=(0, None, None))(params, states, obs)
 
     step_runs = jax.vmap(
@@ -392,6 +395,7 @@ def simulate_group(
     waypoints: Sequence[np.ndarray] | None = None,
     log: Any = None,
     levels: Any = None,
+    lanes: Sequence[np.ndarray] | None = None,
 ) -> list[list[LaneResult]]:
     """Run every member on every run of one core; returns ``results[member][run]``.
 
@@ -424,6 +428,10 @@ def simulate_group(
     levels : DisturbanceLevels, optional
         Per-run disturbance levels (each leaf of shape (runs,)), given to the core's
         reset (:mod:`auvpf.tasks.disturbances`); the core's draws when omitted.
+    lanes : sequence of ndarray, optional
+        Per member, its task's switching rule and speed schedule
+        (:func:`~auvpf.tasks.core.lane_vector`), for a lane-guidance ``core``
+        (:func:`~auvpf.tasks.core.lane_core`): each member runs its own task.
     """
     fns = tuple(fns)
     for fn in fns:
@@ -442,8 +450,14 @@ def simulate_group(
     kinds = "+".join(fn.kind for fn in fns)
     say(f"engine: {n_m} {kinds} controller(s) x {n_r} run(s) on the {core.kind} task, "
         f"up to {max_steps} steps")  # fmt: skip
+    if (lanes is not None) != bool(getattr(core, "lane_guidance", False)):
+        raise ValueError("simulate_group: a lane-guidance core needs lanes, and only it takes them")
+    if lanes is not None and len(lanes) != n_m:
+        raise ValueError(f"simulate_group: {len(lanes)} lanes for {n_m} members")
     ctrl = MixedFn(fns)
     stacked = _stack_members(fns, members)
+    if lanes is not None:
+        stacked["lane"] = jnp.asarray(np.stack([np.asarray(v, np.float32) for v in lanes]))
     ov = np.asarray(overrides, np.float32).reshape(n_r, 4)
     keep = [(int(m), int(r)) for m, r in keep]
     init, run_chunk = _compiled(core, ctrl, int(chunk), bool(spectral), bool(keep))
@@ -697,6 +711,34 @@ def plan_groups(
     return groups
 
 
+def merge_lanes(
+    entries: Sequence[tuple[Any, ControllerFn]],
+) -> tuple[list[tuple[Any, ControllerFn]], list[np.ndarray | None]]:
+    """Entries whose task cores differ only in the switching rule and the speed schedule
+    (:data:`~auvpf.tasks.core.LANE_FIELDS`) moved onto their common lane-guidance core
+    (:func:`~auvpf.tasks.core.lane_core`), each with its own values
+    (:func:`~auvpf.tasks.core.lane_vector`; None for an entry left on its core): one
+    group, one compilation, where they would be one each. A core no other entry shares
+    that way is left as it is."""
+    from auvpf.tasks.core import lane_core, lane_vector
+
+    base = [lane_core(core) if core.kind != "attitude" else None for core, _ in entries]
+    cores: dict[Any, set[Any]] = {}
+    for b, (core, _) in zip(base, entries, strict=True):
+        if b is not None:
+            cores.setdefault(b, set()).add(core)
+    out: list[tuple[Any, ControllerFn]] = []
+    lanes: list[np.ndarray | None] = []
+    for b, (core, fn) in zip(base, entries, strict=True):
+        if b is not None and len(cores[b]) > 1:
+            out.append((b, fn))
+            lanes.append(lane_vector(core.config))
+        else:
+            out.append((core, fn))
+            lanes.append(None)
+    return out, lanes
+
+
 def run_policies(
     scenario: Any,
     policies: Sequence[Any],
@@ -764,13 +806,15 @@ def run_policies(
         entries.append((scenario.make_core(controller_task(pol)), conv[0]))
         params.append(conv[1])
         where.append(i)
+    entries, lane_of = merge_lanes(entries)
     overrides = scenario.reset_overrides()
     for core, fns, idx in plan_groups(entries, len(runs)):
         members = [(fns.index(entries[e][1]), params[e]) for e in idx]
-        lanes = [(m, r) for m, e in enumerate(idx) for r in sorted(keep_sets[where[e]])]
+        kept = [(m, r) for m, e in enumerate(idx) for r in sorted(keep_sets[where[e]])]
+        lanes = [lane_of[e] for e in idx] if core.lane_guidance else None
         res = simulate_group(core, fns, members, seeds, overrides, scenario.max_steps,
-                             keep=lanes, spectral=spectral, chunk=chunk, log=log,
-                             levels=levels)  # fmt: skip
+                             keep=kept, spectral=spectral, chunk=chunk, log=log,
+                             levels=levels, lanes=lanes)  # fmt: skip
         for m, e in enumerate(idx):
             out[where[e]] = res[m]
     return out  # type: ignore[return-value]

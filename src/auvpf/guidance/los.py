@@ -178,7 +178,7 @@ def switch_waypoint(
     n: Array,
     radius: float,
     along_track_switching: bool = False,
-    passing: bool = False,
+    passing: bool | Array = False,
 ) -> tuple[Array, Array]:
     """Waypoint switching (eqs. 6-7).
 
@@ -189,15 +189,19 @@ def switch_waypoint(
     waypoint is reached (eq. 17) and i stays. With ``passing``
     (``waypoint_switching="passing"``) an intermediate segment also advances when the
     along-track position passes its end, and the last waypoint is reached within
-    ``radius`` only.
+    ``radius`` only. ``passing`` may be a boolean array (each episode's own rule, a
+    lane-guidance core's).
     """
     p0, p1 = _segment(wp, i)
     dist = jnp.linalg.norm(p1 - pos, axis=-1)
     hit = dist < radius  # within the sphere: what reaches the last waypoint
     advance = hit  # what takes the next segment
-    if along_track_switching or passing:
+    if along_track_switching or passing is not False:
         s, _, _, length = track_errors(pos, p0, p1)
-        advance = hit | (s >= length)
+        past = s >= length
+        if not (along_track_switching or isinstance(passing, bool)):
+            past = past & passing
+        advance = hit | past
         if along_track_switching:  # passing the last segment's end also reaches it
             hit = advance
     last = i >= n - 2

@@ -49,9 +49,12 @@ from auvpf.vehicle.params import VehicleParams, load_vehicle
 __all__ = [
     "FAILURE_REASONS",
     "KINDS",
+    "LANE_FIELDS",
     "OVERRIDE_FIELDS",
     "EnvState",
     "TaskCore",
+    "lane_core",
+    "lane_vector",
     "make_core",
 ]
 
@@ -69,6 +72,13 @@ FAILURE_REASONS = {
     FAILURE_SURFACED: "surfaced",
     FAILURE_FLOOR: "floor",
 }
+
+#: the task fields a lane-guidance core reads from each episode's state (``EnvState.lane``,
+#: in this order, :func:`lane_vector`): the switching rule and the speed schedule
+LANE_FIELDS = ("waypoint_switching", "turn_speed", "turn_angle", "turn_preview")
+#: their values in the configuration of a lane-guidance core (the TaskConfig defaults)
+_LANE_DEFAULTS = {"waypoint_switching": "sphere", "turn_speed": None, "turn_angle": 1.0,
+                  "turn_preview": 0.0}  # fmt: skip
 
 #: order of the entries of the ``overrides`` array of :meth:`TaskCore.reset`
 OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
@@ -105,6 +115,7 @@ class EnvState(NamedTuple):
     dist: Any = None  # DisturbanceState when a disturbance model is on (else None: no leaves)
     guide: Any = None  # (2,) ILOS integrals / ALOS crab estimates (else None: no leaves)
     base: Any = None  # (2, 3) residual mode: the PID's integrators; its action now (else None)
+    lane: Any = None  # (4,) a lane-guidance core's LANE_FIELDS of this episode (else None)
 
 
 @dataclass(frozen=True)
@@ -115,6 +126,11 @@ class TaskCore:
     vehicle: VehicleParams
     config: TaskConfig
     fixed_waypoints: tuple[tuple[float, float, float], ...] | None = None
+    lane_guidance: bool = False
+    """Whether the switching rule and the speed schedule (:data:`LANE_FIELDS`) are read from
+    each episode's state (``EnvState.lane``) instead of ``config``, whose own values of them
+    are then the defaults: one compiled program for tasks that differ in them alone
+    (:func:`lane_core`, :meth:`with_lane`; the rollout engine's groups)."""
 
     action_size = 3
 
@@ -222,13 +238,34 @@ class TaskCore:
             state = state._replace(dist=_dist.init_state(c.disturbance, key, c.dt, levels))
         if self._guided:
             state = state._replace(guide=jnp.zeros(2, f32))
+        if self.lane_guidance:
+            state = state._replace(lane=jnp.asarray(lane_vector(c), f32))
+        return self._start(state)
+
+    def _start(self, state: EnvState) -> tuple[EnvState, Array]:
+        """The end of a reset: the residual base's first step and the first observation."""
         if self.config.residual == 0:
             return state, self.observe(state)
         # residual control: the base PID's first step on the observation's own errors
         m = self.measured(state)
         theta_e, psi_e, u_e, *_ = self._errors(m)
+        f32 = jnp.float32
         state = state._replace(base=self._pid_base(m, jnp.zeros(3, f32), theta_e, psi_e, u_e))
         return state, self._obs(m, theta_e, psi_e, u_e)
+
+    def with_lane(self, state: EnvState, lane: Array) -> tuple[EnvState, Array]:
+        """A reset state of this lane-guidance core given the episode's own
+        :data:`LANE_FIELDS` (``lane``, :func:`lane_vector`): ``(state, obs)`` as the
+        reset of the task those values come from gives them."""
+        if not self.lane_guidance:
+            raise ValueError("with_lane needs a core made by lane_core")
+        return self._start(state._replace(lane=jnp.asarray(lane, jnp.float32)))
+
+    def _passing(self, s: EnvState) -> Any:
+        """Whether waypoints switch by passing: a Python bool, or the episode's (lane)."""
+        if self.lane_guidance:
+            return s.lane[0] > 0.5
+        return self.config.waypoint_switching == "passing"
 
     # ------------------------------------------------------------------ guidance
     @property
@@ -241,7 +278,10 @@ class TaskCore:
         if self.kind == "attitude":
             return s.theta_target, s.psi_target, None
         c = self.config
-        hold = s.segment >= s.n_waypoints - 2 if c.waypoint_switching == "passing" else None
+        passing = self._passing(s)
+        hold = None
+        if passing is not False:
+            hold = (s.segment >= s.n_waypoints - 2) & passing
         g = los_guidance(
             s.eta[:3], s.waypoints, s.segment, c.lookahead, c.guidance, s.guide, c.guidance_gain,
             hold,
@@ -254,7 +294,7 @@ class TaskCore:
         theta_d, psi_d, g = self._desired(s)
         theta_e = theta_d - s.eta[3]
         psi_e = wrap_angle(psi_d - s.eta[4])  # eq. (10)
-        if g is None or self.config.turn_speed is None:
+        if g is None or (self.config.turn_speed is None and not self.lane_guidance):
             u_e = s.u_d - s.nu[0]
         else:  # slowing for turns: the speed the controller is given
             u_e = self.turn_speed(s, theta_e, psi_e, g) - s.nu[0]
@@ -271,9 +311,18 @@ class TaskCore:
         are the guidance's own (``g``, :func:`~auvpf.guidance.los.los_guidance` of ``s``)."""
         c = self.config
         dtype = s.u_d.dtype
+        if self.lane_guidance:  # the episode's values (lane_vector); no schedule slows by 0
+            slowing, turn_angle, preview = s.lane[1], s.lane[2], s.lane[3]
+            # XLA divides by a constant as a product with its float32 reciprocal: so do the
+            # lanes, and a lane's run is its task's to the bit
+            over = lambda x, v: x * (1.0 / v)  # noqa: E731
+        else:
+            # 1 - f in Python: the float32 constant of the product below is that of a lane
+            slowing, turn_angle, preview = 1.0 - c.turn_speed, c.turn_angle, c.turn_preview
+            over = lambda x, v: x / v  # noqa: E731
         chi = jnp.maximum(jnp.abs(psi_e), jnp.abs(theta_e)).astype(dtype)
-        rho = jnp.minimum(1.0, chi / c.turn_angle)
-        if c.turn_preview > 0:
+        rho = jnp.minimum(1.0, over(chi, turn_angle))
+        if self.lane_guidance or preview > 0:
             wp, i, n = s.waypoints, s.segment, s.n_waypoints
             last = wp.shape[0] - 1
             pick = lambda k: jnp.take(wp, jnp.clip(k, 0, last), axis=0)  # noqa: E731
@@ -281,13 +330,16 @@ class TaskCore:
             along, length = g.along_track, g.segment_length
             a_start = jnp.where(i >= 1, _corner_angle(p_prev, p0, p1), 0.0)
             a_end = jnp.where(i + 2 < n, _corner_angle(p0, p1, p2), 0.0)
-            d = c.turn_preview
-            near_end = 1.0 - jnp.clip((length - along) / d, 0.0, 1.0)
-            near_start = 1.0 - jnp.clip(along / d, 0.0, 1.0)
+            on = preview > 0  # a lane's preview may be 0: no corner terms
+            d = jnp.where(on, preview, 1.0) if self.lane_guidance else preview
+            near_end = 1.0 - jnp.clip(over(length - along, d), 0.0, 1.0)
+            near_start = 1.0 - jnp.clip(over(along, d), 0.0, 1.0)
             for near, angle in ((near_end, a_end), (near_start, a_start)):
-                demand = near * jnp.minimum(1.0, angle / c.turn_angle)
+                demand = near * jnp.minimum(1.0, over(angle, turn_angle))
+                if self.lane_guidance:
+                    demand = jnp.where(on, demand, 0.0)
                 rho = jnp.maximum(rho, demand.astype(dtype))
-        return (s.u_d * (1.0 - (1.0 - c.turn_speed) * rho)).astype(dtype)
+        return (s.u_d * (1.0 - slowing * rho)).astype(dtype)
 
     def _advance_guidance(self, s: EnvState, ns: EnvState, m: EnvState) -> Array:
         """The ILOS / ALOS state after a step: zero on a new segment, then one Euler step
@@ -447,7 +499,7 @@ class TaskCore:
         else:
             segment, reached = switch_waypoint(
                 eta[:3], s.waypoints, s.segment, s.n_waypoints,
-                c.switch_radius, c.along_track_switching, c.waypoint_switching == "passing",
+                c.switch_radius, c.along_track_switching, self._passing(s),
             )  # fmt: skip
         ns = s._replace(
             eta=eta, nu=nu, tau=tau, time=s.time + c.dt, steps=s.steps + 1, segment=segment
@@ -545,6 +597,32 @@ def _corner_angle(p0: Array, p1: Array, p2: Array) -> Array:
     ok = (na > 0) & (nb > 0)
     cos = jnp.dot(a, b) / jnp.where(ok, na * nb, 1.0)
     return jnp.where(ok, jnp.arccos(jnp.clip(cos, -1.0, 1.0)), 0.0)
+
+
+def lane_vector(config: TaskConfig) -> np.ndarray:
+    """``config``'s :data:`LANE_FIELDS` as a lane-guidance core reads them: (4,) float32
+    [1 if switching by passing else 0, 1 - turn_speed (0: no slowing), turn_angle,
+    turn_preview]; each the float32 constant the task's own core computes with, so that
+    a lane's run is that core's, bit for bit."""
+    return np.asarray(
+        [
+            1.0 if config.waypoint_switching == "passing" else 0.0,
+            0.0 if config.turn_speed is None else 1.0 - config.turn_speed,
+            config.turn_angle,
+            config.turn_preview,
+        ],
+        np.float32,
+    )
+
+
+def lane_core(core: TaskCore) -> TaskCore:
+    """The lane-guidance core of ``core``'s task: the same task with :data:`LANE_FIELDS` read
+    from each episode (:meth:`TaskCore.with_lane` with ``lane_vector(core.config)`` gives
+    ``core``'s episodes). Cores that differ in those fields alone have the same one."""
+    import dataclasses
+
+    config = dataclasses.replace(core.config, **_LANE_DEFAULTS)
+    return dataclasses.replace(core, config=config, lane_guidance=True)
 
 
 def make_core(
