@@ -6,6 +6,11 @@ pinned to one core (``taskset``-style affinity, XLA and torch single-threaded):
 
 - ours TD3, ours DDPG, Stable-Baselines3 TD3 (same envs, networks, hyperparameters);
 - two of our TD3 runs at once on two cores (the aggregate);
+- with ``--recipe``, our TD3 on the recommended recipe's config (CAPS, 13 inputs) and its
+  Part II paths;
+- with ``--sbx-python``, SBX's TD3 (Stable-Baselines Jax) on the same env, networks and
+  hyperparameters, run by an interpreter that has ``sbx-rl`` (kept out of auvpf's own
+  dependencies: it pins its own flax and tfp);
 - K seeds vmapped in one process on one core (the alternative for ``--seeds``), for each K
   of ``--vmap`` (default 2), reported in all and per seed.
 
@@ -33,7 +38,7 @@ FLAGS = with_flags("", DEFAULT_FLAGS + ONE_THREAD)
 BASELINE_FLAGS = with_flags("", ONE_THREAD)
 
 
-def trainer_chunk(cfg, n_seeds: int = 0):
+def trainer_chunk(cfg, n_seeds: int = 0, part: int = 1):
     """``(agent, core, chunk, carry)``: the real trainer's jitted chunk of ``cfg``'s Part I
     and a fresh carry from key 0 (``n_seeds`` vmapped seeds; 0 = one, not vmapped).
     Shared with ``train_profile.py``."""
@@ -43,7 +48,7 @@ def trainer_chunk(cfg, n_seeds: int = 0):
     from auvpf.training.loop import init_carry, make_chunk
     from auvpf.training.run import make_part_core
 
-    core = make_part_core(cfg, 1)
+    core = make_part_core(cfg, part)
     agent = TD3(cfg.agent, core.obs_size, 3)
     if n_seeds:
         keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
@@ -71,14 +76,25 @@ def worker(kind: str, steps: int) -> dict:
         model.learn(steps, reset_num_timesteps=False)
         return {"steps_per_s": steps / (time.perf_counter() - t)}
 
+    if kind == "sbx-td3":
+        return sbx_worker(steps)
+
     import jax
 
     from auvpf.training.config import load_config
 
     algo = kind.split("-")[1]
     n_seeds = int(kind.rsplit("vmap", 1)[1]) if "-vmap" in kind else 0
-    cfg = load_config(algo, overrides={"train": {"learning_starts": 1000, "chunk_steps": 1000}})
-    _, _, chunk, carry = trainer_chunk(cfg, n_seeds)
+    over = {"train": {"learning_starts": 1000, "chunk_steps": 1000}}
+    if algo == "recipe":  # the recipe (CAPS, 13 inputs) on its Part II paths
+        from pathlib import Path
+
+        recipe = Path(__file__).parents[1] / "src/auvpf/data/configs/recipe.toml"
+        cfg = load_config("td3", recipe, overrides=over)
+        _, _, chunk, carry = trainer_chunk(cfg, n_seeds, part=2)
+    else:
+        cfg = load_config(algo, overrides=over)
+        _, _, chunk, carry = trainer_chunk(cfg, n_seeds)
     for _ in range(2):  # compile, warm-up (1000 random steps), first updates
         carry, _ = chunk(carry)
     jax.block_until_ready(carry)
@@ -92,10 +108,41 @@ def worker(kind: str, steps: int) -> dict:
     return {"steps_per_s": total / dt, "updates": int(jax.device_get(carry.agent.n_updates).max())}
 
 
-def spawn(kind: str, core: int, steps: int, flags: str = FLAGS) -> subprocess.Popen:
+def sbx_worker(steps: int) -> dict:
+    """SBX's TD3 (Stable-Baselines Jax: JAX, flax and optax updates, SB3's Python loop and
+    buffer) on the same env with the same networks and hyperparameters as the SB3 row."""
+    import numpy as np
+    from sbx import TD3 as SbxTD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from auvpf.training.config import load_config
+    from auvpf.training.sb3 import make_env
+
+    cfg = load_config("td3", overrides={"train": {"learning_starts": 1000}})
+    a, t = cfg.agent, cfg.train
+    model = SbxTD3(
+        "MlpPolicy", make_env(cfg, 1), learning_rate=a.actor_lr, qf_learning_rate=a.critic_lr,
+        buffer_size=a.buffer_size, learning_starts=t.learning_starts, batch_size=a.batch_size,
+        tau=a.tau, gamma=a.gamma, train_freq=(t.train_freq, "step"),
+        gradient_steps=t.gradient_steps, policy_delay=a.policy_delay,
+        target_policy_noise=a.target_noise, target_noise_clip=a.target_noise_clip,
+        action_noise=NormalActionNoise(np.zeros(3), a.exploration_noise * np.ones(3)),
+        policy_kwargs={"net_arch": {"pi": list(a.actor_hidden), "qf": list(a.critic_hidden)},
+                       "n_critics": a.n_critics},
+        seed=0, verbose=0,
+    )  # fmt: skip
+    model.learn(1500)  # the warm-up and the first updates (compilation)
+    t0 = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return {"steps_per_s": steps / (time.perf_counter() - t0)}
+
+
+def spawn(
+    kind: str, core: int, steps: int, flags: str = FLAGS, python: str | None = None
+) -> subprocess.Popen:
     env = {**os.environ, "XLA_FLAGS": flags, "OMP_NUM_THREADS": "1"}
     return subprocess.Popen(
-        [sys.executable, __file__, "--worker", kind, "--steps", str(steps)],
+        [python or sys.executable, __file__, "--worker", kind, "--steps", str(steps)],
         env=env,
         stdout=subprocess.PIPE,
         text=True,
@@ -116,6 +163,13 @@ def main() -> None:
     ap.add_argument("--skip-sb3", action="store_true")
     ap.add_argument("--vmap", default="2", help="seed counts K to vmap on one core (e.g. 1,2,4)")
     ap.add_argument("--only-vmap", action="store_true", help="skip the single-run rows")
+    ap.add_argument("--sbx-python", metavar="PYTHON",
+                    help="also run SBX's TD3 (pip install sbx-rl) with this interpreter, "
+                         "one that has auvpf and sbx-rl installed")  # fmt: skip
+    ap.add_argument("--only-sbx", action="store_true",
+                    help="with --sbx-python: only ours-td3, SB3 and SBX")  # fmt: skip
+    ap.add_argument("--recipe", action="store_true",
+                    help="also run the recipe's config (CAPS, 13 inputs, Part II)")  # fmt: skip
     ap.add_argument("--baseline-flags", action="store_true",
                     help="also run the TD3 rows with XLA's default flags")  # fmt: skip
     ap.add_argument("--worker", help=argparse.SUPPRESS)
@@ -130,10 +184,21 @@ def main() -> None:
     # with --only-vmap, one unvmapped seed alone: the baseline of the per-seed ratios
     kinds = ["ours-td3"] if args.only_vmap else ["ours-td3", "ours-ddpg"]
     kinds += [] if args.skip_sb3 or args.only_vmap else ["sb3-td3"]
+    if args.only_sbx:
+        kinds = ["ours-td3", "sb3-td3"]
+    if args.recipe:
+        kinds.append("ours-recipe")
+    if args.sbx_python:
+        kinds.append("sbx-td3")
     for kind in kinds:
-        rate = result(spawn(kind, one, args.steps if kind != "sb3-td3" else args.steps // 3))
+        steps = args.steps // 3 if kind == "sb3-td3" else args.steps
+        rate = result(
+            spawn(kind, one, steps, python=args.sbx_python if kind == "sbx-td3" else None)
+        )
         rows.append((kind, "1 core", rate))
         print(f"{kind:12s} 1 core   {rate:8.0f} steps/s", flush=True)
+    if args.only_sbx:
+        args.vmap, args.only_vmap = "", True
     if len(cores) >= 2 and not args.only_vmap:
         pair = [spawn("ours-td3", c, args.steps) for c in cores[:2]]
         rates = [result(p) for p in pair]
