@@ -177,3 +177,37 @@ def test_replay_buffer_wraps_around_and_counts():
         buf = buffer_add(buf, tr)
     assert int(buf.size) == 3 and int(buf.ptr) == 2
     np.testing.assert_array_equal(buf.data.reward, [3.0, 4.0, 2.0])
+
+
+def test_the_seed_axis_update_is_each_seeds_own_even_out_of_step():
+    """Under vmap with ``seed_axis`` the actor update runs when any seed's is due and each
+    seed keeps it only where its own is: two seeds one update apart (one due, one not)
+    get what each gets from its own unvmapped update."""
+    agent = small("td3")
+    states = [agent.init(jax.random.PRNGKey(s)) for s in (0, 1)]
+    states[1] = states[1]._replace(n_updates=jnp.int32(1))  # seed 0 due at its 2nd update
+    b, key = batch(3), jax.random.PRNGKey(9)
+    # one update each: seed 0 goes 0 -> 1 (not due: delay 2), seed 1 goes 1 -> 2 (due)
+    alone = [jax.jit(agent.update)(s, b, key) for s in states]
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *states)
+    vmapped = jax.jit(jax.vmap(lambda s: agent.update(s, b, key, "seeds"), axis_name="seeds"))(
+        stacked
+    )
+    for i, (s_one, info_one) in enumerate(alone):
+        got = jax.tree.map(lambda x, i=i: x[i], vmapped)
+        for a, e in zip(jax.tree.leaves(got[0]), jax.tree.leaves(s_one), strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(e), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(float(got[1].critic_loss), float(info_one.critic_loss),
+                                   rtol=1e-5)  # fmt: skip
+    # seed 0 was not due: its actor is the one it had, bit for bit, and no actor loss
+    np.testing.assert_array_equal(
+        np.asarray(vmapped[0].actor["params"]["Dense_0"]["kernel"][0]),
+        np.asarray(states[0].actor["params"]["Dense_0"]["kernel"]),
+    )
+    assert np.isnan(float(vmapped[1].actor_loss[0])) and np.isfinite(
+        float(vmapped[1].actor_loss[1])
+    )
+    assert not np.array_equal(
+        np.asarray(vmapped[0].actor["params"]["Dense_0"]["kernel"][1]),
+        np.asarray(states[1].actor["params"]["Dense_0"]["kernel"]),
+    )

@@ -180,8 +180,18 @@ class TD3:
         q = self.q_values(params, batch.obs, batch.action)
         return jnp.mean((q - y[None, :]) ** 2, axis=-1).sum(), q.mean()
 
-    def update(self, state: AgentState, batch: Batch, key: Array) -> tuple[AgentState, UpdateInfo]:
-        """One critic update and, every ``policy_delay`` of them, an actor + target update."""
+    def update(
+        self, state: AgentState, batch: Batch, key: Array, seed_axis: str | None = None
+    ) -> tuple[AgentState, UpdateInfo]:
+        """One critic update and, every ``policy_delay`` of them, an actor + target update.
+
+        ``seed_axis`` names the ``vmap`` axis of several seeds' states (the trainer's
+        ``--parallel vmap``). There a per-seed ``lax.cond`` would become a select that
+        runs the actor update for every seed at every update. Instead the actor update
+        runs when any seed's is due (an unbatched predicate, ``pmax`` over the seeds) and
+        each seed keeps it only where its own is due: with the seeds in step, every
+        other update skips it. The values are those of the per-seed cond.
+        """
         c = self.config
         caps = c.caps_temporal > 0 or c.caps_spatial > 0
         k_caps = None
@@ -226,5 +236,16 @@ class TD3:
         def skip(s: AgentState) -> tuple[AgentState, Array]:
             return s, jnp.float32(jnp.nan)
 
-        state, actor_loss = jax.lax.cond(n_updates % c.policy_delay == 0, actor_step, skip, state)
+        due = n_updates % c.policy_delay == 0
+        if seed_axis is None:
+            state, actor_loss = jax.lax.cond(due, actor_step, skip, state)
+        else:
+
+            def where_due(s: AgentState) -> tuple[AgentState, Array]:
+                new, loss = actor_step(s)
+                kept = jax.tree.map(lambda a, b: jnp.where(due, a, b), new, s)
+                return kept, jnp.where(due, loss, jnp.float32(jnp.nan))
+
+            any_due = jax.lax.pmax(due.astype(jnp.int32), seed_axis) > 0
+            state, actor_loss = jax.lax.cond(any_due, where_due, skip, state)
         return state, UpdateInfo(critic_loss=critic_loss, actor_loss=actor_loss, q_mean=q_mean)

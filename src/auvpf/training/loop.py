@@ -46,6 +46,8 @@ __all__ = [
 ]
 
 _NO_LIMIT = 2**31 - 1
+#: the name of the seed axis of a vmapped chunk (``TD3.update``'s ``seed_axis``)
+SEED_AXIS = "seeds"
 
 
 class Carry(NamedTuple):
@@ -202,7 +204,8 @@ def make_step(
     """
     limit = total_steps if total_steps > 0 else _NO_LIMIT
     sample = _mirrored_sampler(core, tcfg.mirror, agent.config.batch_size)
-    live = _live_step(agent, core, tcfg, _updates(agent, tcfg, sample))
+    axis = SEED_AXIS if masked else None
+    live = _live_step(agent, core, tcfg, _updates(agent, tcfg, sample, axis))
 
     def step(c: Carry) -> tuple[Carry, StepOut]:
         active = (c.episode < episodes) & (c.step < limit)
@@ -213,7 +216,9 @@ def make_step(
     return step
 
 
-def _updates(agent: TD3, tcfg: TrainConfig, sample: Callable[..., Batch]) -> Callable[..., tuple]:
+def _updates(
+    agent: TD3, tcfg: TrainConfig, sample: Callable[..., Batch], seed_axis: str | None = None
+) -> Callable[..., tuple]:
     """``updates(agent_state, buffer, key)``: ``train.gradient_steps`` TD3/DDPG updates on
     sampled minibatches; returns the new state, the summed critic and actor losses and
     the counts of critic and actor updates."""
@@ -222,7 +227,7 @@ def _updates(agent: TD3, tcfg: TrainConfig, sample: Callable[..., Batch]) -> Cal
         def one(carry: tuple, k: Array) -> tuple:
             a, cl, al, na = carry
             k_s, k_u = jax.random.split(k)
-            a, info = agent.update(a, sample(buf, k_s), k_u)
+            a, info = agent.update(a, sample(buf, k_s), k_u, seed_axis)
             did = ~jnp.isnan(info.actor_loss)
             return (
                 a,
@@ -344,7 +349,7 @@ def make_chunk(
     def chunk(c: Carry) -> tuple[Carry, StepOut]:
         return jax.lax.scan(lambda cc, _: step(cc), c, None, length=tcfg.chunk_steps)
 
-    fn = jax.vmap(chunk) if n_seeds > 0 else chunk
+    fn = jax.vmap(chunk, axis_name=SEED_AXIS) if n_seeds > 0 else chunk
     return jax.jit(fn, donate_argnums=0)
 
 
