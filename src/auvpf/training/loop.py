@@ -201,6 +201,9 @@ def make_step(
     where a cond turns into a select over the whole carry, replay buffer included)
     the step instead always runs and gates each effect on ``active``: a row-sized
     buffer write, no update, unchanged env, key and counters. Both give the same values.
+    A masked step runs under ``vmap(..., axis_name=SEED_AXIS)`` (:func:`make_chunk`): its
+    update takes the delayed actor step's cond over the seeds (``TD3.update``'s
+    ``seed_axis``).
     """
     limit = total_steps if total_steps > 0 else _NO_LIMIT
     sample = _mirrored_sampler(core, tcfg.mirror, agent.config.batch_size)
