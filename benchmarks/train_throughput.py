@@ -87,10 +87,9 @@ def worker(kind: str, steps: int) -> dict:
     n_seeds = int(kind.rsplit("vmap", 1)[1]) if "-vmap" in kind else 0
     over = {"train": {"learning_starts": 1000, "chunk_steps": 1000}}
     if algo == "recipe":  # the recipe (CAPS, 13 inputs) on its Part II paths
-        from pathlib import Path
+        from auvpf.training.config import shipped_config
 
-        recipe = Path(__file__).parents[1] / "src/auvpf/data/configs/recipe.toml"
-        cfg = load_config("td3", recipe, overrides=over)
+        cfg = load_config("td3", shipped_config("recipe"), overrides=over)
         _, _, chunk, carry = trainer_chunk(cfg, n_seeds, part=2)
     else:
         cfg = load_config(algo, overrides=over)
@@ -111,26 +110,14 @@ def worker(kind: str, steps: int) -> dict:
 def sbx_worker(steps: int) -> dict:
     """SBX's TD3 (Stable-Baselines Jax: JAX, flax and optax updates, SB3's Python loop and
     buffer) on the same env with the same networks and hyperparameters as the SB3 row."""
-    import numpy as np
     from sbx import TD3 as SbxTD3
-    from stable_baselines3.common.noise import NormalActionNoise
 
     from auvpf.training.config import load_config
-    from auvpf.training.sb3 import make_env
+    from auvpf.training.sb3 import make_env, td3_kwargs
 
     cfg = load_config("td3", overrides={"train": {"learning_starts": 1000}})
-    a, t = cfg.agent, cfg.train
-    model = SbxTD3(
-        "MlpPolicy", make_env(cfg, 1), learning_rate=a.actor_lr, qf_learning_rate=a.critic_lr,
-        buffer_size=a.buffer_size, learning_starts=t.learning_starts, batch_size=a.batch_size,
-        tau=a.tau, gamma=a.gamma, train_freq=(t.train_freq, "step"),
-        gradient_steps=t.gradient_steps, policy_delay=a.policy_delay,
-        target_policy_noise=a.target_noise, target_noise_clip=a.target_noise_clip,
-        action_noise=NormalActionNoise(np.zeros(3), a.exploration_noise * np.ones(3)),
-        policy_kwargs={"net_arch": {"pi": list(a.actor_hidden), "qf": list(a.critic_hidden)},
-                       "n_critics": a.n_critics},
-        seed=0, verbose=0,
-    )  # fmt: skip
+    model = SbxTD3("MlpPolicy", make_env(cfg, 1), learning_rate=cfg.agent.actor_lr,
+                   qf_learning_rate=cfg.agent.critic_lr, **td3_kwargs(cfg, 0))  # fmt: skip
     model.learn(1500)  # the warm-up and the first updates (compilation)
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
@@ -197,15 +184,14 @@ def main() -> None:
         )
         rows.append((kind, "1 core", rate))
         print(f"{kind:12s} 1 core   {rate:8.0f} steps/s", flush=True)
-    if args.only_sbx:
-        args.vmap, args.only_vmap = "", True
-    if len(cores) >= 2 and not args.only_vmap:
+    vmaps = [] if args.only_sbx else [int(x) for x in args.vmap.split(",") if x]
+    if len(cores) >= 2 and not (args.only_vmap or args.only_sbx):
         pair = [spawn("ours-td3", c, args.steps) for c in cores[:2]]
         rates = [result(p) for p in pair]
         rows.append(("ours-td3 x2", "2 cores", sum(rates)))
         print(f"ours-td3 x2  2 cores  {sum(rates):8.0f} steps/s ({rates[0]:.0f} + {rates[1]:.0f})")
     single = rows[0][2]
-    for k in (int(x) for x in args.vmap.split(",") if x):
+    for k in vmaps:
         rate = result(spawn(f"ours-td3-vmap{k}", one, args.steps))
         rows.append((f"ours-td3 vmap {k} seeds", "1 core", rate))
         print(f"ours-td3 vmap{k} 1 core {rate:8.0f} steps/s in all, {rate / k:.0f} per seed "
@@ -214,7 +200,7 @@ def main() -> None:
         base = result(spawn("ours-td3", one, args.steps, BASELINE_FLAGS))
         rows.append(("ours-td3, XLA's default flags", "1 core", base))
         print(f"ours-td3 XLA defaults 1 core {base:8.0f} steps/s", flush=True)
-        for k in (int(x) for x in args.vmap.split(",") if x):
+        for k in vmaps:
             rate = result(spawn(f"ours-td3-vmap{k}", one, args.steps, BASELINE_FLAGS))
             rows.append((f"ours-td3 vmap {k} seeds, XLA's default flags", "1 core", rate))
             print(f"ours-td3 vmap{k} XLA defaults 1 core {rate:8.0f} steps/s in all, "

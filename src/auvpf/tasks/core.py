@@ -20,7 +20,7 @@ Kinds of task:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import jax
@@ -619,10 +619,7 @@ def lane_core(core: TaskCore) -> TaskCore:
     """The lane-guidance core of ``core``'s task: the same task with :data:`LANE_FIELDS` read
     from each episode (:meth:`TaskCore.with_lane` with ``lane_vector(core.config)`` gives
     ``core``'s episodes). Cores that differ in those fields alone have the same one."""
-    import dataclasses
-
-    config = dataclasses.replace(core.config, **_LANE_DEFAULTS)
-    return dataclasses.replace(core, config=config, lane_guidance=True)
+    return replace(core, config=replace(core.config, **_LANE_DEFAULTS), lane_guidance=True)
 
 
 def make_core(

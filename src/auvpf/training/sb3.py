@@ -25,7 +25,7 @@ import numpy as np
 
 from auvpf.training.config import RunConfig, config_to_dict, task_config
 
-__all__ = ["make_sb3_model", "sb3_actor_layers", "train_sb3"]
+__all__ = ["make_sb3_model", "sb3_actor_layers", "td3_kwargs", "train_sb3"]
 
 ENV_IDS = {"attitude": "auvpf/AttitudeTracking-v0", "path": "auvpf/PathFollowing-v0"}
 
@@ -50,27 +50,38 @@ def make_env(cfg: RunConfig, part: int) -> Any:
     return gym.make(ENV_IDS[pcfg.task], config=tcfg, max_episode_steps=tcfg.max_steps)
 
 
+def td3_kwargs(cfg: RunConfig, seed: int) -> dict[str, Any]:
+    """The arguments of an SB3-style ``TD3(policy, env, **kwargs)`` configured like our agent
+    (DDPG = one critic, delay 1, no noise), but the learning rate: shared by SB3's TD3
+    (:func:`make_sb3_model`) and SBX's (``benchmarks/train_throughput.py``)."""
+    _require_sb3()
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    a, t = cfg.agent, cfg.train
+    return dict(
+        buffer_size=a.buffer_size, learning_starts=t.learning_starts, batch_size=a.batch_size,
+        tau=a.tau, gamma=a.gamma, train_freq=(t.train_freq, "step"),
+        gradient_steps=t.gradient_steps,
+        action_noise=NormalActionNoise(np.zeros(3), a.exploration_noise * np.ones(3)),
+        policy_delay=a.policy_delay, target_policy_noise=a.target_noise,
+        target_noise_clip=a.target_noise_clip, seed=seed, verbose=0,
+        policy_kwargs={"net_arch": {"pi": list(a.actor_hidden), "qf": list(a.critic_hidden)},
+                       "n_critics": a.n_critics},
+    )  # fmt: skip
+
+
 def make_sb3_model(cfg: RunConfig, env: Any, seed: int) -> Any:
     """An SB3 ``TD3`` configured like our agent (DDPG = one critic, delay 1, no noise)."""
     _require_sb3()
     import torch
     from stable_baselines3 import TD3
-    from stable_baselines3.common.noise import NormalActionNoise
 
     torch.set_num_threads(1)  # small networks: one thread is faster, and one core per run
-    a, t = cfg.agent, cfg.train
+    a = cfg.agent
     if a.actor_lr != a.critic_lr:
         raise ValueError("the sb3 backend uses one learning rate for actor and critic")
-    noise = NormalActionNoise(np.zeros(3), a.exploration_noise * np.ones(3))
-    return TD3(
-        "MlpPolicy", env, learning_rate=a.actor_lr, buffer_size=a.buffer_size,
-        learning_starts=t.learning_starts, batch_size=a.batch_size, tau=a.tau, gamma=a.gamma,
-        train_freq=(t.train_freq, "step"), gradient_steps=t.gradient_steps,
-        action_noise=noise, policy_delay=a.policy_delay, target_policy_noise=a.target_noise,
-        target_noise_clip=a.target_noise_clip, seed=seed, device="cpu", verbose=0,
-        policy_kwargs={"net_arch": {"pi": list(a.actor_hidden), "qf": list(a.critic_hidden)},
-                       "n_critics": a.n_critics},
-    )  # fmt: skip
+    return TD3("MlpPolicy", env, learning_rate=a.actor_lr, device="cpu",
+               **td3_kwargs(cfg, seed))  # fmt: skip
 
 
 def sb3_actor_layers(model: Any) -> list[tuple[np.ndarray, np.ndarray]]:
