@@ -212,13 +212,20 @@ def run_comparison(
             per_ctrl[name]["members"] = dict(
                 zip(policy.labels(), policy.specs or policy.labels(), strict=True)
             )
-    metrics = _json_safe({
+    content: dict[str, Any] = {
         "scenario": scenario.describe(),
         "command": command,
         "precision": precision,
         "definitions": "docs/evaluation.md",
         "controllers": per_ctrl,
-    })  # fmt: skip
+    }
+    family_of = {run: fam for (run, _, _), fam in
+                 zip(scenario.runs, scenario.run_families(), strict=True) if fam}  # fmt: skip
+    if family_of:  # a family suite, or one family's part (evaluation.families)
+        from auvpf.evaluation.families import families_section
+
+        content["families"] = families_section(by_ctrl, family_of)
+    metrics = _json_safe(content)
     if out is None:
         return metrics
     first = scenario.runs[0][0]
@@ -236,6 +243,11 @@ def run_comparison(
                           for n, t in trajs.items() if t}  # fmt: skip
             drawn = draw_test_figures(drawn_runs, tmp / "figures", figure_formats)
             fig_paths = {stem: f"figures/{p[0].name}" for stem, p in drawn.items()}
+            if len(metrics.get("families") or ()) > 1:
+                from auvpf.evaluation.families import families_figure
+
+                fam_png = families_figure(metrics["families"], tmp / "figures" / "families_rms.png")
+                fig_paths["families_rms"] = f"figures/{fam_png.name}"
             if drawn_runs:  # the interactive view of the same runs (docs/viewer.md)
                 from auvpf.plotting.view import SKIPPED, write_view
 

@@ -784,6 +784,9 @@ def run_policies(
     from auvpf.evaluation.controllers import controller_task
 
     check_precision(precision)
+    if scenario.parts:  # a family suite: each family on its own core, the runs in order
+        return _run_parts(scenario, policies, keep=keep, spectral=spectral, chunk=chunk,
+                          log=log, levels=levels, precision=precision)  # fmt: skip
 
     runs = scenario.runs
     seeds = [seed for _, seed, _ in runs]
@@ -818,6 +821,28 @@ def run_policies(
         for m, e in enumerate(idx):
             out[where[e]] = res[m]
     return out  # type: ignore[return-value]
+
+
+def _run_parts(
+    scenario: Any, policies: Sequence[Any], *, keep: Any, levels: Any, **kwargs: Any
+) -> list[list[LaneResult]]:
+    """:func:`run_policies` over a family suite's parts, concatenated in the runs' order:
+    each part gets its own slice of ``keep`` (run indices) and of ``levels`` (per run)."""
+    out: list[list[LaneResult]] = [[] for _ in policies]
+    start = 0
+    for part in scenario.parts:
+        n = len(part.runs)
+        k = None
+        if keep is not None:
+            k = [[r - start for r in ks if start <= r < start + n] for ks in keep]
+        lv = None
+        if levels is not None:
+            lv = jax.tree_util.tree_map(lambda x, a=start, b=start + n: x[a:b], levels)
+        res = run_policies(part, policies, keep=k, levels=lv, **kwargs)
+        for i, lanes in enumerate(res):
+            out[i].extend(lanes)
+        start += n
+    return out
 
 
 def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> list[LaneResult]:

@@ -92,6 +92,14 @@ def render_report(
                   "per-run values and the IQM are in `metrics.json`.", ""]  # fmt: skip
     lines += [metrics_table(ctrl), "",
               "Metric definitions: docs/evaluation.md in the auvpf repository.", ""]  # fmt: skip
+    if metrics.get("families"):
+        from auvpf.evaluation.families import REFERENCE, families_table
+
+        lines += ["## Per path family", "",
+                  "Mean 3D RMS path error [95 % bootstrap interval]; completed runs; mean "
+                  f"completion time; Δ: the paired RMS difference against `{REFERENCE}` on the "
+                  "same paths (bold where its interval lies below zero).", "",
+                  families_table(metrics["families"]), ""]  # fmt: skip
     if figures:
         lines += ["## Figures", ""]
         if figure_run and runs > 1:
@@ -101,6 +109,7 @@ def render_report(
             "fig8_path_errors": "Fig. 8 - path-following errors",
             "fig9_control_inputs": "Fig. 9 - control inputs",
             "fig10_kinematic_errors": "Fig. 10 - kinematic errors",
+            "families_rms": "Path error per family",
         }
         for stem, rel in figures.items():
             lines += [f"### {titles.get(stem, stem)}", "", f"![{stem}]({rel})", ""]

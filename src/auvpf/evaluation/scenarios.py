@@ -16,6 +16,16 @@
     it) and 3000–3099 (``test``, 100 paths: reported, never used to choose).
     Training draws its multi-leg paths from seeds that never collide with
     these (JAX keys split from the run's seed, not reset seeds).
+``suite:families-val``, ``suite:families-test``
+    the path families (:mod:`auvpf.tasks.families`: lawnmower survey, transect, helix,
+    depth yo-yo, inspection loop, multi-leg), 10 validation and 20 test paths each
+    (:mod:`auvpf.seeds`: their own seeds), started on the path as a path file is
+    (at P0, pointing along the first leg, θ = 0, u = 0.2 m/s, u_d = 1 m/s). With the
+    suffix ``-displaced`` (``suite:families-val-displaced``) the same paths start as the
+    multi-leg suites do: attitude and speeds drawn as in Table 2. ``suite:FAMILY-val``
+    (``suite:helix-test``, ``suite:loop-val-displaced``, …) is one family's part. A
+    family suite is one :class:`Scenario` of parts, one per family: its runs are
+    ``<family>-seed_<s>``, and ``metrics.json`` gains a ``families`` section.
 ``FILE``
     ``auvpf/PathFollowing-v0`` with ``waypoints=FILE`` (CSV/YAML/JSON, P0
     first). With one run (the default) the start is set like Table 3: θ = 0,
@@ -38,14 +48,28 @@ import numpy as np
 
 from auvpf import seeds
 
-__all__ = ["SUITES", "Scenario", "make_scenario", "parse_current", "suite_config"]
+__all__ = [
+    "FAMILY_SPLITS",
+    "SUITES",
+    "Scenario",
+    "family_suite",
+    "make_scenario",
+    "parse_current",
+    "suite_config",
+]
 
 
-def suite_config() -> Any:
-    """The task config of the multi-leg suites (the ``multileg`` generator's defaults)."""
+def suite_config(generator: str = "multileg", start_heading: str = "drawn") -> Any:
+    """The task config of a suite: the generator's defaults (the multi-leg suites':
+    ``multileg``, the heading drawn)."""
     from auvpf.tasks.config import PathConfig, TaskConfig
 
-    return TaskConfig(paths=PathConfig(generator="multileg"))
+    return TaskConfig(paths=PathConfig(generator=generator, start_heading=start_heading))
+
+
+#: the on-path start of the family suites (a path file's start: u = 0.2, u_d = 1 m/s; the
+#: heading along the first leg and θ = 0 come from ``PathConfig.start_heading = "path"``)
+ON_PATH_START = {"u": 0.2, "u_d": 1.0}
 
 
 PART2_SEED_START = seeds.EVALUATION.start  # evaluation seeds (auvpf.seeds: the whole split)
@@ -59,6 +83,11 @@ ENV_KINDS: dict[str, str] = {
 SUITES: dict[str, tuple[int, int]] = {
     "val": (seeds.SUITE_VAL.start, len(seeds.SUITE_VAL)),
     "test": (seeds.SUITE_TEST.start, len(seeds.SUITE_TEST)),
+}
+#: split -> (first reset seed of the family suites, paths per family)
+FAMILY_SPLITS: dict[str, tuple[int, int]] = {
+    "val": (seeds.FAMILIES_VAL.start, seeds.FAMILY_VAL_PATHS),
+    "test": (seeds.FAMILIES_TEST.start, seeds.FAMILY_TEST_PATHS),
 }
 
 
@@ -78,6 +107,17 @@ class Scenario:
     """Time limit of a run [s]."""
     current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Constant earth-frame current [m/s]."""
+    family: str | None = None
+    """The path family of every run (a family suite's part), else None."""
+    parts: tuple[Scenario, ...] = ()
+    """A family suite: one scenario per family, whose runs are this one's in order (the
+    engine runs each part on its own core); empty for any other scenario."""
+
+    def run_families(self) -> list[str | None]:
+        """The family of each run (None where the scenario has none)."""
+        if self.parts:
+            return [p.family for p in self.parts for _ in p.runs]
+        return [self.family] * len(self.runs)
 
     @property
     def max_steps(self) -> int:
@@ -104,6 +144,11 @@ class Scenario:
         ``task_overrides`` are a controller's own task settings (its observation
         variant and θ_d limit: ``auvpf.tasks.config.CONTROLLER_FIELDS``).
         """
+        if self.parts:
+            raise ValueError(
+                f"scenario {self.name}: a family suite has one environment per family "
+                f"(its parts); run it with the evaluation engine or take one part"
+            )
         import gymnasium as gym
 
         from auvpf.envs import register_envs
@@ -117,6 +162,8 @@ class Scenario:
         built without the Gymnasium env; the evaluation engine steps it."""
         from auvpf.envs.common import build_core
 
+        if self.parts:  # the parts differ only in the generator: the first part's core
+            return self.parts[0].make_core(task_overrides)
         if self.env_id not in ENV_KINDS:
             raise ValueError(f"scenario {self.name}: no task core for env id {self.env_id!r}")
         return build_core(ENV_KINDS[self.env_id], **self._env_kwargs(task_overrides))
@@ -125,6 +172,8 @@ class Scenario:
         """(runs, 4) core overrides of the runs' reset options (NaN = drawn)."""
         from auvpf.envs.common import overrides_from_options
 
+        if self.parts:
+            return np.concatenate([p.reset_overrides() for p in self.parts])
         return np.stack([overrides_from_options(opt) for _, _, opt in self.runs])
 
     def describe(self) -> dict[str, Any]:
@@ -141,6 +190,10 @@ class Scenario:
             out["path_file"] = str(self.env_kwargs["waypoints"])
         if "vehicle" in self.env_kwargs:
             out["vehicle"] = str(self.env_kwargs["vehicle"])
+        if self.parts:
+            out["families"] = {p.family: len(p.runs) for p in self.parts}
+        elif self.family is not None:
+            out["family"] = self.family
         return out
 
 
@@ -210,6 +263,9 @@ def make_scenario(
         n = 10 if seeds is None else seeds
         runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
         return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+    if name.startswith("suite:") and name.removeprefix("suite:") not in SUITES:
+        return family_suite(name, seeds=seeds, current=cur, max_time_s=max_time_s,
+                            vehicle=vehicle)  # fmt: skip
     if name.startswith("suite:"):
         which = name.removeprefix("suite:")
         if which not in SUITES:
@@ -247,3 +303,52 @@ def make_scenario(
     else:
         runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
     return Scenario(path.stem, "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+
+
+def family_suite(
+    name: str,
+    *,
+    seeds: int | None = None,
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_time_s: float = 3000.0,
+    vehicle: str | Path | None = None,
+) -> Scenario:
+    """The family suite ``suite:families-SPLIT[-displaced]`` or one family's part
+    ``suite:FAMILY-SPLIT[-displaced]`` (module docstring); ``seeds`` takes the first
+    paths of each family (at most the family's count)."""
+    from auvpf.tasks.families import FAMILIES
+
+    body = name.removeprefix("suite:")
+    displaced = body.endswith("-displaced")
+    body = body.removesuffix("-displaced")
+    fam, _, split = body.rpartition("-")
+    known = [f"suite:{k}" for k in SUITES] + [
+        f"suite:{f}-{s}[-displaced]" for f in ("families", *FAMILIES) for s in FAMILY_SPLITS
+    ]
+    if split not in FAMILY_SPLITS or fam not in ("families", *FAMILIES):
+        raise ValueError(f"scenario {name!r}: unknown suite (known: {', '.join(known)})")
+    first, count = FAMILY_SPLITS[split]
+    n = count if seeds is None else seeds
+    if n > count:
+        raise ValueError(f"scenario {name!r} has {count} paths per family; --seeds {n} asks "
+                         f"for more")  # fmt: skip
+    cur = tuple(float(c) for c in current)
+    start = None if displaced else dict(ON_PATH_START)
+    parts = []
+    for i, family in enumerate(FAMILIES):
+        if fam not in ("families", family):
+            continue
+        kwargs: dict[str, Any] = {"current": cur} if any(cur) else {}
+        if vehicle is not None:
+            kwargs["vehicle"] = str(vehicle)
+        kwargs["config"] = suite_config(family, "drawn" if displaced else "path")
+        base = first + count * i
+        runs = tuple((f"{family}-seed_{s}", s, start) for s in range(base, base + n))
+        parts.append(Scenario(f"suite:{family}-{split}" + ("-displaced" if displaced else ""),
+                              "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur,  # type: ignore[arg-type]
+                              family=family))  # fmt: skip
+    if len(parts) == 1:
+        return parts[0]
+    runs_all = tuple(r for p in parts for r in p.runs)
+    return Scenario(name, "auvpf/PathFollowing-v0", dict(parts[0].env_kwargs), runs_all,
+                    max_time_s, cur, parts=tuple(parts))  # type: ignore[arg-type]  # fmt: skip

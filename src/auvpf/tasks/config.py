@@ -52,6 +52,9 @@ SWITCHING_RULES = ("sphere", "passing")
 GUIDANCE_LAWS = ("los", "ilos", "alos")
 
 
+#: how a path task's vehicle is pointed at the start (``PathConfig.start_heading``)
+START_HEADINGS = ("drawn", "path")
+
 #: physical range of a start surge speed u [m/s] (the REMUS 100 cruises at 1.5 m/s and
 #: reaches about 2.5 m/s at full thrust; it cannot be pushed backwards faster than 1 m/s)
 START_SPEED_RANGE = (-1.0, 3.0)
@@ -84,7 +87,8 @@ class PathConfig:
     """Random paths of the ``path`` task and where the vehicle starts (:mod:`auvpf.tasks.paths`)."""
 
     generator: str = "part2"
-    """``"part2"`` (Algorithm 1), ``"part2_rotated"`` or ``"multileg"``."""
+    """A registered path generator: ``"part2"`` (Algorithm 1), ``"part2_rotated"``,
+    ``"multileg"`` or a path family (:mod:`auvpf.tasks.families`)."""
     legs: tuple[int, int] = (3, 8)
     """multileg: range of the number of legs (waypoints after P0)."""
     leg_length: tuple[float, float] = (50.0, 250.0)
@@ -98,6 +102,9 @@ class PathConfig:
     start_offset: tuple[float, float] = (0.0, 0.0)
     """Largest horizontal (in a random direction) and vertical (up or down) displacement
     of the start from P0 [m], so that recovery onto the path is learned; 0 = start at P0."""
+    start_heading: str = "drawn"
+    """``"drawn"``: the start heading and pitch are drawn as in Table 2 (the suites' start);
+    ``"path"``: the vehicle points along the first leg with θ = 0 (a path file's start)."""
 
     def __post_init__(self) -> None:
         lo, hi = self.legs
@@ -118,6 +125,11 @@ class PathConfig:
         if not (0 <= self.climb_max_deg < 90):
             raise ConfigError(
                 f"task config: paths.climb_max_deg = {self.climb_max_deg!r} must be in [0, 90)"
+            )
+        if self.start_heading not in START_HEADINGS:
+            raise ConfigError(
+                f"task config: paths.start_heading = {self.start_heading!r} "
+                f"(known: {', '.join(START_HEADINGS)})"
             )
         if len(self.start_offset) != 2 or not all(
             math.isfinite(v) and v >= 0 for v in self.start_offset

@@ -200,6 +200,9 @@ class TaskCore:
         elif self.kind == "path":
             gen = get_path_generator(c.paths.generator)
             wp, n_valid = gen.fn(k[6], c.paths)
+            if c.paths.start_heading == "path":  # along the first leg, level (a path file's)
+                psi0 = jnp.arctan2(wp[1, 1] - wp[0, 1], wp[1, 0] - wp[0, 0])
+                theta0 = jnp.zeros_like(theta0)
         else:
             wp = jnp.asarray(self.fixed_waypoints, dtype=jnp.float32)
         if self.kind == "paper":

@@ -141,3 +141,6 @@ register_path_generator(
 register_path_generator(
     PathGenerator("multileg", _multileg_rows, _multileg, "random multi-leg 3D paths")
 )
+
+# the path families (lawnmower, transect, helix, yoyo, loop) register themselves
+from auvpf.tasks import families as _families  # noqa: E402, F401
