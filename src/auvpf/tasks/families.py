@@ -27,10 +27,17 @@ trains on it and the suites ``suite:families-val`` / ``suite:families-test``
     (less at the band's edge), with course changes up to ``YOYO_TURN_DEG``.
 ``loop``
     a closed inspection loop around a structure (a pier, a platform's legs, a wreck):
-    ``LOOP_VERTICES`` corners at ``LOOP_RADIUS`` m from a centre, at one depth (each
-    corner within ``LOOP_DEPTH`` m of it), flown once around and closed at the start.
+    ``LOOP_VERTICES`` corners about a centre, at a radius of ``LOOP_RADIUS`` m (each
+    corner within ``LOOP_ROUNDNESS`` of it) and one depth (each corner within
+    ``LOOP_DEPTH`` m of it), flown once around and closed at the start.
 ``multileg``
-    the project's random multi-leg paths (:mod:`auvpf.tasks.paths`): turns up to ±150°.
+    random multi-leg paths (the ``suite:val`` / ``suite:test`` generator, and the recipe's
+    training paths): ``legs`` (uniform integer in ``PathConfig.legs``) legs of uniform length
+    in ``leg_length``; the first leg's course is uniform in (-π, π], each next one turns by
+    a uniform angle in ±``turn_max_deg``; each leg climbs or dives at a uniform angle in
+    ±``climb_max_deg`` (what the vehicle's pitch can follow), reflected at the depth band
+    ``depth`` so that every waypoint stays inside it. It reads ``PathConfig``'s fields;
+    the other families keep their ranges here and read only the depth band.
 
 The vehicle starts at P0; with ``PathConfig.start_heading = "path"`` it points along the
 first leg (the start a path file gets), otherwise its attitude is drawn as in Table 2.
@@ -45,9 +52,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from auvpf.tasks.paths import PathGenerator, _multileg, register_path_generator
-
-__all__ = ["FAMILIES", "family_doc"]
+__all__ = ["FAMILIES", "FAMILY_GENERATORS", "family_doc"]
 
 LAWNMOWER_LINES = (3, 5)  # survey lines
 LAWNMOWER_LENGTH = (150.0, 300.0)  # [m] a survey line
@@ -65,7 +70,8 @@ YOYO_CLIMB_DEG = (15.0, 30.0)  # [deg]
 YOYO_DEPTH = (15.0, 40.0)  # [m] depth span of one dive or climb
 YOYO_TURN_DEG = 10.0  # [deg]
 LOOP_VERTICES = (5, 8)
-LOOP_RADIUS = (30.0, 80.0)  # [m]
+LOOP_RADIUS = (30.0, 80.0)  # [m] the loop's radius
+LOOP_ROUNDNESS = 0.2  # each corner within ±20 % of it
 LOOP_DEPTH = 3.0  # [m]
 _MARGIN = 2.0  # [m] kept from the depth band's edges
 
@@ -94,6 +100,48 @@ def _pad(xyz: Array, n_valid: Array) -> tuple[Array, Array]:
     last = jnp.take(xyz, n_valid - 1, axis=0)
     wp = jnp.where((rows < n_valid)[:, None], xyz, last[None, :])
     return wp.astype(jnp.float32), n_valid.astype(jnp.int32)
+
+
+def _multileg_rows(pc: Any) -> int:
+    return int(pc.legs[1]) + 1
+
+
+def _multileg(key: Array, pc: Any) -> tuple[Array, Array]:
+    max_legs = int(pc.legs[1])
+    k_n, k_z, k_chi, k_turn, k_len, k_climb = jax.random.split(key, 6)
+    n_legs = jax.random.randint(k_n, (), int(pc.legs[0]), max_legs + 1)
+    lo, hi = float(pc.depth[0]), float(pc.depth[1])
+    z0 = jax.random.uniform(k_z, minval=lo, maxval=hi)
+    chi0 = jax.random.uniform(k_chi, minval=-jnp.pi, maxval=jnp.pi)
+    turn_max = math.radians(pc.turn_max_deg)
+    turns = jax.random.uniform(k_turn, (max_legs,), minval=-turn_max, maxval=turn_max)
+    chi = chi0 + jnp.cumsum(turns.at[0].set(0.0))
+    length = jax.random.uniform(
+        k_len, (max_legs,), minval=pc.leg_length[0], maxval=pc.leg_length[1]
+    )
+    climb_max = math.radians(pc.climb_max_deg)
+    gamma = jax.random.uniform(k_climb, (max_legs,), minval=-climb_max, maxval=climb_max)
+    horiz = length * jnp.cos(gamma)
+    dz = -length * jnp.sin(gamma)  # z is depth: a climb (gamma > 0) decreases it
+
+    def leg(z: Array, step: tuple[Array, Array]) -> tuple[Array, Array]:
+        dzi, valid = step
+        z_new = z + dzi
+        z_new = jnp.where(z_new < lo, 2 * lo - z_new, z_new)  # reflect at the band's edges
+        z_new = jnp.where(z_new > hi, 2 * hi - z_new, z_new)
+        z_new = jnp.clip(z_new, lo, hi)
+        z_new = jnp.where(valid, z_new, z)
+        return z_new, z_new
+
+    valid = jnp.arange(max_legs) < n_legs
+    _, zs = jax.lax.scan(leg, z0, (dz, valid))
+    dx = jnp.where(valid, horiz * jnp.cos(chi), 0.0)
+    dy = jnp.where(valid, horiz * jnp.sin(chi), 0.0)
+    xs = jnp.concatenate([jnp.zeros(1), jnp.cumsum(dx)])
+    ys = jnp.concatenate([jnp.zeros(1), jnp.cumsum(dy)])
+    zz = jnp.concatenate([z0[None], zs])
+    wp = jnp.stack([xs, ys, zz], axis=1).astype(jnp.float32)
+    return wp, (n_legs + 1).astype(jnp.int32)
 
 
 def _lawnmower(key: Array, pc: Any) -> tuple[Array, Array]:
@@ -185,7 +233,8 @@ def _loop(key: Array, pc: Any) -> tuple[Array, Array]:
     k_n, k_r, k_a, k_z, k_dz, k_yaw, k_dir = jax.random.split(key, 7)
     max_v = LOOP_VERTICES[1]
     n_v = jax.random.randint(k_n, (), LOOP_VERTICES[0], max_v + 1)
-    radii = _u(k_r, *LOOP_RADIUS, (max_v,))
+    k_r, k_rr = jax.random.split(k_r)
+    radii = _u(k_r, *LOOP_RADIUS) * _u(k_rr, 1 - LOOP_ROUNDNESS, 1 + LOOP_ROUNDNESS, (max_v,))
     j = jnp.arange(max_v)
     jitter = _u(k_a, -0.25, 0.25, (max_v,))  # of the corner spacing
     turn_dir = jnp.where(jax.random.bernoulli(k_dir), 1.0, -1.0)
@@ -215,16 +264,15 @@ _DOCS = {
     "multileg": "random multi-leg 3D paths, turns up to ±150° (suite:val / suite:test)",
 }
 
-register_path_generator(
-    PathGenerator("lawnmower", lambda pc: 2 * LAWNMOWER_LINES[1], _lawnmower, _DOCS["lawnmower"])
-)
-register_path_generator(
-    PathGenerator("transect", lambda pc: TRANSECT_LEGS[1] + 1, _transect, _DOCS["transect"])
-)
-register_path_generator(PathGenerator("helix", lambda pc: _HELIX_ROWS, _helix, _DOCS["helix"]))
-register_path_generator(PathGenerator("yoyo", lambda pc: YOYO_LEGS[1] + 1, _yoyo, _DOCS["yoyo"]))
-register_path_generator(
-    PathGenerator("loop", lambda pc: LOOP_VERTICES[1] + 1, _loop, _DOCS["loop"])
+#: (name, rows(path_config), fn(key, path_config), doc) of every family; registered as
+#: path generators by :mod:`auvpf.tasks.paths`
+FAMILY_GENERATORS: tuple[tuple[str, Any, Any, str], ...] = (
+    ("lawnmower", lambda pc: 2 * LAWNMOWER_LINES[1], _lawnmower, _DOCS["lawnmower"]),
+    ("transect", lambda pc: TRANSECT_LEGS[1] + 1, _transect, _DOCS["transect"]),
+    ("helix", lambda pc: _HELIX_ROWS, _helix, _DOCS["helix"]),
+    ("yoyo", lambda pc: YOYO_LEGS[1] + 1, _yoyo, _DOCS["yoyo"]),
+    ("loop", lambda pc: LOOP_VERTICES[1] + 1, _loop, _DOCS["loop"]),
+    ("multileg", _multileg_rows, _multileg, _DOCS["multileg"]),
 )
 
 #: the families of the family suites, in their order (each a registered path generator)

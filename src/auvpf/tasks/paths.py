@@ -14,20 +14,15 @@ same generators with their own seeds (``suite:val`` / ``suite:test`` in
 ``part2_rotated``
     the same layout rotated about P0 by a uniform random yaw, so the legs run
     in every direction.
-``multileg``
-    ``legs`` (uniform integer in ``PathConfig.legs``) legs of uniform length in
-    ``leg_length``; the first leg's course is uniform in (-π, π], each next
-    one turns by a uniform angle in ±``turn_max_deg``; each leg climbs or
-    dives at a uniform angle in ±``climb_max_deg`` (what the vehicle's pitch
-    can follow), reflected at the depth band ``depth`` so that every
-    waypoint stays inside it.
+``multileg`` and the path families (``lawnmower``, ``transect``, ``helix``, ``yoyo``,
+``loop``)
+    defined in :mod:`auvpf.tasks.families`, each the mission it stands for.
 
 A new generator is one :func:`register_path_generator` call (docs/extending.md).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +30,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from jax import Array
+
+from auvpf.tasks.families import FAMILY_GENERATORS
 
 __all__ = ["PATH_GENERATORS", "PathGenerator", "get_path_generator", "register_path_generator"]
 
@@ -90,57 +87,11 @@ def _part2_rotated(key: Array, pc: Any) -> tuple[Array, Array]:
     return jnp.concatenate([xy, wp[:, 2:]], axis=1).astype(jnp.float32), n
 
 
-def _multileg_rows(pc: Any) -> int:
-    return int(pc.legs[1]) + 1
-
-
-def _multileg(key: Array, pc: Any) -> tuple[Array, Array]:
-    max_legs = int(pc.legs[1])
-    k_n, k_z, k_chi, k_turn, k_len, k_climb = jax.random.split(key, 6)
-    n_legs = jax.random.randint(k_n, (), int(pc.legs[0]), max_legs + 1)
-    lo, hi = float(pc.depth[0]), float(pc.depth[1])
-    z0 = jax.random.uniform(k_z, minval=lo, maxval=hi)
-    chi0 = jax.random.uniform(k_chi, minval=-jnp.pi, maxval=jnp.pi)
-    turn_max = math.radians(pc.turn_max_deg)
-    turns = jax.random.uniform(k_turn, (max_legs,), minval=-turn_max, maxval=turn_max)
-    chi = chi0 + jnp.cumsum(turns.at[0].set(0.0))
-    length = jax.random.uniform(
-        k_len, (max_legs,), minval=pc.leg_length[0], maxval=pc.leg_length[1]
-    )
-    climb_max = math.radians(pc.climb_max_deg)
-    gamma = jax.random.uniform(k_climb, (max_legs,), minval=-climb_max, maxval=climb_max)
-    horiz = length * jnp.cos(gamma)
-    dz = -length * jnp.sin(gamma)  # z is depth: a climb (gamma > 0) decreases it
-
-    def leg(z: Array, step: tuple[Array, Array]) -> tuple[Array, Array]:
-        dzi, valid = step
-        z_new = z + dzi
-        z_new = jnp.where(z_new < lo, 2 * lo - z_new, z_new)  # reflect at the band's edges
-        z_new = jnp.where(z_new > hi, 2 * hi - z_new, z_new)
-        z_new = jnp.clip(z_new, lo, hi)
-        z_new = jnp.where(valid, z_new, z)
-        return z_new, z_new
-
-    valid = jnp.arange(max_legs) < n_legs
-    _, zs = jax.lax.scan(leg, z0, (dz, valid))
-    dx = jnp.where(valid, horiz * jnp.cos(chi), 0.0)
-    dy = jnp.where(valid, horiz * jnp.sin(chi), 0.0)
-    xs = jnp.concatenate([jnp.zeros(1), jnp.cumsum(dx)])
-    ys = jnp.concatenate([jnp.zeros(1), jnp.cumsum(dy)])
-    zz = jnp.concatenate([z0[None], zs])
-    wp = jnp.stack([xs, ys, zz], axis=1).astype(jnp.float32)
-    return wp, (n_legs + 1).astype(jnp.int32)
-
-
 register_path_generator(
     PathGenerator("part2", lambda pc: 3, _part2, "Algorithm 1: P0, WP1, WP2 at x = 0, 250, 500 m")
 )
 register_path_generator(
     PathGenerator("part2_rotated", lambda pc: 3, _part2_rotated, "Algorithm 1 at a random yaw")
 )
-register_path_generator(
-    PathGenerator("multileg", _multileg_rows, _multileg, "random multi-leg 3D paths")
-)
-
-# the path families (lawnmower, transect, helix, yoyo, loop) register themselves
-from auvpf.tasks import families as _families  # noqa: E402, F401
+for _name, _rows, _fn, _doc in FAMILY_GENERATORS:  # the path families (auvpf.tasks.families)
+    register_path_generator(PathGenerator(_name, _rows, _fn, _doc))
