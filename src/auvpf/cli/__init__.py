@@ -29,6 +29,7 @@ COMMANDS: dict[str, str] = {
     "robustness": "auvpf.cli.robustness",
     "sweep": "auvpf.cli.sweep",
     "tune-pid": "auvpf.cli.tune_pid",
+    "frontier": "auvpf.cli.frontier",
 }
 
 

@@ -53,9 +53,11 @@ def register(subparsers: Any) -> None:
                    metavar="N",
                    help="number of validation paths (default: 20 Part II paths, or the "
                         "whole suite)")  # fmt: skip
-    p.add_argument("--scenario", default="part2", metavar="part2|suite:val",
+    p.add_argument("--scenario", default="part2", metavar="part2|suite:val|suite:families-val",
                    help="validation paths: Part II random paths from reset seed 500 "
-                        "(default) or the validation suite's multi-leg paths")  # fmt: skip
+                        "(default), the validation suite's multi-leg paths, or the path "
+                        "families' validation suite (scored per family, each weighted "
+                        "equally; --validation is then paths per family)")  # fmt: skip
     p.add_argument("--max-time", type=parse_max_time, default=3000.0, metavar="SECONDS",
                    help="time limit of each validation run (default 3000 s)")  # fmt: skip
     p.add_argument("--out-dir", default=str(default_dir),

@@ -162,7 +162,9 @@ def suite_scenarios(specs: Sequence[str], paths: int, max_time_s: float = 3000.0
 
     ``paper`` is one path: its runs are reset seeds 0, 1, … (the start and the path
     are fixed; the seed draws the disturbances: current direction, noise, factors).
-    ``part2`` and ``suite:val``/``suite:test`` take their first ``paths`` seeds.
+    ``part2`` and ``suite:val``/``suite:test`` take their first ``paths`` seeds; a family
+    suite (``suite:families-val``) becomes one scenario per family, each with its first
+    ``paths`` paths, so the table has a row per family.
     """
     from auvpf.evaluation.scenarios import Scenario, make_scenario
 
@@ -175,9 +177,13 @@ def suite_scenarios(specs: Sequence[str], paths: int, max_time_s: float = 3000.0
             runs = tuple((f"paper_s{k}", k, None) for k in range(paths))
             out.append(Scenario(sc.name, sc.env_id, sc.env_kwargs, runs, sc.max_time_s))
         elif spec == "part2" or spec.startswith("suite:"):
-            out.append(make_scenario(spec, seeds=paths, max_time_s=max_time_s))
+            sc = make_scenario(spec, seeds=paths, max_time_s=max_time_s)
+            out.extend(sc.parts or [sc])  # a family suite: one scenario (and row) per family
         else:
-            raise ValueError(f"--scenario {spec!r}: use paper, part2, suite:val or suite:test")
+            raise ValueError(
+                f"--scenario {spec!r}: use paper, part2, suite:val, suite:test "
+                "or a family suite (suite:families-val, suite:helix-test, ...)"
+            )
     return out
 
 

@@ -249,16 +249,24 @@ def ship_scenario(spec: str = "part2", n_paths: int | None = None,
     suites = [f"suite:{k}" for k in SUITES if k != "test"]
     if spec in suites:
         return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s)
+    body = spec.removeprefix("suite:").removesuffix("-displaced")
+    if spec.startswith("suite:") and body.endswith("-val"):  # a family validation suite
+        return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s)
     raise ValueError(
-        f"--scenario {spec!r}: ship validates on part2 or {', '.join(suites)} "
-        "(never on the paper's test path or suite:test)"
+        f"--scenario {spec!r}: ship validates on part2, {', '.join(suites)} or a family "
+        "validation suite (suite:families-val[-displaced], suite:FAMILY-val) "
+        "(never on the paper's test path or a test suite)"
     )
 
 
 def _describe(scen: Any) -> str:
     seeds = [s for _, s, _ in scen.runs]
     what = "Part II" if scen.name == "part2" else scen.name
-    return f"{len(seeds)} {what} paths (reset seeds {seeds[0]}-{seeds[-1]})"
+    text = f"{len(seeds)} {what} paths (reset seeds {seeds[0]}-{seeds[-1]})"
+    if scen.parts:
+        text += (f", {len(scen.parts)} families of {len(scen.parts[0].runs)}, the RMS the mean "
+                 "of the families' means (each family weighted equally)")  # fmt: skip
+    return text
 
 
 def validation_scores(
@@ -275,11 +283,28 @@ def _scores(policies: list[Any], scen: Any) -> list[dict[str, float]]:
     from auvpf.evaluation.scoring import score_policies
 
     out = []
+    families = scen.run_families()
     for s in score_policies(policies, scen, spectral=False):
-        rms = [r["path_error_rms_m"] for r in s["per_run"].values()]
-        out.append(
-            {"path_error_rms_m": float(np.mean(rms)), "completion_rate": s["completion_rate"]}
-        )
+        runs = list(s["per_run"].values())
+        rms = [r["path_error_rms_m"] for r in runs]
+        score: dict[str, Any] = {
+            "path_error_rms_m": float(np.mean(rms)),
+            "completion_rate": s["completion_rate"],
+        }
+        if scen.parts:  # a family suite: scored per family, each family weighted equally
+            per: dict[str, Any] = {}
+            for fam in dict.fromkeys(families):
+                mine = [r for r, f in zip(runs, families, strict=True) if f == fam]
+                per[fam] = {
+                    "path_error_rms_m": float(np.mean([r["path_error_rms_m"] for r in mine])),
+                    "completion_rate": sum(bool(r["completed"]) for r in mine) / len(mine),
+                }
+            score = {
+                "path_error_rms_m": float(np.mean([v["path_error_rms_m"] for v in per.values()])),
+                "completion_rate": float(np.mean([v["completion_rate"] for v in per.values()])),
+                "families": per,
+            }
+        out.append(score)
     return out
 
 
