@@ -197,7 +197,7 @@ def write_rows(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     w.writerow(_COLUMNS)
     for r in rows:
         w.writerow(["" if r[c] is None else r[c] for c in _COLUMNS])
-    with open(path, "wb") as fh, gzip.GzipFile(fileobj=fh, mode="wb", mtime=0) as gz:
+    with open(path, "wb") as fh, gzip.GzipFile(filename="", fileobj=fh, mode="wb", mtime=0) as gz:
         gz.write(buf.getvalue().encode("utf-8"))
 
 
