@@ -164,3 +164,22 @@ def test_on_path_start_points_along_the_first_leg_level():
 def test_a_wrong_start_heading_is_refused_in_one_line():
     with pytest.raises(ConfigError, match=r"paths.start_heading = 'north' \(known: drawn, path\)"):
         PathConfig(start_heading="north")
+
+
+def test_the_mixture_draws_every_family_and_pads_to_the_largest():
+    gen = get_path_generator("families")
+    rows = gen.rows(PC)
+    assert rows == max(get_path_generator(f).rows(PC) for f in fam.FAMILIES)
+    fn = jax.jit(lambda k: gen.fn(k, PC))
+    k_f, k_p = jax.random.split(jax.random.key(7))
+    which = int(jax.random.randint(k_f, (), 0, len(fam.FAMILIES)))
+    wp, n = fn(jax.random.key(7))
+    own, n_own = get_path_generator(fam.FAMILIES[which]).fn(k_p, PC)
+    assert int(n) == int(n_own)
+    assert np.array_equal(np.asarray(wp)[: int(n)], np.asarray(own)[: int(n)])
+    assert np.all(np.asarray(wp)[int(n) :] == np.asarray(wp)[int(n) - 1])
+    seen = set()
+    for s in range(60):
+        k_f, _ = jax.random.split(jax.random.key(s))
+        seen.add(int(jax.random.randint(k_f, (), 0, len(fam.FAMILIES))))
+    assert seen == set(range(len(fam.FAMILIES)))

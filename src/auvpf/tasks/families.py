@@ -39,6 +39,8 @@ trains on it and the suites ``suite:families-val`` / ``suite:families-test``
     ``depth`` so that every waypoint stays inside it. It reads ``PathConfig``'s fields;
     the other families keep their ranges here and read only the depth band.
 
+``families`` (:data:`MIXTURE`, for training) draws one of the six uniformly per path.
+
 The vehicle starts at P0; with ``PathConfig.start_heading = "path"`` it points along the
 first leg (the start a path file gets), otherwise its attitude is drawn as in Table 2.
 """
@@ -52,7 +54,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-__all__ = ["FAMILIES", "FAMILY_GENERATORS", "family_doc"]
+__all__ = ["FAMILIES", "FAMILY_GENERATORS", "MIXTURE", "family_doc"]
 
 LAWNMOWER_LINES = (3, 5)  # survey lines
 LAWNMOWER_LENGTH = (150.0, 300.0)  # [m] a survey line
@@ -277,6 +279,32 @@ FAMILY_GENERATORS: tuple[tuple[str, Any, Any, str], ...] = (
 
 #: the families of the family suites, in their order (each a registered path generator)
 FAMILIES: tuple[str, ...] = ("lawnmower", "transect", "helix", "yoyo", "loop", "multileg")
+
+
+def _mixture_rows(pc: Any) -> int:
+    return max(rows(pc) for _, rows, _, _ in FAMILY_GENERATORS)
+
+
+def _mixture(key: Array, pc: Any) -> tuple[Array, Array]:
+    """A family drawn uniformly per path, then its path (padded to the largest family's rows)."""
+    k_f, k_p = jax.random.split(key)
+    rows = _mixture_rows(pc)
+
+    def branch(fn: Any) -> Any:
+        def run(k: Array) -> tuple[Array, Array]:
+            wp, n = fn(k, pc)
+            extra = rows - wp.shape[0]
+            return jnp.concatenate([wp, jnp.repeat(wp[-1:], extra, axis=0)]), n
+
+        return run
+
+    which = jax.random.randint(k_f, (), 0, len(FAMILY_GENERATORS))
+    return jax.lax.switch(which, [branch(fn) for _, _, fn, _ in FAMILY_GENERATORS], k_p)
+
+
+#: the mixture of every family, for training on all of them (``generator = "families"``)
+MIXTURE = ("families", _mixture_rows, _mixture,
+           "a path family drawn uniformly per path, then its path")  # fmt: skip
 
 
 def family_doc(name: str) -> str:

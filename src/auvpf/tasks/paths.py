@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from auvpf.tasks.families import FAMILY_GENERATORS
+from auvpf.tasks.families import FAMILY_GENERATORS, MIXTURE
 
 __all__ = ["PATH_GENERATORS", "PathGenerator", "get_path_generator", "register_path_generator"]
 
@@ -93,5 +93,5 @@ register_path_generator(
 register_path_generator(
     PathGenerator("part2_rotated", lambda pc: 3, _part2_rotated, "Algorithm 1 at a random yaw")
 )
-for _name, _rows, _fn, _doc in FAMILY_GENERATORS:  # the path families (auvpf.tasks.families)
+for _name, _rows, _fn, _doc in (*FAMILY_GENERATORS, MIXTURE):  # auvpf.tasks.families
     register_path_generator(PathGenerator(_name, _rows, _fn, _doc))
