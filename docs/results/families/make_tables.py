@@ -1,0 +1,112 @@
+"""The per-family tables of docs/results/families/README.md, from the committed runs.
+
+``runs.csv.gz`` holds one row per run of every study on this page (study, controller,
+family, run, seed, completed, 3D RMS, completion time, chattering, straight-leg
+median), exported from each study's ``metrics.json`` by ``--export``; the tables are
+rebuilt from it alone::
+
+    python docs/results/families/make_tables.py --export STUDY=RUN_FOLDER ...   # once
+    python docs/results/families/make_tables.py                                  # tables
+
+Each table is :func:`auvpf.evaluation.families.families_table` of the study's runs, paired
+against the study's reference controller (``pid``, or ``pid-ilos`` in a current).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gzip
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+RUNS = HERE / "runs.csv.gz"
+COLUMNS = ("study", "controller", "family", "run", "seed", "completed", "path_error_rms_m",
+           "completion_time_s", "chattering_index", "straight_leg_median_error_m")  # fmt: skip
+#: study -> (title, reference controller of the paired differences)
+STUDIES = {
+    "val": ("`suite:families-val`, started on the path (nominal)", "pid"),
+    "val-current": ("`suite:families-val` in a (0.2, 0.2, 0) m/s current", "pid-ilos"),
+    "val-displaced": ("`suite:families-val-displaced` (the start attitude drawn)", "pid"),
+    "test": ("`suite:families-test`, started on the path (nominal)", "pid"),
+    "test-current": ("`suite:families-test` in a (0.2, 0.2, 0) m/s current", "pid-ilos"),
+    "val-mpc": ("`suite:families-val`: the MPC bound against the PID", "pid"),
+}
+
+
+def export(pairs: list[str]) -> None:
+    """Append (or replace) the studies ``STUDY=RUN_FOLDER`` in ``runs.csv.gz``."""
+    rows = [r for r in read_rows() if r["study"] not in {p.split("=", 1)[0] for p in pairs}]
+    for pair in pairs:
+        study, folder = pair.split("=", 1)
+        if study not in STUDIES:
+            raise SystemExit(f"unknown study {study!r} (known: {', '.join(STUDIES)})")
+        doc = json.loads((Path(folder) / "metrics.json").read_text(encoding="utf-8"))
+        seeds = dict(zip(doc["scenario"]["runs"], doc["scenario"]["seeds"], strict=True))
+        for name, entry in doc["controllers"].items():
+            for run, m in entry["runs"].items():
+                path = run.split("-", 1)[1] if run[:1] == "s" and run[1:2].isdigit() else run
+                rows.append({"study": study, "controller": name,
+                             "family": path.rsplit("-seed_", 1)[0], "run": run,
+                             "seed": seeds.get(path, ""),
+                             **{k: m.get(k) for k in COLUMNS[5:]}})  # fmt: skip
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow(["" if r[c] is None else r[c] for c in COLUMNS])
+    with open(RUNS, "wb") as fh, gzip.GzipFile(filename="", fileobj=fh, mode="wb", mtime=0) as gz:
+        gz.write(buf.getvalue().encode("utf-8"))
+
+
+def read_rows() -> list[dict[str, Any]]:
+    """The rows of ``runs.csv.gz`` (numbers as floats, ``completed`` as a bool)."""
+    if not RUNS.is_file():
+        return []
+    text = gzip.decompress(RUNS.read_bytes()).decode("utf-8")
+    out = []
+    for r in csv.DictReader(io.StringIO(text)):
+        row: dict[str, Any] = dict(r)
+        row["completed"] = r["completed"] == "True"
+        for k in COLUMNS[6:]:
+            row[k] = float(r[k]) if r[k] not in ("", "nan") else None
+        out.append(row)
+    return out
+
+
+def tables() -> str:
+    """Every study's per-family table, in :data:`STUDIES` order."""
+    from auvpf.evaluation.families import families_section, families_table
+
+    rows = read_rows()
+    parts = []
+    for study, (title, ref) in STUDIES.items():
+        mine = [r for r in rows if r["study"] == study]
+        if not mine:
+            continue
+        runs: dict[str, dict[str, Any]] = {}
+        family_of = {}
+        for r in mine:
+            runs.setdefault(r["controller"], {})[r["run"]] = r
+            path = r["run"].split("-", 1)[1] if r["run"][:1] == "s" and r["run"][1:2].isdigit() \
+                else r["run"]  # fmt: skip
+            family_of[path] = r["family"]
+        section = families_section(runs, family_of, reference=ref if ref in runs else None)
+        parts.append(f"### {title}\n\nΔ against `{ref}`.\n\n{families_table(section)}\n")
+    return "\n".join(parts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    ap.add_argument("--export", nargs="+", metavar="STUDY=RUN_FOLDER")
+    args = ap.parse_args()
+    if args.export:
+        export(args.export)
+    print(tables())
+
+
+if __name__ == "__main__":
+    main()
