@@ -205,7 +205,7 @@ def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
     out, metrics = paper_run
     optional = ("td3", "ddpg", "td3-residual", "ddpg-residual")
     recipe = {n for n in optional if n in available_policies()}
-    assert set(metrics) == {"td3-paper", "ddpg-paper", "pid", *recipe}
+    assert set(metrics) == {"td3-paper", "ddpg-paper", "pid", "pid-slow", "pid-ilos", *recipe}
     assert metrics["pid"]["completed"] is True
     assert metrics["pid"]["path_error_rms_m"] < 1.0
     for name in ("td3-paper", "ddpg-paper", *recipe):

@@ -1,8 +1,9 @@
 """``auvpf paper``: the paper's comparison on its test path, from the shipped policies.
 
-Evaluates the shipped policies, the recommended recipe's ``td3`` and ``ddpg``
-(each shown when it is shipped) and the faithful reproductions ``td3-paper``
-and ``ddpg-paper``, and the LOS + PID baseline on the test path of Tables 3-4,
+Evaluates the shipped policies, the recipe's ``td3`` and ``ddpg`` and the residuals
+(each shown when it is shipped), the faithful reproductions ``td3-paper`` and
+``ddpg-paper``, and the controllers the README recommends (the LOS + PID baseline,
+``pid-slow`` and ``pid-ilos``) on the test path of Tables 3-4,
 and writes Figs. 7-10, ``metrics.json`` (one entry per controller, named as
 the shipped policy, and ``pid``) and ``report.md`` into ``--out`` (default
 ``results/paper``).
@@ -19,10 +20,14 @@ from typing import Any
 
 __all__ = ["PAPER_CONTROLLERS", "own_earlier_output", "register", "run"]
 
-#: metrics.json entry -> controller spec (a shipped policy name or ``pid``)
+#: metrics.json entry -> controller spec (a shipped policy name or a PID variant): the
+#: paper's faithful reproductions, the learned controllers, and the controllers the README
+#: recommends per mission (``pid``; ``pid-slow`` for sharp turns; ``pid-ilos`` in a current:
+#: docs/results/families)
 PAPER_CONTROLLERS: dict[str, str] = {
     "td3": "td3", "ddpg": "ddpg", "td3-paper": "td3-paper", "ddpg-paper": "ddpg-paper",
     "td3-residual": "td3-residual", "ddpg-residual": "ddpg-residual", "pid": "pid",
+    "pid-slow": "pid-slow", "pid-ilos": "pid-ilos",
 }  # fmt: skip
 #: the recipe's and the residual policies are shown when shipped; the paper's reproductions
 #: are required
@@ -35,9 +40,10 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser(
         "paper",
-        help="the paper's comparison: shipped TD3, shipped DDPG and the PID on the test path",
-        description="Evaluate the shipped TD3 and DDPG policies and the LOS + PID baseline on "
-        "the paper's test path (Tables 3-4); write Figs. 7-10, metrics.json and report.md.",
+        help="the paper's comparison: the shipped policies and the PIDs on the test path",
+        description="Evaluate the shipped TD3 and DDPG policies (the paper's reproductions, "
+        "the recipe's and the residuals) and the recommended PIDs (pid, pid-slow, pid-ilos) "
+        "on the paper's test path (Tables 3-4); write Figs. 7-10, metrics.json and report.md.",
     )
     p.add_argument("--out", default="results/paper", metavar="DIR", help="output folder")
     p.add_argument("--overwrite", action="store_true",
@@ -81,6 +87,7 @@ def own_earlier_output(out: str | Path) -> bool:
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
     from auvpf.cli.common import figure_formats
+    from auvpf.control.pid import PID_VARIANTS
     from auvpf.control.policy import available_policies
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
     from auvpf.evaluation.scenarios import make_scenario
@@ -92,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
         args.overwrite = True
     check_output(args.out, args.overwrite)  # before any computing
     shipped = set(available_policies())
-    missing = [spec for name, spec in PAPER_CONTROLLERS.items()
-               if spec != "pid" and spec not in shipped and name not in OPTIONAL]  # fmt: skip
+    missing = [spec for name, spec in PAPER_CONTROLLERS.items() if spec not in PID_VARIANTS
+               and spec not in shipped and name not in OPTIONAL]  # fmt: skip
     if missing:
         raise FileNotFoundError(
             f"shipped policies {', '.join(missing)} are not in this installation "
@@ -101,14 +108,14 @@ def run(args: argparse.Namespace) -> int:
             "'auvpf train' (docs/agents.md) or compare saved ones with 'auvpf compare'"
         )
     controllers = {name: resolve_policy(spec) for name, spec in PAPER_CONTROLLERS.items()
-                   if spec == "pid" or spec in shipped}  # fmt: skip
+                   if spec in PID_VARIANTS or spec in shipped}  # fmt: skip
     metrics = run_comparison(controllers, make_scenario("paper"), args.out,
                              overwrite=args.overwrite, command=invoked_command(),
                              log=lambda m: print(m, file=sys.stderr),
                              figure_formats=figure_formats(args))  # fmt: skip
     for name, m in metrics["controllers"].items():
         print(
-            f"{name:10s} completed={m['completed']} path error RMS "
+            f"{name:15s} completed={m['completed']} path error RMS "
             f"{m['path_error_rms_m']:.3f} m, chattering {m['chattering_index']:.4f} 1/s"
         )
     view = f", {args.out}/view.html" if (Path(args.out) / "view.html").is_file() else ""
