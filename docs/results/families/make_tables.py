@@ -99,13 +99,40 @@ def tables() -> str:
     return "\n".join(parts)
 
 
+def compact(study: str) -> str:
+    """One study as a narrow table: each controller's mean 3D RMS [m] per family (with its
+    completions where it lost a run), the family's best in bold."""
+    rows = [r for r in read_rows() if r["study"] == study]
+    names = list(dict.fromkeys(r["controller"] for r in rows))
+    fams = list(dict.fromkeys(r["family"] for r in rows))
+    lines = ["| family | " + " | ".join(f"`{n}`" for n in names) + " |",
+             "|---|" + "---|" * len(names)]  # fmt: skip
+    for fam in fams:
+        cells = {}
+        for n in names:
+            mine = [r for r in rows if r["family"] == fam and r["controller"] == n]
+            rms = [r["path_error_rms_m"] for r in mine if r["path_error_rms_m"] is not None]
+            done = sum(r["completed"] for r in mine)
+            cells[n] = (sum(rms) / len(rms) if rms else float("nan"), done, len(mine))
+        best = min(v[0] for v in cells.values())
+        out = []
+        for n in names:
+            mean, done, runs = cells[n]
+            text = f"{mean:.3f}" if mean < 100 else f"{mean:,.0f}"
+            text = f"**{text}**" if mean == best else text
+            out.append(text + ("" if done == runs else f" ({done}/{runs})"))
+        lines.append(f"| {fam} | " + " | ".join(out) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     ap.add_argument("--export", nargs="+", metavar="STUDY=RUN_FOLDER")
+    ap.add_argument("--compact", metavar="STUDY", help="one study's narrow table")
     args = ap.parse_args()
     if args.export:
         export(args.export)
-    print(tables())
+    print(compact(args.compact) if args.compact else tables())
 
 
 if __name__ == "__main__":
