@@ -200,3 +200,37 @@ def test_straight_leg_median_is_none_without_a_straight_row():
     pos = np.column_stack([x, np.full_like(x, 0.5), np.full_like(x, 10.0)])
     m = compute_metrics(table(pos), wp)
     assert m["straight_leg_rows"] == 0 and m["straight_leg_median_error_m"] is None
+
+
+def test_binned_median_is_the_lower_median_bin_by_hand():
+    from auvpf.evaluation.metrics import STRAIGHT_BIN_M, STRAIGHT_BINS, binned_median
+
+    counts = np.zeros(STRAIGHT_BINS, int)
+    assert binned_median(counts) is None
+    counts[[3, 10, 400]] = [2, 1, 4]  # 7 rows: sorted bins 3 3 10 400 400 400 400
+    assert binned_median(counts) == pytest.approx(400.5 * STRAIGHT_BIN_M)  # the 4th of 7
+    counts[400] = 3  # 6 rows: the lower median is the 3rd, bin 10, not the mean of 10 and 400
+    assert binned_median(counts) == pytest.approx(10.5 * STRAIGHT_BIN_M)
+    counts[:] = 0
+    counts[[0, 1999]] = [1, 1]  # two rows: the lower one, never the maximum
+    assert binned_median(counts) == pytest.approx(0.5 * STRAIGHT_BIN_M)
+
+
+def test_straight_leg_median_of_errors_that_differ_by_row():
+    # a 300 m leg, 1.5 m/s: after the first 30 s the error steps through 0.1, 0.2, 0.4 m
+    # in thirds of the counted rows (plus a 2 m spike of 5 rows): the median is 0.2 m's
+    # bin, which neither the mean (≈ 0.24) nor the maximum (2.0) nor the minimum gives
+    wp = np.array([[0.0, 0.0, 10.0], [300.0, 0.0, 10.0]])
+    t = DT * np.arange(1, 1951)
+    x = 1.5 * t
+    counted = (t >= 30.0) & (300.0 - x >= 10.0)
+    idx = np.flatnonzero(counted)
+    y = np.zeros_like(x)
+    thirds = np.array_split(idx, 3)
+    for part, e in zip(thirds, (0.1012, 0.2012, 0.4012), strict=True):  # off the bin edges
+        y[part] = e
+    y[idx[:5]] = 2.0
+    pos = np.column_stack([x, y, np.full_like(x, 10.0)])
+    m = compute_metrics(table(pos), wp)
+    assert m["straight_leg_rows"] == counted.sum()
+    assert m["straight_leg_median_error_m"] == pytest.approx(0.2025)  # bin [0.200, 0.205)
