@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from auvpf.tasks.pid_law import PidGains
+from auvpf.tasks.pid_law import PidGains, loop_step, torque_action
 
 __all__ = ["DEFAULT_OBS_MAX", "PID_OBS_NAMES", "Pid", "PidGains", "PidPolicy", "load_pid"]
 
@@ -102,14 +102,13 @@ class Pid:
         term alone is kept within ± the width of the output range.
         """
         e = np.asarray(error, dtype=float)
-        base = self.kp * e - self.kd * np.asarray(rate, dtype=float) + np.asarray(bias, float)
-        integral = np.broadcast_to(self.integral, base.shape).astype(float)
-        raw = base + self.ki * integral
-        frozen = ((raw >= self.hi) & (e > 0)) | ((raw <= self.lo) & (e < 0))
-        new = np.where(frozen, integral, integral + e * self.dt)
-        span = (self.hi - self.lo) / np.where(self.ki > 0, self.ki, 1.0)
-        self.integral = np.where(self.ki > 0, np.clip(new, -span, span), 0.0)
-        return np.clip(base + self.ki * self.integral, self.lo, self.hi)
+        rate, bias = np.asarray(rate, dtype=float), np.asarray(bias, dtype=float)
+        shape = np.broadcast_shapes(self.kp.shape, self.ki.shape, self.kd.shape, e.shape,
+                                    rate.shape, bias.shape)  # fmt: skip
+        integral = np.broadcast_to(self.integral, shape).astype(float)
+        out, self.integral = loop_step(self.kp, self.ki, self.kd, e, rate, bias, integral,
+                                       self.lo, self.hi, self.dt, np)  # fmt: skip
+        return out
 
 
 class PidPolicy:
@@ -257,8 +256,7 @@ class PidPolicy:
         if obs.shape[-1:] != (10,):
             raise ValueError(f"PID policy expects observations of length 10, got shape {obs.shape}")
         tau = self.torques(obs)
-        action = 2.0 * (tau - self.tau_min) / (self.tau_max - self.tau_min) - 1.0
-        return np.clip(action, -1.0, 1.0).astype(np.float32), None
+        return torque_action(tau, self.tau_min, self.tau_max, np).astype(np.float32), None
 
 
 #: the PID's shipped guidance variants (docs/model.md, *Integral and adaptive LOS*): name ->

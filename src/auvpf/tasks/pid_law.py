@@ -13,6 +13,11 @@ the evaluation engine's functional PID (:mod:`auvpf.control.functional`, in
 float64) and the task core's residual mode (``TaskConfig.residual``: the
 learned action is a bounded correction on top of this law's action, in
 float32). :class:`PidGains` holds the tuned gains that both use by default.
+
+The loop law itself (:func:`loop_step`) and the torque-to-action map
+(:func:`torque_action`) take the array module ``xp`` (NumPy or ``jax.numpy``), as
+:func:`auvpf.mlp.forward` does: the NumPy :class:`auvpf.control.pid.Pid` and this
+module's :func:`pid_step` are the same lines, written once.
 """
 
 from __future__ import annotations
@@ -22,7 +27,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PID_PARAM_LAYOUT", "PidGains", "pid_params", "pid_step"]
+__all__ = [
+    "PID_PARAM_LAYOUT",
+    "PidGains",
+    "loop_step",
+    "pid_params",
+    "pid_step",
+    "torque_action",
+]
 
 
 @dataclass(frozen=True)
@@ -91,6 +103,31 @@ def pid_params(gains: PidGains) -> tuple[float, ...]:
                  for ks in PID_PARAM_LAYOUT for k in ks)  # fmt: skip
 
 
+def loop_step(
+    kp: Any, ki: Any, kd: Any, e: Any, rate: Any, bias: Any, integral: Any,
+    lo: Any, hi: Any, dt: float, xp: Any,
+) -> tuple[Any, Any]:  # fmt: skip
+    """One step of PID loops with conditional-integration anti-windup: ``(output, integral)``.
+
+    ``output = clip(kp e + ki I - kd rate + bias, lo, hi)``; the integrator ``I`` advances
+    by ``e dt`` unless the unclipped output is saturated and ``e`` would drive it further
+    in, and ``ki I`` alone stays within the output range's width (``I = 0`` where
+    ``ki = 0``). Element-wise (one loop per element); ``xp`` is NumPy or ``jax.numpy``.
+    """
+    base = kp * e - kd * rate + bias
+    raw = base + ki * integral
+    frozen = ((raw >= hi) & (e > 0)) | ((raw <= lo) & (e < 0))
+    new = xp.where(frozen, integral, integral + e * dt)
+    span = (hi - lo) / xp.where(ki > 0, ki, 1.0)
+    integral = xp.where(ki > 0, xp.clip(new, -span, span), 0.0)
+    return xp.clip(base + ki * integral, lo, hi), integral
+
+
+def torque_action(tau: Any, lo: Any, hi: Any, xp: Any) -> Any:
+    """Torques within ``[lo, hi]`` as the action in [-1, 1] (eq. 12 inverted), clipped."""
+    return xp.clip(2.0 * (tau - lo) / (hi - lo) - 1.0, -1.0, 1.0)
+
+
 def pid_step(
     params: Any, u: Any, q: Any, r: Any, theta_e: Any, psi_e: Any, u_e: Any,
     integral: Any, lo: Any, hi: Any, dt: float,
@@ -109,12 +146,5 @@ def pid_step(
     e = jnp.stack([u_e, theta_e, psi_e])
     rate = jnp.stack([jnp.zeros_like(q), q, r])
     bias = jnp.stack([ff * u_d * jnp.abs(u_d), jnp.zeros_like(q), jnp.zeros_like(q)])
-    base = kp * e - kd * rate + bias
-    raw = base + ki * integral
-    frozen = ((raw >= hi) & (e > 0)) | ((raw <= lo) & (e < 0))
-    new = jnp.where(frozen, integral, integral + e * dt)
-    span = (hi - lo) / jnp.where(ki > 0, ki, 1.0)
-    integral = jnp.where(ki > 0, jnp.clip(new, -span, span), 0.0)
-    tau = jnp.clip(base + ki * integral, lo, hi)
-    action = 2.0 * (tau - lo) / (hi - lo) - 1.0
-    return jnp.clip(action, -1.0, 1.0), integral
+    tau, integral = loop_step(kp, ki, kd, e, rate, bias, integral, lo, hi, dt, jnp)
+    return torque_action(tau, lo, hi, jnp), integral
