@@ -6,7 +6,7 @@
     python docs/results/ablation/make_tables.py compare OUT ABCDE --pid  # auvpf compare
     python docs/results/ablation/make_tables.py compare OUT FG           # (4 scenarios)
     python docs/results/ablation/make_tables.py table         # table.md (and stdout)
-    python docs/results/ablation/make_tables.py copy    RUNS  # small artefacts into git
+    python docs/results/ablation/make_tables.py copy    RUNS  # the runs' logs into git
 
 ``RUNS`` holds the ablation's run folders ``<row>-s<seed>`` (``auvpf train ... --out
 RUNS/a-s0``); ``RECIPE_RUNS`` the recipe's 1.0 M runs ``td3-s<seed>`` (row E, whose
@@ -15,18 +15,37 @@ snapshots at 300 k and 400 k steps are the row's checkpoints).
 The choice reads only the in-run validation on ``suite:val`` (``part2/validation.csv``)
 and uses ``auvpf ship``'s ranking (``auvpf.training.ship.score_key``); the test
 scenarios are scored afterwards and never read by it.
+
+``compare`` and ``copy`` keep the study compact (../compact.py): each evaluation's
+per-run rows go into ``runs.csv.gz`` and ``evaluations.json``, each run's
+``episodes.csv``, ``part2/validation.csv``, ``config.json``, ``run.json`` and
+``command.txt`` into ``training.csv.gz``, ``validation.csv.gz`` and ``training.json``;
+``table`` reads them, row E's validation from ``../recipe/validation.csv.gz``.
 """
 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+
+
+def _compact():
+    """docs/results/compact.py (the packed runs), loaded by its path."""
+    spec = importlib.util.spec_from_file_location("compact", HERE.parent / "compact.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+compact = _compact()
 ROWS = {
     "A": "paper",
     "B": "+ paths in every direction",
@@ -52,6 +71,15 @@ def _validation_rows(path: Path) -> list[dict[str, str]]:
         return [r for r in csv.DictReader(fh) if int(r["global_step"]) <= BUDGET]
 
 
+def _packed_validation_rows(study: Path, run: str) -> list[dict[str, str]]:
+    """The ``part2/validation.csv`` rows of the run ``run`` packed in ``study``."""
+    header, rows = compact.read_csv_gz(study / compact.VALIDATION)
+    out = [dict(zip(header[1:], r[1:], strict=True)) for r in rows if r[0] == run]
+    if not out:
+        raise ValueError(f"{study / compact.VALIDATION}: no rows of the run {run!r}")
+    return [r for r in out if int(r["global_step"]) <= BUDGET]
+
+
 def _best(rows: list[dict[str, str]]) -> dict[str, str]:
     from auvpf.training.ship import score_key
 
@@ -71,8 +99,7 @@ def choose(runs: Path, recipe: Path) -> None:
                 folder = recipe / f"td3-s{seed}"
                 # the recipe's runs predate in-run validation: their rows were scored
                 # from the snapshots afterwards (../recipe/validation_from_snapshots.py)
-                scored = HERE.parent / "recipe" / folder.name / "part2" / "validation.csv"
-                rows = _validation_rows(scored)
+                rows = _packed_validation_rows(HERE.parent / "recipe", folder.name)
                 best = _best(rows)
                 step = int(best["global_step"])
                 policy = folder / "part2" / "snapshots" / f"step_{step:09d}.npz"
@@ -118,14 +145,14 @@ def compare(out: Path, rows: str, pid: bool) -> None:
         cmd = ["auvpf", "compare", *specs, *scen, "--out", str(dest), "--overwrite", "--no-figures"]
         print(" ".join([*cmd[:2], "<rows>", *cmd[2 + len(specs) :]]), flush=True)
         subprocess.run(cmd, check=True)
-        shutil.copyfile(dest / "metrics.json", HERE / f"{name}_metrics_{rows}.json")
+        compact.add_evaluations(HERE, {f"{name}_metrics_{rows}": dest / "metrics.json"})
 
 
-def _metrics(name: str) -> dict:
-    """Every row's entry on scenario ``name``, from each ``<name>_metrics_<rows>.json``."""
+def _metrics(name: str, evals: dict) -> dict:
+    """Every row's entry on scenario ``name``, from each evaluation ``<name>_metrics_<rows>``."""
     out: dict = {}
-    for path in sorted(HERE.glob(f"{name}_metrics_*.json")):
-        out.update(json.loads(path.read_text())["controllers"])
+    for source in sorted(s for s in evals if s.startswith(f"{name}_metrics_")):
+        out.update(evals[source]["controllers"])
     return out
 
 
@@ -144,7 +171,8 @@ def table() -> str:
         + " | paper path: completed, RMS [m], chattering |",
         "|---|---|---|---|" + "---|" * 9 + "---|",
     ]  # fmt: skip
-    metrics = {n: _metrics(n) for n in SCENARIOS}
+    evals = compact.load_evaluations(HERE)
+    metrics = {n: _metrics(n, evals) for n in SCENARIOS}
     for row in [r for r in [*chosen, "pid"] if r in metrics["suite_test"]]:
         label = ROWS.get(row, "LOS + PID")
         if row in chosen:
@@ -171,19 +199,22 @@ def table() -> str:
 
 
 def copy(runs: Path) -> None:
-    """Each run's small artefacts (no checkpoints, policies or trajectories) into git."""
+    """Each chosen run's logs, config and command lines (no checkpoints, policies or
+    trajectories) into the study's packed training runs (../compact.py)."""
     chosen = json.loads((HERE / "chosen.json").read_text())
-    for row, entries in chosen.items():
-        if row == "E":
-            continue  # the recipe's runs are in ../recipe/
-        for e in entries:
-            src = runs / f"{row.lower()}-s{e['seed']}"
-            dst = HERE / src.name
+    folders = [runs / f"{row.lower()}-s{e['seed']}" for row, entries in chosen.items()
+               if row != "E" for e in entries]  # fmt: skip  (E: the recipe's runs, ../recipe/)
+    with tempfile.TemporaryDirectory() as tmp:  # the small files alone, as a run folder holds them
+        small = []
+        for src in folders:
+            dst = Path(tmp) / src.name
             for rel in ("episodes.csv", "config.json", "command.txt", "run.json",
                         "part2/validation.csv"):  # fmt: skip
                 if (src / rel).is_file():
                     (dst / rel).parent.mkdir(parents=True, exist_ok=True)
                     shutil.copyfile(src / rel, dst / rel)
+            small.append(dst)
+        compact.pack_training(HERE, small)
 
 
 if __name__ == "__main__":

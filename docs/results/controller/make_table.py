@@ -1,22 +1,34 @@
-"""The controller table of docs/results/controller/README.md from the committed metrics.
+"""The controller table of docs/results/controller/README.md from the committed runs.
 
 ::
 
     python docs/results/controller/make_table.py   # table.md (and stdout)
 
-Reads ``<scenario>_metrics*.json`` (``auvpf compare`` of the chosen checkpoints, the
-shipped controllers and the PIDs; one file per round or row, their controllers merged),
-``robustness_<val|test>*_runs.csv`` (``auvpf robustness``, pooled the same way) and
-ablation row E's committed metrics (``../ablation/``).
+Reads the study's per-run rows (``runs.csv.gz`` and ``evaluations.json``, the compact
+form of each ``auvpf compare``'s ``<scenario>_metrics*.json`` of the chosen checkpoints,
+the shipped controllers and the PIDs: one evaluation per round or row, their controllers
+merged; ../compact.py), ``robustness_runs.csv.gz`` (each ``auvpf robustness``
+``robustness_<val|test>*_runs.csv``, pooled the same way) and ablation row E's runs
+(``../ablation/``). Each aggregate is computed from the rows as ``auvpf compare`` does.
 """
 
 from __future__ import annotations
 
-import csv
-import json
+import importlib.util
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+
+
+def _compact():
+    """docs/results/compact.py (the packed runs), loaded by its path."""
+    spec = importlib.util.spec_from_file_location("compact", HERE.parent / "compact.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+compact = _compact()
 SCENARIOS = ("suite_val", "suite_test", "paper")
 ROWS = {
     "E": "ablation row E: the recipe at 400 k",
@@ -52,19 +64,19 @@ ROWS = {
 RENAMED = {"pidslow": {"pid-slow": "pid-slow-sphere"}}
 
 
-def _renames(path: Path) -> dict[str, str]:
-    tag = path.stem.removesuffix("_runs").rsplit("_", 1)[-1]
+def _renames(name: str) -> dict[str, str]:
+    """The renames of the artefact ``name`` (``suite_val_metrics_pidslow``, ``robustness_val_pidslow_runs``)."""
+    tag = name.removesuffix("_runs").rsplit("_", 1)[-1]
     return RENAMED.get(tag, {})
 
 
-def _load(name: str) -> dict:
+def _load(name: str, evals: dict, ablation: dict) -> dict:
     out: dict = {}
-    ablation = HERE.parent / "ablation" / f"{name}_metrics_ABCDE.json"
-    if ablation.is_file():
-        out["E"] = json.loads(ablation.read_text())["controllers"]["E"]
-    for path in sorted(HERE.glob(f"{name}_metrics*.json")):
-        ren = _renames(path)
-        for key, entry in json.loads(path.read_text())["controllers"].items():
+    if f"{name}_metrics_ABCDE" in ablation:
+        out["E"] = ablation[f"{name}_metrics_ABCDE"]["controllers"]["E"]
+    for source in sorted(s for s in evals if s.startswith(f"{name}_metrics")):
+        ren = _renames(source)
+        for key, entry in evals[source]["controllers"].items():
             out[ren.get(key, key)] = entry
     return out
 
@@ -91,7 +103,9 @@ def _done(entry: dict) -> str:
 
 
 def table() -> str:
-    metrics = {n: _load(n) for n in SCENARIOS}
+    evals = compact.load_evaluations(HERE)
+    ablation = compact.load_evaluations(HERE.parent / "ablation")
+    metrics = {n: _load(n, evals, ablation) for n in SCENARIOS}
     keys = (("path_error_rms_m", ".3g"), ("straight_leg_median_error_m", ".3f"),
             ("chattering_index", ".3f"))  # fmt: skip
     head = "completed | 3D RMS [m] | straight-leg median [m] | chattering [1/s]"
@@ -110,14 +124,17 @@ def table() -> str:
             cells += [_cell(entry, k, f) for k, f in keys]
         lines.append("| " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
+    robustness = compact.load_robustness(HERE)
     for name, title in (("val", "suite:val (10 paths), validation"),
                         ("test", "suite:test (10 paths), reported")):  # fmt: skip
-        text += _robustness(sorted(HERE.glob(f"robustness_{name}*_runs.csv")), title)
+        files = {s: rows for s, rows in sorted(robustness.items())
+                 if s.startswith(f"robustness_{name}") and s.endswith("_runs")}  # fmt: skip
+        text += _robustness(files, title)
     (HERE / "table.md").write_text(text)
     return text
 
 
-def _robustness(paths: list[Path], title: str) -> str:
+def _robustness(files: dict[str, list[dict[str, str]]], title: str) -> str:
     """Pooled rows of an ``auvpf robustness`` runs.csv; ``L-s0``, ``L-s1``, … pool as ``L``."""
     import math
     import re
@@ -126,14 +143,14 @@ def _robustness(paths: list[Path], title: str) -> str:
 
     from auvpf.evaluation.stats import bootstrap_ci
 
-    if not paths:
+    if not files:
         return ""
     # the same run of the same controller in two files (a controller run again beside
     # another) counts once, the later file's
     by_run: dict[tuple[str, float, str], dict[tuple[str, str, str], dict[str, str]]] = {}
-    for path in paths:
-        ren = _renames(path)
-        for r in csv.DictReader(path.open()):
+    for source, rows in files.items():
+        ren = _renames(source)
+        for r in rows:
             ctrl = ren.get(r["controller"], r["controller"])
             name = re.sub(r"-s[0-9]+$", "", ctrl)
             key = (r["sweep"], float(r["level"]), name)

@@ -1,0 +1,410 @@
+"""The compact form of a study's run artefacts under docs/results, and the way back.
+
+A study (``ablation/``, ``controller/``, ``recipe/``) keeps, instead of one large
+``metrics.json`` per evaluation and one folder per training run:
+
+``runs.csv.gz``
+    one row per evaluated run of every evaluation (``auvpf compare`` / ``auvpf paper``
+    ``metrics.json``, and ``recipe/``'s first snapshot scores): ``source`` (the
+    evaluation, e.g. ``suite_test_metrics_M``), ``controller``, ``run`` (the run id,
+    ``s1-seed_3000`` for member s1 of a pooled controller), then each run's metrics
+    (docs/evaluation.md), each as the shortest text that gives the number back exactly
+    (a column whose every value is a float32, such as the times, as a float32's:
+    ``evaluations.json`` names each column's type); an empty cell is a metric the run
+    did not have.
+``evaluations.json``
+    each evaluation's command line, scenario (its reset seeds) and pooled members, the
+    column types of ``runs.csv.gz``, and the controllers in their order.
+``training.csv.gz`` / ``validation.csv.gz``
+    every training run's ``episodes.csv`` and ``part2/validation.csv`` rows, the run
+    folder's name (``m-s0``) in front.
+``training.json``
+    every training run's command lines (``command.txt``), resolved config
+    (``config.json``), plan (``run.json``) and its logs' line ends.
+``robustness_runs.csv.gz``
+    (``controller/``) every ``auvpf robustness`` ``runs.csv`` of the study, its file
+    name in front (``source``).
+
+Every gzip member is written with mtime 0 and no file name, so the bytes depend on
+the rows alone. An evaluation's aggregate (mean, 95 % bootstrap interval, IQM) is
+computed again from its rows, in their order, by ``auvpf.evaluation.stats.aggregate_runs``,
+as ``auvpf compare`` computes it::
+
+    python docs/results/compact.py unpack-training docs/results/recipe /tmp/recipe
+    auvpf plot-training td3=/tmp/recipe/td3-s0,/tmp/recipe/td3-s1 --out /tmp/fig6
+
+writes the run folders back (their ``episodes.csv``, ``part2/validation.csv``,
+``config.json``, ``run.json`` and ``command.txt``, byte for byte as they were).
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+import json
+import os
+import re
+import sys
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+RUNS = "runs.csv.gz"
+EVALUATIONS = "evaluations.json"
+TRAINING = "training.csv.gz"
+VALIDATION = "validation.csv.gz"
+TRAINING_META = "training.json"
+ROBUSTNESS = "robustness_runs.csv.gz"
+_HEAD = ("source", "controller", "run")
+
+
+def write_csv_gz(path: Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
+    """Write ``rows`` under ``header`` as gzip-compressed CSV, deterministically and atomically.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write (replaced whole: a temporary beside it, then renamed).
+    header : sequence of str
+        The column names.
+    rows : iterable of sequences
+        One sequence of cells per row, already text (or numbers written with ``str``).
+    """
+    text = io.StringIO()
+    w = csv.writer(text, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    raw = io.BytesIO()
+    with gzip.GzipFile(filename="", mode="wb", fileobj=raw, compresslevel=9, mtime=0) as gz:
+        gz.write(text.getvalue().encode("utf-8"))
+    _write_atomic(path, raw.getvalue())
+
+
+def read_csv_gz(path: Path) -> tuple[list[str], list[list[str]]]:
+    """The header and the rows (lists of text cells) of a file of :func:`write_csv_gz`."""
+    with gzip.open(path, "rt", encoding="utf-8", newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise ValueError(f"{path}: empty (no header)")
+    return rows[0], rows[1:]
+
+
+def _dumps(obj: Any) -> str:
+    """JSON with an indent of 1 and each list of numbers on one line."""
+    flat = lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]"  # noqa: E731
+    return re.sub(r"\[\s*([-+0-9.eE,\s]+?)\s*\]", flat, json.dumps(obj, indent=1))
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _type(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "float32" if float(np.float32(value)) == value else "float"
+    if isinstance(value, str):
+        return "str"
+    raise TypeError(f"a per-run value {value!r} is not a number, a bool or a label")
+
+
+def _cell(value: Any, kind: str) -> str:
+    if value is None:
+        return ""
+    if kind == "float32":  # the shortest text that gives the float32 back
+        return str(np.float32(value))
+    if kind == "float":  # the shortest text that gives the float64 back
+        return repr(float(value))
+    return str(value)
+
+
+def _parse(text: str, kind: str, where: str) -> Any:
+    if text == "":
+        return None
+    if kind == "bool":
+        if text not in ("True", "False"):
+            raise ValueError(f"{where}: {text!r} is not True or False")
+        return text == "True"
+    if kind == "int":
+        return int(text)
+    if kind == "float":
+        return float(text)
+    if kind == "float32":
+        return float(np.float32(text))
+    return text
+
+
+# -- evaluations ---------------------------------------------------------------------------
+
+
+def _evaluation_files(study: Path) -> list[Path]:
+    return sorted(p for p in study.rglob("*metrics*.json") if p.is_file())
+
+
+def pack_evaluations(study: Path) -> tuple[Path, Path]:
+    """Write ``runs.csv.gz`` and ``evaluations.json`` of ``study`` afresh from its
+    ``*metrics*.json`` (and ``validation_round1.json``, where there is one)."""
+    files = {p.relative_to(study).with_suffix("").as_posix(): p for p in _evaluation_files(study)}
+    if (study / "validation_round1.json").is_file():
+        files["validation_round1"] = study / "validation_round1.json"
+    return add_evaluations(study, files, fresh=True)
+
+
+def add_evaluations(study: Path, files: dict[str, Path], fresh: bool = False) -> tuple[Path, Path]:
+    """Add each ``metrics.json`` of ``auvpf compare`` (``{source: path}``) to the packed runs
+    of ``study`` (an evaluation of the same ``source`` is replaced; the others are kept
+    as they are, unless ``fresh``); returns the paths of ``runs.csv.gz`` and
+    ``evaluations.json``."""
+    columns: dict[str, str] = {}
+    evals: dict[str, Any] = {}
+    old: list[list[str]] = []
+    header = list(_HEAD)
+    meta: dict[str, Any] = {"columns": {}}
+    if not fresh and (study / EVALUATIONS).is_file():
+        meta = json.loads((study / EVALUATIONS).read_text())
+        evals = meta["evaluations"]
+        columns = dict(meta["columns"])
+        header, old = read_csv_gz(study / RUNS)
+        old = [r for r in old if r[0] not in files]
+        evals = {k: v for k, v in evals.items() if k not in files}
+    rows: list[dict[str, Any]] = []
+    for source, path in files.items():
+        data = json.loads(path.read_text())
+        if isinstance(data, list):  # ``auvpf.evaluation.scoring`` output: one entry a policy
+            ev = {"kind": "score", "command": "auvpf.evaluation.scoring.score_policies",
+                  "scenario": {"name": data[0]["scenario"]}, "controllers": {}}  # fmt: skip
+            for entry in data:
+                ev["controllers"][entry["policy"]] = {"members": None}
+                rows += _run_rows(source, entry["policy"], entry["per_run"], columns, path)
+            evals[source] = ev
+            continue
+        scenario = {k: v for k, v in data["scenario"].items() if k != "runs"}
+        ev = {"kind": "compare", "command": data["command"], "scenario": scenario}
+        for key in ("definitions", "precision"):
+            if key in data:
+                ev[key] = data[key]
+        ev["controllers"] = {}
+        for name, entry in data["controllers"].items():
+            ev["controllers"][name] = {"members": entry.get("members")}
+            rows += _run_rows(source, name, entry["runs"], columns, path)
+        evals[source] = ev
+    wide = [*header, *(k for k in columns if k not in header)]
+    old = [r + [""] * (len(wide) - len(header)) for r in old]
+    for i, key in enumerate(header[3:], start=3):  # a float32 column that now holds float64s
+        if old and meta["columns"][key] == "float32" and columns[key] == "float":
+            for r in old:
+                r[i] = _cell(_parse(r[i], "float32", key), "float")
+    new = ([_cell(r.get(k), columns.get(k, "str")) for k in wide] for r in rows)
+    write_csv_gz(study / RUNS, wide, [*old, *new])
+    meta = {"columns": columns, "evaluations": evals}
+    _write_atomic(study / EVALUATIONS, (_dumps(meta) + "\n").encode())
+    return study / RUNS, study / EVALUATIONS
+
+
+def _run_rows(source: str, name: str, runs: dict, columns: dict, path: Path) -> list[dict]:
+    out = []
+    for run_id, metrics in runs.items():
+        row: dict[str, Any] = {"source": source, "controller": name, "run": run_id}
+        for key, value in metrics.items():
+            if key == "effort":  # the same numbers as effort_tau_u/q/r
+                same = {k: metrics.get(f"effort_{k}") for k in value}
+                if same != value:
+                    raise ValueError(f"{path}: {name} {run_id}: effort differs from effort_tau_*")
+                continue
+            if value is None:
+                continue
+            kind = _type(value)
+            known = columns.setdefault(key, kind)
+            if {known, kind} == {"float", "float32"}:  # a float32 among float64s
+                columns[key] = "float"
+            elif known != kind:
+                raise ValueError(f"{path}: {key} is {kind} in run {run_id}, {known} before")
+            row[key] = value
+        out.append(row)
+    return out
+
+
+def load_evaluations(study: Path) -> dict[str, dict[str, Any]]:
+    """Every evaluation of ``study`` as its ``metrics.json`` holds it, less the per-controller
+    means: ``{source: {"command", "scenario", "controllers": {name: {"runs", "members",
+    "aggregate"}}}}``; ``aggregate`` (a controller of more than one run, as ``auvpf compare``
+    writes it) is computed from the runs in their order.
+    """
+    from auvpf.evaluation.stats import aggregate_runs
+
+    meta = json.loads((study / EVALUATIONS).read_text())
+    kinds = meta["columns"]
+    header, rows = read_csv_gz(study / RUNS)
+    if tuple(header[:3]) != _HEAD or any(k not in kinds for k in header[3:]):
+        raise ValueError(f"{study / RUNS}: header {header[:4]}... is not {_HEAD} + known columns")
+    out: dict[str, dict[str, Any]] = {}
+    for source, ev in meta["evaluations"].items():
+        ctrl = {n: {"runs": {}, "members": c["members"]} for n, c in ev["controllers"].items()}
+        out[source] = {**{k: v for k, v in ev.items() if k != "controllers"}, "controllers": ctrl}
+    for i, cells in enumerate(rows, start=2):
+        if len(cells) != len(header):
+            raise ValueError(f"{study / RUNS}: line {i} has {len(cells)} cells, not {len(header)}")
+        source, name, run_id = cells[:3]
+        run = {}
+        for key, text in zip(header[3:], cells[3:], strict=True):
+            value = _parse(text, kinds[key], f"{study / RUNS}: line {i}, {key}")
+            if value is not None:
+                run[key] = value
+        out[source]["controllers"][name]["runs"][run_id] = run
+    for ev in out.values():
+        for entry in ev["controllers"].values():
+            if ev["kind"] == "compare" and len(entry["runs"]) > 1:
+                entry["aggregate"] = aggregate_runs(list(entry["runs"].values()))
+    return out
+
+
+# -- training runs -------------------------------------------------------------------------
+
+_LOGS = {TRAINING: "episodes.csv", VALIDATION: "part2/validation.csv"}
+
+
+def _run_folders(study: Path) -> list[Path]:
+    return sorted(p.parent for p in study.glob("*/episodes.csv"))
+
+
+def pack_training(study: Path, folders: Sequence[Path] | None = None) -> list[Path]:
+    """Write ``training.csv.gz``, ``validation.csv.gz`` and ``training.json`` of ``study``
+    from its run folders (``<name>/episodes.csv`` ...), or add ``folders`` (run folders
+    elsewhere) to them, replacing a run of the same name; returns the paths written."""
+    meta: dict[str, Any] = {}
+    kept: dict[str, tuple[list[str], list[list[str]]]] = {}
+    if folders is None:
+        folders = _run_folders(study)
+    elif (study / TRAINING_META).is_file():
+        names = {f.name for f in folders}
+        meta = {k: v for k, v in json.loads((study / TRAINING_META).read_text()).items()
+                if k not in names}  # fmt: skip
+        for packed in _LOGS:
+            if (study / packed).is_file():
+                head, body = read_csv_gz(study / packed)
+                kept[packed] = (head[1:], [r for r in body if r[0] not in names])
+    ends: dict[str, dict[str, str]] = {}  # the line ends of each log (csv writes \r\n)
+    written = []
+    for packed, rel in _LOGS.items():
+        header, rows = kept.get(packed, (None, []))
+        for folder in folders:
+            if not (folder / rel).is_file():
+                continue
+            text = (folder / rel).read_bytes().decode("utf-8")
+            head, *body = list(csv.reader(io.StringIO(text, newline="")))
+            ends.setdefault(folder.name, {})[rel] = "\r\n" if "\r\n" in text else "\n"
+            if header not in (None, head):
+                raise ValueError(f"{folder / rel}: header {head} differs from {header}")
+            header = head
+            rows += [[folder.name, *r] for r in body]
+        if header is not None:
+            write_csv_gz(study / packed, ["run", *header], rows)
+            written.append(study / packed)
+    for folder in folders:
+        entry: dict[str, Any] = {}
+        if (folder / "command.txt").is_file():
+            entry["command"] = (folder / "command.txt").read_text().splitlines()
+        for key, name in (("config", "config.json"), ("plan", "run.json")):
+            if (folder / name).is_file():
+                entry[key] = json.loads((folder / name).read_text())
+        entry["line_ends"] = ends.get(folder.name, {})
+        meta[folder.name] = entry
+    _write_atomic(study / TRAINING_META, (json.dumps(meta, indent=1) + "\n").encode())
+    return [*written, study / TRAINING_META]
+
+
+def unpack_training(study: Path, dest: Path) -> list[Path]:
+    """Write every training run of ``study`` back as a run folder under ``dest``
+    (``dest/<name>/episodes.csv`` ...); returns the folders. Refuses an existing file."""
+    meta = json.loads((study / TRAINING_META).read_text())
+    files: dict[Path, str] = {}
+    for name, entry in meta.items():
+        folder = dest / name
+        if "command" in entry:
+            files[folder / "command.txt"] = "".join(f"{c}\n" for c in entry["command"])
+        for key, fname in (("config", "config.json"), ("plan", "run.json")):
+            if key in entry:
+                files[folder / fname] = json.dumps(entry[key], indent=1) + "\n"
+    for packed, rel in _LOGS.items():
+        if not (study / packed).is_file():
+            continue
+        header, rows = read_csv_gz(study / packed)
+        by_run: dict[str, list[list[str]]] = {}
+        for r in rows:
+            by_run.setdefault(r[0], []).append(r[1:])
+        for name, body in by_run.items():
+            text = io.StringIO()
+            end = meta[name]["line_ends"][rel]
+            csv.writer(text, lineterminator=end).writerows([header[1:], *body])
+            files[dest / name / rel] = text.getvalue()
+    clash = [p for p in files if p.exists()]
+    if clash:
+        raise FileExistsError(f"{clash[0]}: exists; unpack into an empty folder")
+    for path, text in sorted(files.items()):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(text.encode("utf-8"))
+    return sorted(dest / n for n in meta)
+
+
+# -- robustness runs -----------------------------------------------------------------------
+
+
+def pack_robustness(study: Path, pattern: str = "*_runs.csv") -> Path:
+    """Write ``robustness_runs.csv.gz`` of ``study`` from its ``auvpf robustness`` runs files
+    matching ``pattern`` (one header for all: a file with another is refused)."""
+    files = sorted(study.glob(pattern))
+    if not files:
+        raise FileNotFoundError(f"{study}: no file matches {pattern}")
+    header: list[str] | None = None
+    rows: list[list[str]] = []
+    for path in files:
+        with open(path, newline="", encoding="utf-8") as fh:
+            head, *body = list(csv.reader(fh))
+        if header not in (None, head):
+            raise ValueError(f"{path}: header {head} differs from {header}")
+        header = head
+        rows += [[path.stem, *r] for r in body]
+    write_csv_gz(study / ROBUSTNESS, ["source", *(header or [])], rows)
+    return study / ROBUSTNESS
+
+
+def load_robustness(study: Path) -> dict[str, list[dict[str, str]]]:
+    """Each packed runs file's rows (``{source: [row, ...]}``, the cells as the file had
+    them; ``source`` is the file's name less ``.csv``)."""
+    header, rows = read_csv_gz(study / ROBUSTNESS)
+    out: dict[str, list[dict[str, str]]] = {}
+    for cells in rows:
+        out.setdefault(cells[0], []).append(dict(zip(header[1:], cells[1:], strict=True)))
+    return out
+
+
+def main(argv: list[str]) -> int:
+    usage = "usage: compact.py pack STUDY | pack-robustness STUDY | unpack-training STUDY DEST"
+    if len(argv) < 2:
+        print(usage, file=sys.stderr)
+        return 2
+    what, study = argv[0], Path(argv[1])
+    if what == "pack":
+        for p in [*pack_evaluations(study), *pack_training(study)]:
+            print(f"wrote {p}")
+    elif what == "pack-robustness":
+        print(f"wrote {pack_robustness(study)}")
+    elif what == "unpack-training" and len(argv) == 3:
+        for p in unpack_training(study, Path(argv[2])):
+            print(f"wrote {p}")
+    else:
+        print(usage, file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
