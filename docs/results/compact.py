@@ -18,8 +18,8 @@ A study (``ablation/``, ``controller/``, ``recipe/``) keeps, instead of one larg
 ``training.csv.gz`` / ``validation.csv.gz``
     every training run's ``episodes.csv`` and ``part2/validation.csv`` rows, the run
     folder's name (``m-s0``) in front.
-``training.json``
-    every training run's command lines (``command.txt``), resolved config
+``training.json.gz``
+    (JSON, gzip-compressed) every training run's command lines (``command.txt``), resolved config
     (``config.json``), plan (``run.json``) and its logs' line ends.
 ``robustness_runs.csv.gz``
     (``controller/``) every ``auvpf robustness`` ``runs.csv`` of the study, its file
@@ -56,7 +56,7 @@ RUNS = "runs.csv.gz"
 EVALUATIONS = "evaluations.json"
 TRAINING = "training.csv.gz"
 VALIDATION = "validation.csv.gz"
-TRAINING_META = "training.json"
+TRAINING_META = "training.json.gz"
 ROBUSTNESS = "robustness_runs.csv.gz"
 _HEAD = ("source", "controller", "run")
 
@@ -77,10 +77,20 @@ def write_csv_gz(path: Path, header: Sequence[str], rows: Iterable[Sequence[Any]
     w = csv.writer(text, lineterminator="\n")
     w.writerow(header)
     w.writerows(rows)
+    _write_atomic(path, _gzip(text.getvalue().encode("utf-8")))
+
+
+def _gzip(data: bytes) -> bytes:
+    """``data`` as one gzip member with mtime 0 and no file name: the same bytes each time."""
     raw = io.BytesIO()
     with gzip.GzipFile(filename="", mode="wb", fileobj=raw, compresslevel=9, mtime=0) as gz:
-        gz.write(text.getvalue().encode("utf-8"))
-    _write_atomic(path, raw.getvalue())
+        gz.write(data)
+    return raw.getvalue()
+
+
+def _read_json_gz(path: Path) -> Any:
+    with gzip.open(path, "rt", encoding="utf-8") as fh:
+        return json.load(fh)
 
 
 def read_csv_gz(path: Path) -> tuple[list[str], list[list[str]]]:
@@ -149,86 +159,127 @@ def _evaluation_files(study: Path) -> list[Path]:
     return sorted(p for p in study.rglob("*metrics*.json") if p.is_file())
 
 
+#: columns left out of ``runs.csv.gz`` where, in every run of the study, they equal
+#: another (the error after the convergence time, when that time is the first step)
+SAME_AS = {"path_error_rms_converged_m": "path_error_rms_m",
+           "path_error_max_converged_m": "path_error_max_m"}  # fmt: skip
+
+
 def pack_evaluations(study: Path) -> tuple[Path, Path]:
     """Write ``runs.csv.gz`` and ``evaluations.json`` of ``study`` afresh from its
     ``*metrics*.json`` (and ``validation_round1.json``, where there is one)."""
     files = {p.relative_to(study).with_suffix("").as_posix(): p for p in _evaluation_files(study)}
     if (study / "validation_round1.json").is_file():
         files["validation_round1"] = study / "validation_round1.json"
-    return add_evaluations(study, files, fresh=True)
+    return _write_packed(study, {k: _read_file(p) for k, p in files.items()})
 
 
-def add_evaluations(study: Path, files: dict[str, Path], fresh: bool = False) -> tuple[Path, Path]:
+def add_evaluations(study: Path, files: dict[str, Path]) -> tuple[Path, Path]:
     """Add each ``metrics.json`` of ``auvpf compare`` (``{source: path}``) to the packed runs
-    of ``study`` (an evaluation of the same ``source`` is replaced; the others are kept
-    as they are, unless ``fresh``); returns the paths of ``runs.csv.gz`` and
-    ``evaluations.json``."""
+    of ``study`` (an evaluation of the same ``source`` is replaced); returns the paths of
+    ``runs.csv.gz`` and ``evaluations.json``."""
+    evals = _read_packed(study) if (study / EVALUATIONS).is_file() else {}
+    evals = {k: v for k, v in evals.items() if k not in files}
+    return _write_packed(study, {**evals, **{k: _read_file(p) for k, p in files.items()}})
+
+
+def _read_file(path: Path) -> dict[str, Any]:
+    """An evaluation of a ``metrics.json`` (or a list of ``score_policies`` results):
+    its command, scenario and controllers' members and runs (no ``effort``, no None)."""
+    data = json.loads(path.read_text())
+    if isinstance(data, list):  # ``auvpf.evaluation.scoring`` output: one entry a policy
+        return {"kind": "score", "command": "auvpf.evaluation.scoring.score_policies",
+                "scenario": {"name": data[0]["scenario"]},
+                "controllers": {e["policy"]: {"members": None, "runs": _runs(e["per_run"], path)}
+                                for e in data}}  # fmt: skip
+    scenario = {k: v for k, v in data["scenario"].items() if k != "runs"}
+    ev: dict[str, Any] = {"kind": "compare", "command": data["command"], "scenario": scenario}
+    for key in ("definitions", "precision"):
+        if key in data:
+            ev[key] = data[key]
+    ev["controllers"] = {name: {"members": e.get("members"), "runs": _runs(e["runs"], path)}
+                         for name, e in data["controllers"].items()}  # fmt: skip
+    return ev
+
+
+def _runs(runs: dict[str, dict[str, Any]], path: Path) -> dict[str, dict[str, Any]]:
+    out = {}
+    for run_id, metrics in runs.items():
+        effort = metrics.get("effort")  # the same numbers as effort_tau_u/q/r
+        if effort is not None and effort != {k: metrics.get(f"effort_{k}") for k in effort}:
+            raise ValueError(f"{path}: run {run_id}: effort differs from effort_tau_*")
+        out[run_id] = {k: v for k, v in metrics.items() if k != "effort" and v is not None}
+    return out
+
+
+def _write_packed(study: Path, evals: dict[str, dict[str, Any]]) -> tuple[Path, Path]:
     columns: dict[str, str] = {}
-    evals: dict[str, Any] = {}
-    old: list[list[str]] = []
-    header = list(_HEAD)
-    meta: dict[str, Any] = {"columns": {}}
-    if not fresh and (study / EVALUATIONS).is_file():
-        meta = json.loads((study / EVALUATIONS).read_text())
-        evals = meta["evaluations"]
-        columns = dict(meta["columns"])
-        header, old = read_csv_gz(study / RUNS)
-        old = [r for r in old if r[0] not in files]
-        evals = {k: v for k, v in evals.items() if k not in files}
-    rows: list[dict[str, Any]] = []
-    for source, path in files.items():
-        data = json.loads(path.read_text())
-        if isinstance(data, list):  # ``auvpf.evaluation.scoring`` output: one entry a policy
-            ev = {"kind": "score", "command": "auvpf.evaluation.scoring.score_policies",
-                  "scenario": {"name": data[0]["scenario"]}, "controllers": {}}  # fmt: skip
-            for entry in data:
-                ev["controllers"][entry["policy"]] = {"members": None}
-                rows += _run_rows(source, entry["policy"], entry["per_run"], columns, path)
-            evals[source] = ev
-            continue
-        scenario = {k: v for k, v in data["scenario"].items() if k != "runs"}
-        ev = {"kind": "compare", "command": data["command"], "scenario": scenario}
-        for key in ("definitions", "precision"):
-            if key in data:
-                ev[key] = data[key]
-        ev["controllers"] = {}
-        for name, entry in data["controllers"].items():
-            ev["controllers"][name] = {"members": entry.get("members")}
-            rows += _run_rows(source, name, entry["runs"], columns, path)
-        evals[source] = ev
-    wide = [*header, *(k for k in columns if k not in header)]
-    old = [r + [""] * (len(wide) - len(header)) for r in old]
-    for i, key in enumerate(header[3:], start=3):  # a float32 column that now holds float64s
-        if old and meta["columns"][key] == "float32" and columns[key] == "float":
-            for r in old:
-                r[i] = _cell(_parse(r[i], "float32", key), "float")
-    new = ([_cell(r.get(k), columns.get(k, "str")) for k in wide] for r in rows)
-    write_csv_gz(study / RUNS, wide, [*old, *new])
-    meta = {"columns": columns, "evaluations": evals}
+    for source, ev in evals.items():
+        for entry in ev["controllers"].values():
+            for run_id, run in entry["runs"].items():
+                for key, value in run.items():
+                    kind, known = _type(value), columns.setdefault(key, _type(value))
+                    if {known, kind} == {"float", "float32"}:  # a float32 among float64s
+                        columns[key] = "float"
+                    elif known != kind:
+                        raise ValueError(f"{source}: {key} is {kind} in run {run_id}, "
+                                         f"{known} elsewhere")  # fmt: skip
+    runs = [r for ev in evals.values() for e in ev["controllers"].values() for r in e["runs"].values()]
+    same = {k: v for k, v in SAME_AS.items()
+            if k in columns and all(r.get(k) == r.get(v) for r in runs)}  # fmt: skip
+    header = [*_HEAD, *(k for k in columns if k not in same)]
+    rows, seen, meta_evals = [], {}, {}
+    for source, ev in evals.items():
+        ctrl = {}
+        for name, entry in ev["controllers"].items():
+            ctrl[name] = {"members": entry["members"]}
+            key = json.dumps([ev["scenario"], entry["runs"]])
+            if key in seen:  # the same runs as another controller's: stored once
+                ctrl[name]["same_runs_as"] = seen[key]
+                continue
+            seen[key] = [source, name]
+            for run_id, run in entry["runs"].items():
+                ids = {"source": source, "controller": name, "run": run_id}
+                rows.append([ids[k] if k in ids else _cell(run.get(k), columns[k]) for k in header])
+        meta_evals[source] = {**{k: v for k, v in ev.items() if k != "controllers"},
+                              "controllers": ctrl}  # fmt: skip
+    write_csv_gz(study / RUNS, header, rows)
+    meta = {"columns": columns, "same_as": same, "evaluations": meta_evals}
     _write_atomic(study / EVALUATIONS, (_dumps(meta) + "\n").encode())
     return study / RUNS, study / EVALUATIONS
 
 
-def _run_rows(source: str, name: str, runs: dict, columns: dict, path: Path) -> list[dict]:
-    out = []
-    for run_id, metrics in runs.items():
-        row: dict[str, Any] = {"source": source, "controller": name, "run": run_id}
-        for key, value in metrics.items():
-            if key == "effort":  # the same numbers as effort_tau_u/q/r
-                same = {k: metrics.get(f"effort_{k}") for k in value}
-                if same != value:
-                    raise ValueError(f"{path}: {name} {run_id}: effort differs from effort_tau_*")
-                continue
-            if value is None:
-                continue
-            kind = _type(value)
-            known = columns.setdefault(key, kind)
-            if {known, kind} == {"float", "float32"}:  # a float32 among float64s
-                columns[key] = "float"
-            elif known != kind:
-                raise ValueError(f"{path}: {key} is {kind} in run {run_id}, {known} before")
-            row[key] = value
-        out.append(row)
+def _read_packed(study: Path) -> dict[str, dict[str, Any]]:
+    """The evaluations of ``study`` as :func:`_read_file` gives them, from the packed runs."""
+    meta = json.loads((study / EVALUATIONS).read_text())
+    kinds, same = meta["columns"], meta.get("same_as", {})
+    header, rows = read_csv_gz(study / RUNS)
+    if tuple(header[:3]) != _HEAD or any(k not in kinds for k in header[3:]):
+        raise ValueError(f"{study / RUNS}: header {header[:4]}... is not {_HEAD} + known columns")
+    out: dict[str, dict[str, Any]] = {}
+    for source, ev in meta["evaluations"].items():
+        ctrl = {n: {"members": c["members"], "runs": {}} for n, c in ev["controllers"].items()}
+        out[source] = {**{k: v for k, v in ev.items() if k != "controllers"}, "controllers": ctrl}
+    order = [k for k in kinds if k not in ("source", "controller", "run")]
+    for i, cells in enumerate(rows, start=2):
+        if len(cells) != len(header):
+            raise ValueError(f"{study / RUNS}: line {i} has {len(cells)} cells, not {len(header)}")
+        source, name, run_id = cells[:3]
+        got = {}
+        for key, text in zip(header[3:], cells[3:], strict=True):
+            value = _parse(text, kinds[key], f"{study / RUNS}: line {i}, {key}")
+            if value is not None:
+                got[key] = value
+        for key, twin in same.items():
+            if twin in got:
+                got[key] = got[twin]
+        run = {k: got[k] for k in order if k in got}  # the metrics in their first order
+        out[source]["controllers"][name]["runs"][run_id] = run
+    for source, ev in meta["evaluations"].items():
+        for name, c in ev["controllers"].items():
+            if "same_runs_as" in c:
+                src, other = c["same_runs_as"]
+                out[source]["controllers"][name]["runs"] = out[src]["controllers"][other]["runs"]
     return out
 
 
@@ -240,25 +291,7 @@ def load_evaluations(study: Path) -> dict[str, dict[str, Any]]:
     """
     from auvpf.evaluation.stats import aggregate_runs
 
-    meta = json.loads((study / EVALUATIONS).read_text())
-    kinds = meta["columns"]
-    header, rows = read_csv_gz(study / RUNS)
-    if tuple(header[:3]) != _HEAD or any(k not in kinds for k in header[3:]):
-        raise ValueError(f"{study / RUNS}: header {header[:4]}... is not {_HEAD} + known columns")
-    out: dict[str, dict[str, Any]] = {}
-    for source, ev in meta["evaluations"].items():
-        ctrl = {n: {"runs": {}, "members": c["members"]} for n, c in ev["controllers"].items()}
-        out[source] = {**{k: v for k, v in ev.items() if k != "controllers"}, "controllers": ctrl}
-    for i, cells in enumerate(rows, start=2):
-        if len(cells) != len(header):
-            raise ValueError(f"{study / RUNS}: line {i} has {len(cells)} cells, not {len(header)}")
-        source, name, run_id = cells[:3]
-        run = {}
-        for key, text in zip(header[3:], cells[3:], strict=True):
-            value = _parse(text, kinds[key], f"{study / RUNS}: line {i}, {key}")
-            if value is not None:
-                run[key] = value
-        out[source]["controllers"][name]["runs"][run_id] = run
+    out = _read_packed(study)
     for ev in out.values():
         for entry in ev["controllers"].values():
             if ev["kind"] == "compare" and len(entry["runs"]) > 1:
@@ -285,7 +318,7 @@ def pack_training(study: Path, folders: Sequence[Path] | None = None) -> list[Pa
         folders = _run_folders(study)
     elif (study / TRAINING_META).is_file():
         names = {f.name for f in folders}
-        meta = {k: v for k, v in json.loads((study / TRAINING_META).read_text()).items()
+        meta = {k: v for k, v in _read_json_gz(study / TRAINING_META).items()
                 if k not in names}  # fmt: skip
         for packed in _LOGS:
             if (study / packed).is_file():
@@ -317,14 +350,14 @@ def pack_training(study: Path, folders: Sequence[Path] | None = None) -> list[Pa
                 entry[key] = json.loads((folder / name).read_text())
         entry["line_ends"] = ends.get(folder.name, {})
         meta[folder.name] = entry
-    _write_atomic(study / TRAINING_META, (json.dumps(meta, indent=1) + "\n").encode())
+    _write_atomic(study / TRAINING_META, _gzip((json.dumps(meta, indent=1) + "\n").encode()))
     return [*written, study / TRAINING_META]
 
 
 def unpack_training(study: Path, dest: Path) -> list[Path]:
     """Write every training run of ``study`` back as a run folder under ``dest``
     (``dest/<name>/episodes.csv`` ...); returns the folders. Refuses an existing file."""
-    meta = json.loads((study / TRAINING_META).read_text())
+    meta = _read_json_gz(study / TRAINING_META)
     files: dict[Path, str] = {}
     for name, entry in meta.items():
         folder = dest / name
