@@ -283,11 +283,24 @@ def _read_packed(study: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def load_evaluations(study: Path) -> dict[str, dict[str, Any]]:
+def load_evaluations(study: Path, keys: Sequence[str] | None = None) -> dict[str, dict[str, Any]]:
     """Every evaluation of ``study`` as its ``metrics.json`` holds it, less the per-controller
-    means: ``{source: {"command", "scenario", "controllers": {name: {"runs", "members",
-    "aggregate"}}}}``; ``aggregate`` (a controller of more than one run, as ``auvpf compare``
-    writes it) is computed from the runs in their order.
+    means.
+
+    Parameters
+    ----------
+    study : Path
+        The study's folder (``runs.csv.gz`` and ``evaluations.json``).
+    keys : sequence of str, optional
+        The metrics to aggregate (all by default): each key's interval is drawn with its
+        own generator (seed 0), so a subset gives the same numbers, sooner.
+
+    Returns
+    -------
+    dict
+        ``{source: {"kind", "command", "scenario", "controllers": {name: {"runs",
+        "members", "aggregate"}}}}``; ``aggregate`` (a controller of more than one run, as
+        ``auvpf compare`` writes it) is computed from the runs in their order.
     """
     from auvpf.evaluation.stats import aggregate_runs
 
@@ -295,7 +308,10 @@ def load_evaluations(study: Path) -> dict[str, dict[str, Any]]:
     for ev in out.values():
         for entry in ev["controllers"].values():
             if ev["kind"] == "compare" and len(entry["runs"]) > 1:
-                entry["aggregate"] = aggregate_runs(list(entry["runs"].values()))
+                runs = list(entry["runs"].values())
+                if keys is not None:
+                    runs = [{k: r[k] for k in keys if k in r} for r in runs]
+                entry["aggregate"] = aggregate_runs(runs)
     return out
 
 

@@ -163,6 +163,14 @@ def _cell(agg: dict, key: str, fmt: str) -> str:
 
 
 def table() -> str:
+    """Write ``table.md`` from the committed runs; returns its text."""
+    text = render()
+    (HERE / "table.md").write_text(text)
+    return text
+
+
+def render() -> str:
+    """The text of ``table.md`` from the committed runs and ``chosen.json`` (nothing written)."""
     chosen = json.loads((HERE / "chosen.json").read_text())
     heads = [f"{s}: completed | 3D RMS [m] | chattering [1/s]"
              for s in ("suite:val", "suite:test", "Part II")]  # fmt: skip
@@ -171,7 +179,7 @@ def table() -> str:
         + " | paper path: completed, RMS [m], chattering |",
         "|---|---|---|---|" + "---|" * 9 + "---|",
     ]  # fmt: skip
-    evals = compact.load_evaluations(HERE)
+    evals = compact.load_evaluations(HERE, ("completed", "path_error_rms_m", "chattering_index"))
     metrics = {n: _metrics(n, evals) for n in SCENARIOS}
     for row in [r for r in [*chosen, "pid"] if r in metrics["suite_test"]]:
         label = ROWS.get(row, "LOS + PID")
@@ -193,9 +201,7 @@ def table() -> str:
         chat = sum(r["chattering_index"] for r in runs) / len(runs)
         cells.append(f"{done}/{len(runs)}, {rms:.3g}, {chat:.3f}")
         lines.append("| " + " | ".join(cells) + " |")
-    text = "\n".join(lines) + "\n"
-    (HERE / "table.md").write_text(text)
-    return text
+    return "\n".join(lines) + "\n"
 
 
 def copy(runs: Path) -> None:

@@ -59,6 +59,10 @@ ROWS = {
     "pid-slow-sphere": "pid-slow under the sphere rule alone (as in rounds 7-8)",
 }
 
+#: the table's metrics and their formats
+KEYS = (("path_error_rms_m", ".3g"), ("straight_leg_median_error_m", ".3f"),
+        ("chattering_index", ".3f"))  # fmt: skip
+
 #: artefacts written before a controller's name changed: file-name tag -> {old: new}.
 #: ``pid-slow`` switched by the sphere rule until round 8 and is ``pid-slow-sphere`` now.
 RENAMED = {"pidslow": {"pid-slow": "pid-slow-sphere"}}
@@ -103,11 +107,18 @@ def _done(entry: dict) -> str:
 
 
 def table() -> str:
-    evals = compact.load_evaluations(HERE)
-    ablation = compact.load_evaluations(HERE.parent / "ablation")
+    """Write ``table.md`` from the committed runs; returns its text."""
+    text = render()
+    (HERE / "table.md").write_text(text)
+    return text
+
+
+def render() -> str:
+    """The text of ``table.md`` from the committed runs (nothing written)."""
+    keys = ("completed", *(k for k, _ in KEYS))
+    evals = compact.load_evaluations(HERE, keys)
+    ablation = compact.load_evaluations(HERE.parent / "ablation", keys)
     metrics = {n: _load(n, evals, ablation) for n in SCENARIOS}
-    keys = (("path_error_rms_m", ".3g"), ("straight_leg_median_error_m", ".3f"),
-            ("chattering_index", ".3f"))  # fmt: skip
     head = "completed | 3D RMS [m] | straight-leg median [m] | chattering [1/s]"
     lines = ["| controller | | " + " | ".join(f"{s}: {head}" for s in SCENARIOS) + " |",
              "|---|---|" + "---|" * (4 * len(SCENARIOS))]  # fmt: skip
@@ -121,7 +132,7 @@ def table() -> str:
                 cells += ["–"] * 4
                 continue
             cells.append(_done(entry))
-            cells += [_cell(entry, k, f) for k, f in keys]
+            cells += [_cell(entry, k, f) for k, f in KEYS]
         lines.append("| " + " | ".join(cells) + " |")
     text = "\n".join(lines) + "\n"
     robustness = compact.load_robustness(HERE)
@@ -130,7 +141,6 @@ def table() -> str:
         files = {s: rows for s, rows in sorted(robustness.items())
                  if s.startswith(f"robustness_{name}") and s.endswith("_runs")}  # fmt: skip
         text += _robustness(files, title)
-    (HERE / "table.md").write_text(text)
     return text
 
 

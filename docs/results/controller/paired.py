@@ -6,13 +6,18 @@ with every member of a pooled one on its seed) of RMS(B) − RMS(A), with a 95 %
 bootstrap interval (``auvpf.evaluation.stats.bootstrap_ci``, 10,000 resamples of the runs,
 seed 0), and the share of runs where B is
 lower. Each file is a ``metrics.json`` of ``auvpf compare`` with one controller, or
-``FILE.json:NAME`` for the controller NAME of a file with several.
+``FILE.json:NAME`` for the controller NAME of a file with several; or a committed
+evaluation, ``STUDY:SOURCE`` or ``STUDY:SOURCE:NAME`` (``docs/results/controller:
+scaled/suite_val_metrics_o_k0.5``: the source's runs in ``STUDY/runs.csv.gz``,
+../compact.py).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -20,14 +25,32 @@ from auvpf.evaluation.stats import bootstrap_ci
 
 
 def _runs(spec: str) -> dict[str, float]:
-    """The runs' RMS of ``FILE`` (its one controller) or ``FILE:NAME`` (that controller)."""
-    path, name = spec.rsplit(":", 1) if ".json:" in spec else (spec, "")
-    controllers = json.load(open(path))["controllers"]
+    """The runs' RMS of ``FILE`` (its one controller) or ``FILE:NAME`` (that controller),
+    or of a committed evaluation ``STUDY:SOURCE[:NAME]``."""
+    head = spec.split(":", 1)[0]
+    if ":" in spec and Path(head, "evaluations.json").is_file():
+        source, _, name = spec.split(":", 1)[1].partition(":")
+        evals = _compact().load_evaluations(Path(head))
+        if source not in evals:
+            raise SystemExit(f"{spec}: no evaluation {source!r} in {head} ({', '.join(evals)})")
+        controllers = evals[source]["controllers"]
+    else:
+        path, name = spec.rsplit(":", 1) if ".json:" in spec else (spec, "")
+        controllers = json.load(open(path))["controllers"]
     if name:
         entry = controllers[name]
     else:
         (entry,) = controllers.values()
     return {k: r["path_error_rms_m"] for k, r in entry["runs"].items()}
+
+
+def _compact():
+    """docs/results/compact.py (the packed runs), loaded by its path."""
+    path = Path(__file__).resolve().parent.parent / "compact.py"
+    spec = importlib.util.spec_from_file_location("compact", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def _seed(key: str) -> str:
