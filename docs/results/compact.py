@@ -224,7 +224,8 @@ def _write_packed(study: Path, evals: dict[str, dict[str, Any]]) -> tuple[Path, 
                     elif known != kind:
                         raise ValueError(f"{source}: {key} is {kind} in run {run_id}, "
                                          f"{known} elsewhere")  # fmt: skip
-    runs = [r for ev in evals.values() for e in ev["controllers"].values() for r in e["runs"].values()]
+    runs = [r for ev in evals.values() for e in ev["controllers"].values()
+            for r in e["runs"].values()]  # fmt: skip
     same = {k: v for k, v in SAME_AS.items()
             if k in columns and all(r.get(k) == r.get(v) for r in runs)}  # fmt: skip
     header = [*_HEAD, *(k for k in columns if k not in same)]

@@ -208,8 +208,9 @@ def copy(runs: Path) -> None:
     """Each chosen run's logs, config and command lines (no checkpoints, policies or
     trajectories) into the study's packed training runs (../compact.py)."""
     chosen = json.loads((HERE / "chosen.json").read_text())
+    # row E is the recipe's runs (../recipe/)
     folders = [runs / f"{row.lower()}-s{e['seed']}" for row, entries in chosen.items()
-               if row != "E" for e in entries]  # fmt: skip  (E: the recipe's runs, ../recipe/)
+               if row != "E" for e in entries]  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:  # the small files alone, as a run folder holds them
         small = []
         for src in folders:

@@ -69,7 +69,8 @@ RENAMED = {"pidslow": {"pid-slow": "pid-slow-sphere"}}
 
 
 def _renames(name: str) -> dict[str, str]:
-    """The renames of the artefact ``name`` (``suite_val_metrics_pidslow``, ``robustness_val_pidslow_runs``)."""
+    """The renames of the evaluation ``name`` (``suite_val_metrics_pidslow``,
+    ``robustness_val_pidslow_runs``)."""
     tag = name.removesuffix("_runs").rsplit("_", 1)[-1]
     return RENAMED.get(tag, {})
 

@@ -30,7 +30,7 @@ def _runs(spec: str) -> dict[str, float]:
     head = spec.split(":", 1)[0]
     if ":" in spec and Path(head, "evaluations.json").is_file():
         source, _, name = spec.split(":", 1)[1].partition(":")
-        evals = _compact().load_evaluations(Path(head))
+        evals = _compact().load_evaluations(Path(head), keys=())  # the runs alone
         if source not in evals:
             raise SystemExit(f"{spec}: no evaluation {source!r} in {head} ({', '.join(evals)})")
         controllers = evals[source]["controllers"]
