@@ -168,10 +168,17 @@ SAME_AS = {"path_error_rms_converged_m": "path_error_rms_m",
 def pack_evaluations(study: Path) -> tuple[Path, Path]:
     """Write ``runs.csv.gz`` and ``evaluations.json`` of ``study`` afresh from its
     ``*metrics*.json`` (and ``validation_round1.json``, where there is one)."""
+    files = _unpacked_evaluations(study)
+    if not files:
+        raise FileNotFoundError(f"{study}: no *metrics*.json to pack")
+    return _write_packed(study, {k: _read_file(p) for k, p in files.items()})
+
+
+def _unpacked_evaluations(study: Path) -> dict[str, Path]:
     files = {p.relative_to(study).with_suffix("").as_posix(): p for p in _evaluation_files(study)}
     if (study / "validation_round1.json").is_file():
         files["validation_round1"] = study / "validation_round1.json"
-    return _write_packed(study, {k: _read_file(p) for k, p in files.items()})
+    return files
 
 
 def add_evaluations(study: Path, files: dict[str, Path]) -> tuple[Path, Path]:
@@ -333,6 +340,8 @@ def pack_training(study: Path, folders: Sequence[Path] | None = None) -> list[Pa
     kept: dict[str, tuple[list[str], list[list[str]]]] = {}
     if folders is None:
         folders = _run_folders(study)
+        if not folders:
+            raise FileNotFoundError(f"{study}: no run folder (<name>/episodes.csv) to pack")
     elif (study / TRAINING_META).is_file():
         names = {f.name for f in folders}
         meta = {k: v for k, v in _read_json_gz(study / TRAINING_META).items()
@@ -408,13 +417,18 @@ def unpack_training(study: Path, dest: Path) -> list[Path]:
 
 
 def pack_robustness(study: Path, pattern: str = "*_runs.csv") -> Path:
-    """Write ``robustness_runs.csv.gz`` of ``study`` from its ``auvpf robustness`` runs files
-    matching ``pattern`` (one header for all: a file with another is refused)."""
+    """Add the ``auvpf robustness`` runs files of ``study`` matching ``pattern`` to its
+    ``robustness_runs.csv.gz`` (a packed file of the same name replaced, the others kept;
+    one header for all: a file with another is refused)."""
     files = sorted(study.glob(pattern))
     if not files:
         raise FileNotFoundError(f"{study}: no file matches {pattern}")
     header: list[str] | None = None
     rows: list[list[str]] = []
+    if (study / ROBUSTNESS).is_file():
+        head, old = read_csv_gz(study / ROBUSTNESS)
+        header, stems = head[1:], {p.stem for p in files}
+        rows = [r for r in old if r[0] not in stems]
     for path in files:
         with open(path, newline="", encoding="utf-8") as fh:
             head, *body = list(csv.reader(fh))
@@ -438,12 +452,20 @@ def load_robustness(study: Path) -> dict[str, list[dict[str, str]]]:
 
 def main(argv: list[str]) -> int:
     usage = "usage: compact.py pack STUDY | pack-robustness STUDY | unpack-training STUDY DEST"
+    # pack: the study's *metrics*.json and run folders into its packed runs (an evaluation
+    # or a run of the same name replaced, the others kept); the unpacked files stay
     if len(argv) < 2:
         print(usage, file=sys.stderr)
         return 2
     what, study = argv[0], Path(argv[1])
-    if what == "pack":
-        for p in [*pack_evaluations(study), *pack_training(study)]:
+    if what == "pack":  # add what lies unpacked in the study to its packed form
+        files, folders = _unpacked_evaluations(study), _run_folders(study)
+        if not files and not folders:
+            print(f"{study}: no *metrics*.json and no run folder to pack", file=sys.stderr)
+            return 2
+        written = [*add_evaluations(study, files)] if files else []
+        written += pack_training(study, folders) if folders else []
+        for p in written:
             print(f"wrote {p}")
     elif what == "pack-robustness":
         print(f"wrote {pack_robustness(study)}")
