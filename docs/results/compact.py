@@ -14,16 +14,23 @@ A study (``ablation/``, ``controller/``, ``recipe/``) keeps, instead of one larg
     did not have.
 ``evaluations.json``
     each evaluation's command line, scenario (its reset seeds) and pooled members, the
-    column types of ``runs.csv.gz``, and the controllers in their order.
+    column types of ``runs.csv.gz``, and the controllers in their order. A controller
+    whose runs are another's, value for value, names it (``same_runs_as``) and has no
+    rows of its own; a column equal to another in every run of the study (``same_as``:
+    the errors after convergence) is left out.
 ``training.csv.gz`` / ``validation.csv.gz``
     every training run's ``episodes.csv`` and ``part2/validation.csv`` rows, the run
     folder's name (``m-s0``) in front.
 ``training.json.gz``
-    (JSON, gzip-compressed) every training run's command lines (``command.txt``), resolved config
-    (``config.json``), plan (``run.json``) and its logs' line ends.
+    (JSON, gzip-compressed) every training run's command lines (``command.txt``),
+    resolved config (``config.json``), plan (``run.json``) and its logs' line ends.
 ``robustness_runs.csv.gz``
     (``controller/``) every ``auvpf robustness`` ``runs.csv`` of the study, its file
     name in front (``source``).
+
+``python docs/results/compact.py pack STUDY`` adds the ``*metrics*.json`` and run folders
+lying in ``STUDY`` to its packed form (then they may go); ``pack-robustness STUDY`` its
+``*_runs.csv``.
 
 Every gzip member is written with mtime 0 and no file name, so the bytes depend on
 the rows alone. An evaluation's aggregate (mean, 95 % bootstrap interval, IQM) is
