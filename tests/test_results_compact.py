@@ -159,3 +159,17 @@ def test_paired_reads_a_committed_evaluation(capsys):
     )
     with pytest.raises(SystemExit, match="no evaluation 'nothing'"):
         paired._runs(f"{study}:nothing")
+
+
+def test_the_ablation_checkpoints_are_chosen_again_from_the_packed_validation():
+    tables = _script("docs/results/ablation/make_tables.py")
+    chosen = json.loads((RESULTS / "ablation" / "chosen.json").read_text())
+    assert set(chosen) == set("ABCDEFGH")
+    for row, entries in chosen.items():
+        study = RESULTS / ("recipe" if row == "E" else "ablation")
+        run = "td3-s{}" if row == "E" else f"{row.lower()}-s{{}}"
+        for e in entries:
+            rows = tables._packed_validation_rows(study, run.format(e["seed"]))
+            cols = ("global_step", "completed", "path_error_rms_m", "chattering_index")
+            assert [{k: r[k] for k in cols} for r in rows] == e["validation"], (row, e["seed"])
+            assert int(tables._best(rows)["global_step"]) == e["step"], (row, e["seed"])
