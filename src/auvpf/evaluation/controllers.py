@@ -134,9 +134,32 @@ def _residual_text(residual: float, surge: Any) -> str:
     return text if surge is None else f"{text}, residual_surge = {float(surge):g}"
 
 
+def _check_fixed_fields(name: str, policy: Any, core: Any) -> None:
+    """Refuse a learned policy trained under another value of a field the scenario cannot
+    follow (``auvpf.tasks.config.FIXED_CONTROLLER_FIELDS``: its control step Δt)."""
+    from auvpf.tasks.config import FIXED_CONTROLLER_FIELDS
+
+    meta = getattr(policy, "meta", None)
+    task = meta.get("task") if isinstance(meta, Mapping) else None
+    cfg = task.get("config") if isinstance(task, Mapping) else None
+    if core is None or not isinstance(cfg, Mapping):
+        return
+    where = getattr(policy, "source", None) or "policy"
+    for key in FIXED_CONTROLLER_FIELDS:
+        if key not in cfg:
+            continue
+        got, want = cfg[key], getattr(core.config, key)
+        if isinstance(got, bool) or not isinstance(got, int | float) or abs(got - want) > 1e-12:
+            raise ValueError(
+                f"controller {name}: {where} was trained with task.{key} = {got!r}, but the "
+                f"scenario steps at {key} = {want!r} (a policy acts at its own control step; "
+                "evaluate it at the step it was trained for, or retrain it)"
+            )
+
+
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
-    or a PID whose observation maxima, torque limits or Δt differ from the env's.
+    whose control step Δt differs from the scenario's, or a PID whose observation maxima, torque limits or Δt differ from the env's.
 
     ``env`` is an environment or its task core.
 
@@ -153,6 +176,7 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
         if why is not None:
             raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")
         return
+    _check_fixed_fields(name, policy, core)
     limits = (getattr(policy, "meta", None) or {}).get("action_limits")
     if core is not None and isinstance(limits, Mapping):
         for key in ("tau_min", "tau_max"):

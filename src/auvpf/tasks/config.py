@@ -23,6 +23,7 @@ from auvpf.tasks.rewards import RewardWeights
 
 __all__ = [
     "CONTROLLER_FIELDS",
+    "FIXED_CONTROLLER_FIELDS",
     "GUIDANCE_LAWS",
     "SWITCHING_RULES",
     "ConfigError",
@@ -34,12 +35,20 @@ __all__ = [
     "import_plugins",
 ]
 
-#: task fields that belong to the controller (its input and its guidance), not to the
-#: scenario: an evaluation builds each learned controller's env with its own values
+#: task fields that belong to the controller (its input, its guidance and its action
+#: filter), not to the scenario: an evaluation builds each learned controller's env with
+#: its own values (a policy trained with T_f = 0 or other ``obs_max`` is evaluated, shipped
+#: and exported with them)
 CONTROLLER_FIELDS = (
     "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
     "turn_speed", "turn_angle", "turn_preview", "waypoint_switching", "plugins",
+    "lookahead", "filter_time_constant", "filter_surge", "obs_max",
 )  # fmt: skip
+
+#: task fields a controller's behaviour depends on that a scenario cannot follow (the
+#: evaluation steps every controller on one clock): a policy whose value differs from the
+#: scenario's is refused (``auvpf.evaluation.controllers.check_compatible``)
+FIXED_CONTROLLER_FIELDS = ("dt",)
 
 #: waypoint switching rules (docs/model.md, *Switching*): ``sphere`` (eqs. 6-7) and
 #: ``passing`` (intermediate waypoints also by the along-track position; the last one by
@@ -376,7 +385,17 @@ class TaskConfig:
             )
 
     def replace(self, **changes: Any) -> TaskConfig:
-        """A copy with some fields changed."""
+        """A copy with some fields changed; a nested table (``obs_max``, ``reward``,
+        ``paths``, ``disturbance``) may be given as a mapping (as a saved policy's task
+        config holds it), which is parsed like a config file's table."""
+        from collections.abc import Mapping
+
+        for name, value in changes.items():
+            current = getattr(self, name, None)
+            if isinstance(value, Mapping) and dataclasses.is_dataclass(current):
+                changes[name] = dataclass_from_mapping(
+                    type(current), value, "task config", table=name
+                )
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
