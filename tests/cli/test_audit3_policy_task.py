@@ -42,8 +42,11 @@ def test_a_policy_trained_without_filter_and_other_scales_is_evaluated_with_them
 def test_a_policy_trained_at_another_time_step_is_refused(tmp_path):
     _, pol = _policy(tmp_path, {"dt": 0.05})
     core = make_scenario("paper", max_time_s=20).make_core(controller_task(pol))
-    with pytest.raises(ValueError, match=r"controller p: .*policy\.json was trained with "
-                                         r"task\.dt = 0\.05, but the scenario steps at dt = 0\.1"):
+    with pytest.raises(
+        ValueError,
+        match=r"controller p: .*policy\.json was trained with "
+        r"task\.dt = 0\.05, but the scenario steps at dt = 0\.1",
+    ):
         check_compatible("p", pol, core)
 
 

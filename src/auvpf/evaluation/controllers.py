@@ -159,7 +159,8 @@ def _check_fixed_fields(name: str, policy: Any, core: Any) -> None:
 
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
-    whose control step Δt differs from the scenario's, or a PID whose observation maxima, torque limits or Δt differ from the env's.
+    whose control step Δt differs from the scenario's, or a PID whose observation maxima,
+    torque limits or Δt differ from the env's.
 
     ``env`` is an environment or its task core.
 
