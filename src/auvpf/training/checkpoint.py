@@ -42,6 +42,8 @@ __all__ = [
     "CHECKPOINT_FORMAT",
     "CheckpointError",
     "StoredCheckpoint",
+    "check_recorded_config",
+    "config_difference",
     "find_checkpoints",
     "flatten_named",
     "load_checkpoint",
@@ -137,6 +139,65 @@ def _newest(folder: Path, step: int | None = None) -> StoredCheckpoint:
     raise CheckpointError(
         f"no intact checkpoint{where} in {folder}: " + ("; ".join(problems) or "none found")
     )
+
+
+def config_difference(recorded: Any, current: Any, prefix: str = "") -> tuple[str, Any, Any] | None:
+    """The first dotted key at which two plain-data configs differ, with both values (a
+    key missing on one side has the value ``None`` there); None when they are equal."""
+    if isinstance(recorded, dict) and isinstance(current, dict):
+        for key in [*current, *(k for k in recorded if k not in current)]:
+            name = f"{prefix}.{key}" if prefix else str(key)
+            if key not in recorded or key not in current:
+                return name, recorded.get(key), current.get(key)
+            found = config_difference(recorded[key], current[key], name)
+            if found is not None:
+                return found
+        return None
+    return None if recorded == current else (prefix or "config", recorded, current)
+
+
+def check_recorded_config(
+    folder: str | Path, current: dict[str, Any], normalize: Any, where: str
+) -> None:
+    """Refuse to resume ``folder`` under a config other than the one its checkpoints
+    were written under (``checkpoint.json``, ``checkpoint.prev.json`` and the parts'
+    ``part<N>/checkpoint.json`` each record it).
+
+    ``current`` is the resolved config (plain data) the resume would use, ``normalize``
+    maps a recorded config to the same form (it fills in defaults of fields added
+    since); ``where`` names the config file in the error. A checkpoint whose metadata is
+    unreadable is left to the resume's own checks.
+
+    Raises
+    ------
+    CheckpointError
+        One line naming the file, the field and both values.
+    """
+    folder = Path(folder)
+    for meta_path in (folder / META_NAME, folder / PREV_NAME,
+                      *(folder / f"part{p}" / META_NAME for p in (1, 2))):  # fmt: skip
+        if not meta_path.is_file():
+            continue
+        try:
+            recorded = _parse_meta(meta_path).get("config")
+        except (CheckpointError, OSError):
+            continue
+        if not isinstance(recorded, dict):
+            continue
+        try:
+            recorded = normalize(recorded)
+        except (TypeError, ValueError) as exc:
+            raise CheckpointError(
+                f"{meta_path}: its recorded config is not a valid config ({exc})"
+            ) from None
+        found = config_difference(recorded, current)
+        if found is not None:
+            key, was, now = found
+            raise CheckpointError(
+                f"{where}: {key} = {now!r} differs from {key} = {was!r}, under which "
+                f"{meta_path} was written; --resume continues a run under its own config "
+                "(restore the field, or start a new run with --out)"
+            )
 
 
 def _next_name(folder: Path, step: int, taken: set[str]) -> str:

@@ -323,6 +323,7 @@ def _resume(out: Path, command: str, quiet: bool) -> int:
     if plan.get("backend", "jax") == "sb3":
         raise ValueError("--resume is supported by the jax backend only")
     seeds = list(plan["seeds"])
+    _check_config(out, cfg, seeds)
     parallel = len(seeds) > 1 and plan.get("parallel") == "processes"
     if not parallel:
         for gone in remove_stale_temporaries(out, tmp_files=OWN_FILES):
@@ -340,6 +341,23 @@ def _resume(out: Path, command: str, quiet: bool) -> int:
     init = init_dirs(Path(plan["init"]), seeds) if plan.get("init") and not started else None
     train_seeds(cfg, dirs, seeds, plan["parts"], init=init, resume=True, quiet=quiet)
     return 0
+
+
+def _check_config(out: Path, cfg: Any, seeds: Sequence[int]) -> None:
+    """Refuse a ``config.json`` edited since the run's checkpoints were written (each
+    records the config; a seed of a process pool has its own ``config.json``, checked
+    when its own resume starts)."""
+    from auvpf.training.checkpoint import check_recorded_config
+    from auvpf.training.config import config_from_dict, config_to_dict
+
+    current = config_to_dict(cfg)
+
+    def normalize(data: dict[str, Any]) -> dict[str, Any]:
+        return config_to_dict(config_from_dict(data, "recorded config"))
+
+    for d in seed_dirs(out, seeds):
+        if d == out or not (d / "config.json").is_file():
+            check_recorded_config(d, current, normalize, str(out / "config.json"))
 
 
 def _resume_command(out: Path, seed: int, plan: dict[str, Any]) -> list[str]:
