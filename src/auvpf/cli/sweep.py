@@ -5,13 +5,15 @@
     auvpf sweep sweep_caps.toml --out runs/caps                 # this machine, one worker
     auvpf sweep sweep_caps.toml --out runs/caps --workers 2     # two workers, one per core
     auvpf sweep sweep_caps.toml --out runs/caps                 # again: continues the study
-    auvpf sweep search.toml --out runs/s --storage postgresql://user:pw@db/auvpf
-    auvpf sweep search.toml --out runs/s --storage postgresql://user:pw@db/auvpf --worker-only
+    auvpf sweep search.toml --out runs/s --storage postgresql://user@db/auvpf
+    auvpf sweep search.toml --out runs/s --storage postgresql://user@db/auvpf --worker-only
 
 Each trial is an ``auvpf train`` run in ``DIR/trials/<number>/seed_<s>/``, scored on
 the sweep file's validation scenario; the study lives in ``DIR/study.journal``
 (Optuna's journal file: no server) or in the ``--storage`` database, which
-workers on other machines join with ``--worker-only``. Rerunning the command
+workers on other machines join with ``--worker-only``; its password comes from
+``$AUVPF_STORAGE_PASSWORD`` or the driver's ``~/.pgpass`` and is never written to a
+file (docs/sweeps.md). Rerunning the command
 (or ``--resume``) continues the study: finished trials are kept, a trial whose
 worker died is failed and retried. Outputs: ``results.csv``, ``results.md``,
 ``sweep.png`` (docs/sweeps.md).
@@ -74,9 +76,11 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _open_folder(args: argparse.Namespace, spec: Any) -> str | None:
-    """Check ``--out`` and record the sweep in it; returns the storage URL (None = journal)."""
-    from auvpf.storage import OutputError, atomic_write, check_output
+def _open_folder(args: argparse.Namespace, spec: Any) -> tuple[str | None, dict | None]:
+    """Check ``--out``; returns the storage URL (None = journal) and, for a new sweep
+    folder, the record that :func:`_start` writes as its ``sweep.json`` once the study
+    is open (None for a sweep folder that exists)."""
+    from auvpf.storage import OutputError, check_output
 
     out: Path = args.out
     marker = out / MARKER
@@ -97,7 +101,7 @@ def _open_folder(args: argparse.Namespace, spec: Any) -> str | None:
         if url != old.get("storage"):
             where = old.get("storage") or out / "study.journal"
             raise OutputError(f"{out}: its study is in {where}, not {url or 'the journal file'}")
-        return url
+        return url, None
     if args.resume:
         raise FileNotFoundError(f"{out}: not a sweep folder ({MARKER} is missing); nothing "
                                 "to resume")  # fmt: skip
@@ -107,9 +111,53 @@ def _open_folder(args: argparse.Namespace, spec: Any) -> str | None:
             "choose another --out (nothing in it is touched)"
         )
     check_output(out, overwrite=True)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write(marker, json.dumps(record, indent=1) + "\n")
-    return args.storage
+    return args.storage, record
+
+
+def _start(args: argparse.Namespace, spec: Any, url: str | None, record: dict | None) -> Any:
+    """The study's storage; for a new sweep folder the folder, the study and then (the
+    commit point) ``sweep.json``. A start that fails (an unreachable ``--storage``, an
+    SQLite file that cannot be written) removes what it created, so that nothing of it
+    blocks the next command."""
+    from auvpf.storage import atomic_write
+    from auvpf.sweep import engine
+
+    out: Path = args.out
+    if record is None:
+        return engine.make_storage(out, url, args.heartbeat)
+    made = [p for p in (out, *out.parents) if not p.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        storage = engine.make_storage(out, url, args.heartbeat)
+        engine.open_study(spec, storage, create=not args.worker_only)
+        atomic_write(out / MARKER, json.dumps(record, indent=1) + "\n")
+    except BaseException:
+        if not (out / MARKER).is_file():  # never committed: nothing of it is kept
+            for p in out.glob(f"{engine.JOURNAL_NAME}*"):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+            for p in made:  # deepest first; only the folders this call made, if empty
+                with contextlib.suppress(OSError):
+                    p.rmdir()
+        raise
+    return storage
+
+
+def _public_storage(args: argparse.Namespace) -> list[str]:
+    """Take a password out of ``--storage`` (into ``$AUVPF_STORAGE_PASSWORD`` of this
+    process and its workers, never a file or a log); returns the command line to record,
+    with the URL without it."""
+    from auvpf.sweep.engine import PASSWORD_ENV, public_url
+
+    argv = ["auvpf", "sweep", *sys.argv[2:]]
+    if args.storage is None:
+        return argv
+    given = args.storage
+    args.storage, password = public_url(given)
+    if password is None:
+        return argv
+    os.environ[PASSWORD_ENV] = password
+    return [a.replace(given, args.storage) for a in argv]
 
 
 def _cores() -> list[int]:
@@ -156,9 +204,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers = {args.workers}: must be >= 1")
     spec = read_sweep(args.file)  # every error before anything runs
     engine._optuna()
-    url = _open_folder(args, spec)
+    command = _public_storage(args)
+    url, record = _open_folder(args, spec)
     out: Path = args.out
-    storage = engine.make_storage(out, url, args.heartbeat)
+    storage = _start(args, spec, url, record)
     if args.worker_index is not None:  # one of the processes that --workers started
         engine.optimize(spec, out, storage, worker=args.worker_index, log=_say)
         return 0
@@ -181,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
 
     from auvpf.storage import RunLock
 
-    lock = RunLock(out, shlex.join(["auvpf", "sweep", *sys.argv[2:]])).acquire()
+    lock = RunLock(out, shlex.join(command)).acquire()
     try:
         study = engine.open_study(spec, storage, create=True)
         for n in engine.fail_dead_trials(study):

@@ -29,17 +29,23 @@ from auvpf.storage import pid_alive
 from auvpf.sweep.spec import SweepSpec, objective_value
 
 __all__ = [
+    "PASSWORD_ENV",
     "TrialError",
     "count_budget",
     "make_storage",
     "open_study",
     "optimize",
     "progress",
+    "public_url",
     "trial_dir",
 ]
 
 #: where a sweep folder keeps its study by default
 JOURNAL_NAME = "study.journal"
+#: the environment variable that holds the password of an RDB ``--storage`` URL
+#: (docs/sweeps.md); the URL that ``sweep.json``, the lock and the workers' command lines
+#: hold has none, and a URL given with one is used only in memory
+PASSWORD_ENV = "AUVPF_STORAGE_PASSWORD"
 #: heartbeat of an RDB storage [s]: a trial silent for GRACE_S is failed and retried
 HEARTBEAT_S = 60
 GRACE_S = 180
@@ -73,8 +79,45 @@ def _retry_callback() -> Any:
         return cls(max_retry=MAX_RETRY)
 
 
+def public_url(url: str) -> tuple[str, str | None]:
+    """``url`` without its password, and the password (None when it holds none).
+
+    Raises
+    ------
+    ValueError
+        When ``url`` is not a database URL (the message does not repeat it: it may hold
+        a password).
+    """
+    from sqlalchemy.engine import make_url
+
+    try:
+        parsed = make_url(url)
+    except Exception:  # sqlalchemy's ArgumentError, or a ValueError of a bad port
+        raise ValueError(
+            "--storage: not a database URL (expected e.g. postgresql://user@host/db; the "
+            f"password goes in ${PASSWORD_ENV} or the driver's ~/.pgpass)"
+        ) from None
+    if parsed.password is None:
+        return url, None
+    public = parsed._replace(password=None).render_as_string(hide_password=False)
+    return public, str(parsed.password)
+
+
+def _connect_url(url: str) -> tuple[str, str | None]:
+    """The URL to connect with (``$AUVPF_STORAGE_PASSWORD`` added when set) and the
+    password in it."""
+    from sqlalchemy.engine import make_url
+
+    password = os.environ.get(PASSWORD_ENV)
+    if not password:
+        return url, None
+    return make_url(url).set(password=password).render_as_string(hide_password=False), password
+
+
 def make_storage(out: Path, url: str | None, heartbeat_s: float = HEARTBEAT_S) -> Any:
-    """The study's storage: ``out/study.journal`` or the RDB at ``url``.
+    """The study's storage: ``out/study.journal`` or the RDB at ``url`` (a URL without
+    password: the password comes from ``$AUVPF_STORAGE_PASSWORD``, or the driver's own
+    files such as PostgreSQL's ``~/.pgpass``).
 
     An RDB storage has Optuna's heartbeat: each running trial records one every
     ``heartbeat_s`` seconds, and one silent for ``3 * heartbeat_s`` (``GRACE_S`` at the
@@ -89,18 +132,20 @@ def make_storage(out: Path, url: str | None, heartbeat_s: float = HEARTBEAT_S) -
         return optuna.storages.JournalStorage(JournalFileBackend(str(out / JOURNAL_NAME)))
     import warnings
 
+    connect, password = _connect_url(url)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             return optuna.storages.RDBStorage(
-                url, heartbeat_interval=max(1, round(heartbeat_s)),
+                connect, heartbeat_interval=max(1, round(heartbeat_s)),
                 grace_period=max(1, round(GRACE_S * heartbeat_s / HEARTBEAT_S)),
                 **{("heartbeat_stale_trial_callback" if hasattr(optuna.storages,
                    "RetryHeartbeatStaleTrialCallback") else "failed_trial_callback"):
                    _retry_callback()},
             )  # fmt: skip
     except Exception as exc:  # a bad URL, a missing driver, no server: one line
-        raise ValueError(f"--storage {url}: cannot open ({type(exc).__name__}: {exc})") from None
+        why = str(exc).replace(password, "***") if password else str(exc)
+        raise ValueError(f"--storage {url}: cannot open ({type(exc).__name__}: {why})") from None
 
 
 def machine_offset() -> int:
