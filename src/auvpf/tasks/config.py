@@ -23,6 +23,7 @@ from auvpf.tasks.rewards import RewardWeights
 
 __all__ = [
     "CONTROLLER_FIELDS",
+    "DT_RANGE",
     "FIXED_CONTROLLER_FIELDS",
     "GUIDANCE_LAWS",
     "SWITCHING_RULES",
@@ -60,6 +61,13 @@ SWITCHING_RULES = ("sphere", "passing")
 #: Fossen 2023)
 GUIDANCE_LAWS = ("los", "ilos", "alos")
 
+
+#: range of the control and integration step Δt [s]: a control period of 100 Hz to 2 Hz
+#: around the paper's 0.1 s (Table 1). A longer step is one RK4 step over the stiff
+#: quadratic sway and heave damping, which diverges already near 0.1 s for a relative
+#: speed above 1-1.5 m/s (docs/reliability.md); a shorter one is below any thruster's
+#: bandwidth and makes an episode of 350 s more than 35,000 float32 clock steps
+DT_RANGE = (0.01, 0.5)
 
 #: physical range of a start surge speed u [m/s] (the REMUS 100 cruises at 1.5 m/s and
 #: reaches about 2.5 m/s at full thrust; it cannot be pushed backwards faster than 1 m/s)
@@ -236,8 +244,15 @@ class TaskConfig:
         import_plugins(self.plugins, "task config")
         for name in ("dt", "lookahead", "switch_radius"):
             v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ConfigError(f"task config: {name} = {v!r} must be a number")
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"task config: {name} = {v!r} must be a positive number")
+        if not DT_RANGE[0] <= self.dt <= DT_RANGE[1]:
+            raise ConfigError(
+                f"task config: dt = {self.dt!r} s is outside the range [{DT_RANGE[0]:g}, "
+                f"{DT_RANGE[1]:g}] s of a control step (the paper's is 0.1 s, Table 1)"
+            )
         if not (math.isfinite(self.filter_time_constant) and self.filter_time_constant >= 0):
             raise ConfigError(
                 f"task config: filter_time_constant = {self.filter_time_constant!r} must be >= 0"

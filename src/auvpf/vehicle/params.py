@@ -67,6 +67,11 @@ BODY_RANGES: tuple[tuple[str, float, float, str], ...] = (
 MAX_COEFFICIENT = 1e8
 #: the largest magnitude of an actuator limit [N, N m]
 MAX_LIMIT = 1e6
+#: the largest thrust limit |tau_u| as a multiple of the vehicle's weight W [1], and
+#: torque limits |tau_q|, |tau_r| as a multiple of W [m]: an AUV's thrust and fin torques
+#: are a small fraction of its weight (REMUS 100: 10 N and 5 N m against 299 N); a
+#: tau_u_max of 1e6 N moved it 2.2 km in one 0.1 s step
+MAX_THRUST_PER_WEIGHT = 1.0
 
 #: added-mass derivatives of each axis on itself: <= 0 (the fluid adds mass)
 DIAGONAL_ADDED_MASS = ("X_udot", "Y_vdot", "Z_wdot", "M_qdot", "N_rdot")
@@ -223,6 +228,13 @@ def _validate(p: VehicleParams, source: str) -> None:
             limit = MAX_LIMIT if f.name.startswith("tau_") else MAX_COEFFICIENT
             if abs(getattr(p, f.name)) > limit:
                 raise bad(f.name, f"is beyond the physical range ±{limit:g}")
+    for n in ("tau_u_min", "tau_u_max", "tau_q_min", "tau_q_max", "tau_r_min", "tau_r_max"):
+        cap = MAX_THRUST_PER_WEIGHT * p.weight
+        if abs(getattr(p, n)) > cap:
+            unit = "N" if n.startswith("tau_u") else "N m"
+            raise bad(n, f"is beyond the physical range ±{cap:g} {unit} (the vehicle's weight "
+                         f"W = {p.weight:g} N{'' if unit == 'N' else ' times 1 m'}; an AUV's "
+                         "thrust and fin torques are a small fraction of it)")  # fmt: skip
     for lo, hi in (
         ("tau_u_min", "tau_u_max"),
         ("tau_q_min", "tau_q_max"),
