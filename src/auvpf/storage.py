@@ -373,6 +373,9 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     out = check_output(out, overwrite)
     existed = out.is_dir()
     if existed:
+        for e in os.scandir(out):  # a swap that a killed command left half done: undone
+            if e.name.endswith(STAGING_SUFFIX) and not _staging_owner_alive(e.name):
+                roll_back_stale_swap(Path(e.path), out)
         remove_stale_temporaries(out, recursive=False)
         stage = make_staging(out, "output")
     else:
@@ -409,9 +412,29 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
-    # check every target first: nothing moves unless everything can
+def _link_in(out: Path, rel: Path) -> Path | None:
+    """The first symbolic link on the way from ``out`` to ``out / rel`` (``rel`` itself
+    included), or None."""
+    here = out
+    for part in rel.parts:
+        here = here / part
+        if here.is_symlink():
+            return here
+    return None
+
+
+def _check_targets(stage: Path, out: Path, files: list[Path]) -> None:
+    """Every target of ``files`` in ``out`` can take its file: no folder where a file goes,
+    no file where a folder goes, and no symbolic link on the way (a link inside an output
+    folder is neither followed nor replaced)."""
     for f in files:
+        link = _link_in(out, f)
+        if link is not None:
+            raise OutputError(
+                f"output {out}: {link} is a symbolic link (to {os.readlink(link)}), where this "
+                "command writes; a link inside an output folder is neither followed nor "
+                "replaced: remove it or choose another folder; nothing was written"
+            )
         target = out / f
         if target.is_dir():
             raise OutputError(
@@ -424,11 +447,89 @@ def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
                     f"output {out}: {out / parent} is a file, where this command writes a "
                     "folder; nothing was written"
                 )
+    device = os.stat(stage).st_dev
+    for folder in sorted({out / p for f in files for p in f.parents}):
+        if folder.is_dir() and os.stat(folder).st_dev != device:
+            raise OutputError(
+                f"output {out}: {folder} is on another file system (a mount point), where "
+                "this command's files cannot be renamed into place; nothing was written"
+            )
+    if (out / MANIFEST_NAME).is_symlink() or (out / MANIFEST_NAME).is_dir():
+        raise OutputError(
+            f"output {out}: {out / MANIFEST_NAME} is not a plain file; nothing was written"
+        )
+
+
+#: in a staging folder: the swap under way (the files it replaces and those it adds)
+SWAP_NAME = ".swap.json"
+#: in a staging folder: hard links to the files the swap replaces (their old versions)
+ASIDE_NAME = ".replaced"
+
+
+def _keep_aside(src: Path, dst: Path) -> None:
+    """``dst`` becomes the old version of ``src``: a hard link (free), else a copy."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:  # a file system without hard links
+        shutil.copy2(src, dst, follow_symlinks=False)
+
+
+def _undo_swap(stage: Path, out: Path, entries: list[tuple[str, bool]]) -> None:
+    """Put ``out`` back as it was before a swap from ``stage`` began: each replaced file's
+    old version back, each added file removed (``entries``: relative path, had an old
+    file)."""
+    for name, had in reversed(entries):
+        with contextlib.suppress(OSError):
+            if had and (stage / ASIDE_NAME / name).exists():
+                os.replace(stage / ASIDE_NAME / name, out / name)
+            elif not had and not (stage / name).exists() and (out / name).is_file():
+                (out / name).unlink()  # it was moved in from the stage: this command's
+
+
+def roll_back_stale_swap(stage: Path, out: Path) -> bool:
+    """Undo the swap that a killed command left half done in its staging folder ``stage``
+    (inside ``out``); returns whether there was one."""
+    try:
+        entries = json.loads((stage / SWAP_NAME).read_text(encoding="utf-8"))["entries"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    _undo_swap(stage, out, [(str(n), bool(h)) for n, h in entries])
+    fsync_dir(out)
+    return True
+
+
+def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
+    """Swap the staged output set into ``out`` whole, or not at all.
+
+    Every target is checked first (:func:`_check_targets`). The swap's list is written
+    (the staging folder's ``.swap.json``) and each file it replaces is kept aside as a
+    hard link, so that a failure part-way puts every file back, and a kill part-way is
+    put back by the next command that writes there (:func:`roll_back_stale_swap`)."""
+    _check_targets(stage, out, files)
     old = _read_manifest(out).get("files", {})
-    for f in files:
-        (out / f).parent.mkdir(parents=True, exist_ok=True)
-        os.replace(stage / f, out / f)
-    os.replace(stage / MANIFEST_NAME, out / MANIFEST_NAME)
+    names = [*(str(f) for f in files), MANIFEST_NAME]
+    entries = [(n, (out / n).exists()) for n in names]
+    for n, had in entries:
+        if had:
+            _keep_aside(out / n, stage / ASIDE_NAME / n)
+    atomic_write(stage / SWAP_NAME, json.dumps({"entries": entries}) + "\n")
+    made: list[Path] = []  # folders created in out, in creation order
+    try:
+        for n in names:
+            for parent in reversed(Path(n).parents):
+                if str(parent) != "." and not (out / parent).exists():
+                    (out / parent).mkdir()
+                    made.append(out / parent)
+            if fault_point("output-swap"):
+                crash()
+            os.replace(stage / n, out / n)
+    except BaseException:
+        _undo_swap(stage, out, entries)
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
     fsync_dir(out)
     left = sorted(n for n in old if n not in {str(f) for f in files} and (out / n).is_file())
     if left:
