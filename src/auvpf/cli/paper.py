@@ -54,7 +54,8 @@ def own_earlier_output(out: str | Path) -> bool:
 
     True when its ``metrics.json`` was written by ``auvpf paper``, every file in it is one
     that its output manifest (``.auvpf-output.json``) lists, none is missing, and each
-    still has the recorded SHA-256: nothing in it is a user's. Such a folder is replaced
+    still has the recorded SHA-256, and none is a symbolic link: nothing in it is a
+    user's. Such a folder is replaced
     by a re-run without ``--overwrite``; any other non-empty folder still needs it.
     """
     out = Path(out)
@@ -65,7 +66,10 @@ def own_earlier_output(out: str | Path) -> bool:
         return False
     if not (isinstance(files, dict) and str(command).startswith("auvpf paper")):
         return False
-    present = {p.relative_to(out).as_posix() for p in out.rglob("*") if not p.is_dir()}
+    entries = list(out.rglob("*"))
+    if any(p.is_symlink() for p in entries):  # a link is the user's, never an earlier output
+        return False
+    present = {p.relative_to(out).as_posix() for p in entries if not p.is_dir()}
     if present - {".auvpf-output.json"} != set(files):
         return False
     for name, digest in files.items():
