@@ -170,19 +170,17 @@ def _cores() -> list[int]:
 def _spawn_workers(args: argparse.Namespace, url: str | None, base: int = 0) -> int:
     """``--workers N``: N processes that each run the study's ``optimize`` loop."""
     from auvpf.sweep.engine import worker_env
+    from auvpf.training.pool import launch_command
 
     cores = _cores()
     procs = []
     for i in range(args.workers):
-        cmd = [sys.executable, "-m", "auvpf.cli", "sweep", str(args.file), "--out",
-               str(args.out), "--worker-index", str(base + i)]  # fmt: skip
+        cmd = ["sweep", str(args.file), "--out", str(args.out), "--worker-index", str(base + i)]
         if url:
             cmd += ["--storage", url, "--heartbeat", repr(args.heartbeat)]
         core = cores[i] if args.workers <= len(cores) else None
-        proc = subprocess.Popen(cmd, env=worker_env(core))
-        if core is not None:  # pinned before it starts training (its children inherit it)
-            with contextlib.suppress(OSError):
-                os.sched_setaffinity(proc.pid, {core})
+        # pinned before it starts training (its children inherit it); dies with this process
+        proc = subprocess.Popen(launch_command(cmd, core), env=worker_env(core))
         procs.append(proc)
     return max(abs(p.wait()) for p in procs)
 

@@ -20,7 +20,6 @@ import json
 import os
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -247,25 +246,13 @@ def fail_dead_trials(study: Any, stale_after_s: float = 120.0) -> list[int]:
     return failed
 
 
-#: runs ``auvpf train`` in a child that dies with its worker (Linux ``PR_SET_PDEATHSIG``), so
-#: a killed worker's training stops too; set in the child itself, not by a ``preexec_fn``
-#: (which is unsafe in a multithreaded parent such as one that has imported JAX)
-_LAUNCH = (
-    "import ctypes, os, signal, sys\n"
-    "try:\n"
-    "    ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGKILL)\n"
-    "except Exception:\n"
-    "    pass\n"
-    "if os.getppid() != int(sys.argv[1]):\n"
-    "    sys.exit(137)  # the worker died before the line above\n"
-    "from auvpf.cli import main\n"
-    "sys.exit(main(sys.argv[2:]))\n"
-)
-
-
 def launch_command(train: list[str]) -> list[str]:
-    """The child process's command line for ``train`` (``auvpf train ...`` words)."""
-    return [sys.executable, "-c", _LAUNCH, str(os.getpid()), *train[1:]]
+    """The child process's command line for ``train`` (``auvpf train ...`` words): it dies
+    with its worker (:func:`auvpf.training.pool.launch_command`), so a killed worker's
+    training stops too."""
+    from auvpf.training.pool import launch_command as launch
+
+    return launch(train[1:])
 
 
 def train_command(spec: SweepSpec, values: dict[str, Any], out: Path) -> list[str]:

@@ -6,18 +6,57 @@ seed as its own ``auvpf train`` process with a run folder of its own
 told to use one thread, so the seeds do not slow one another down. A child
 knows it is one by ``AUVPF_TRAIN_CHILD`` in its environment (the parent says
 where the seeds' files are).
+
+Every child dies with its parent (:func:`launch_command`: Linux's
+``PR_SET_PDEATHSIG``), so a killed ``auvpf train`` leaves no orphan trainer holding
+its seeds' run locks.
 """
 
 from __future__ import annotations
 
 import os
 import subprocess
+import sys
 import time
 
-__all__ = ["CHILD_ENV", "cores", "is_child", "spawn"]
+__all__ = ["CHILD_ENV", "cores", "is_child", "launch_command", "spawn"]
 
 #: set in a child's environment: the parent prints where the seeds' files are
 CHILD_ENV = "AUVPF_TRAIN_CHILD"
+
+
+#: runs ``auvpf ARGS`` in a child that dies with its parent (Linux ``PR_SET_PDEATHSIG``,
+#: option 1 of ``prctl``, with SIGKILL), pinned to a core if one is given; set in the
+#: child itself, not by a ``preexec_fn`` (which is unsafe in a multithreaded parent such
+#: as one that has imported JAX). argv: parent pid, core (or ``-``), the auvpf arguments
+_LAUNCH = (
+    "import ctypes, os, signal, sys\n"
+    "try:\n"
+    "    ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGKILL)\n"
+    "except Exception:\n"
+    "    pass\n"
+    "if os.getppid() != int(sys.argv[1]):\n"
+    "    sys.exit(137)  # the parent died before the line above\n"
+    "if sys.argv[2] != '-':\n"
+    "    os.sched_setaffinity(0, {int(sys.argv[2])})\n"
+    "sys.argv = ['auvpf', *sys.argv[3:]]  # as 'auvpf ARGS' would have it\n"
+    "from auvpf.cli import main\n"
+    "sys.exit(main(sys.argv[1:]))\n"
+)
+
+
+def launch_command(args: list[str], core: int | None = None) -> list[str]:
+    """The command line of a child that runs ``auvpf *args`` and dies with this process
+    (and runs on ``core`` alone, if given)."""
+    where = "-" if core is None else str(int(core))
+    return [sys.executable, "-c", _LAUNCH, str(os.getpid()), where, *args]
+
+
+def _auvpf_args(command: list[str]) -> list[str] | None:
+    """The auvpf arguments of ``[python, -m, auvpf.cli, ...]`` (None for another command)."""
+    if len(command) >= 3 and command[1:3] == ["-m", "auvpf.cli"]:
+        return command[3:]
+    return None
 
 
 def cores() -> list[int]:
@@ -45,9 +84,14 @@ def spawn(commands: list[list[str]]) -> int:
     while pending or running:
         while pending and len(running) < len(free):
             core = next(c for c in free if c not in running)
-            running[core] = subprocess.Popen(
-                pending.pop(0), env=env, preexec_fn=lambda c=core: os.sched_setaffinity(0, {c})
-            )
+            command = pending.pop(0)
+            args = _auvpf_args(command)
+            if args is not None:  # pinned, and dies with this process
+                running[core] = subprocess.Popen(launch_command(args, core), env=env)
+            else:
+                running[core] = subprocess.Popen(
+                    command, env=env, preexec_fn=lambda c=core: os.sched_setaffinity(0, {c})
+                )
         for core, proc in list(running.items()):
             if proc.poll() is not None:
                 rc = rc or proc.returncode
