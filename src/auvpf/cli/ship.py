@@ -20,6 +20,8 @@ def run(args: argparse.Namespace) -> int:
     from auvpf.storage import invoked_command
 
     change = ship.parse_guidance_change(args.guidance_change or [])  # checked before scoring
+    _check_runs(args.runs)
+    _check_out_dir(Path(args.out_dir))
     ship.ship_policy(
         args.name,
         args.runs,
@@ -34,6 +36,32 @@ def run(args: argparse.Namespace) -> int:
         guidance_change=change,
     )
     return 0
+
+
+def _check_runs(runs: list[str]) -> None:
+    """Each run once: a folder given twice (or by a symlink alias, or a seed folder of a
+    run also given whole) would count one seed as several candidates."""
+    seen: list[tuple[Path, str]] = []
+    for text in runs:
+        real = Path(text).resolve()
+        for other, given in seen:
+            if real == other or other in real.parents or real in other.parents:
+                raise ValueError(
+                    f"run {text}: appears twice (it is {given}, or holds it or lies in it); "
+                    "give each run once: a multi-seed folder counts each of its seeds"
+                )
+        seen.append((real, text))
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """``--out-dir`` can take the shipped files: a folder (or one that can be made) where
+    a file can be created; checked before any scoring."""
+    from auvpf.storage import OutputError, check_output
+
+    try:
+        check_output(out_dir, overwrite=True)
+    except OutputError as exc:
+        raise OutputError(str(exc).replace("output ", "--out-dir ", 1)) from None
 
 
 def register(subparsers: Any) -> None:

@@ -87,7 +87,51 @@ def resolve_controller(spec: str) -> Policy | PolicyGroup:
         return resolve_policy(spec)
     if not all(parts):
         raise ValueError(f"controller {spec!r}: an empty entry in a comma-separated group")
-    return PolicyGroup([resolve_policy(p) for p in parts], parts)
+    members = [resolve_policy(p) for p in parts]
+    _check_group(spec, parts, members)
+    return PolicyGroup(members, parts)
+
+
+def _identity(policy: Any, spec: str) -> str:
+    """What makes two members the same controller: a learned policy's weights (their
+    SHA-256, so a copy or a symlink alias is the same), else the spec and its gains."""
+    digest = (getattr(policy, "meta", None) or {}).get("sha256")
+    if isinstance(digest, str):
+        return f"weights {digest}"
+    gains = getattr(policy, "gains", None)
+    return f"{type(policy).__name__} {gains!r} {controller_task(policy)!r}"
+
+
+def _kind(policy: Any) -> tuple[str, str, str]:
+    """The kind of controller a group's members must share (the seeds of one method):
+    its class, its algorithm and its task settings."""
+    algo = str(getattr(policy, "algorithm", ""))
+    return type(policy).__name__, algo, repr(sorted(controller_task(policy).items()))
+
+
+def _check_group(spec: str, parts: list[str], members: list[Any]) -> None:
+    """A group's members are distinct seeds of one kind of controller: the same policy
+    twice (a symlink or a copy too) would count one seed as two, and unlike controllers
+    (a PID and a learned policy, TD3 and DDPG) are not seeds of one method."""
+    seen: dict[str, str] = {}
+    for part, member in zip(parts, members, strict=True):
+        key = _identity(member, part)
+        if key in seen:
+            raise ValueError(
+                f"controller {spec!r}: {part!r} is the same policy as {seen[key]!r}; a group's "
+                "members are distinct seeds (one counted twice would narrow the interval)"
+            )
+        seen[key] = part
+    kinds = [_kind(m) for m in members]
+    for part, kind in zip(parts[1:], kinds[1:], strict=True):
+        if kind != kinds[0]:
+            what = next(w for w, a, b in zip(("class", "algorithm", "task settings"), kind,
+                                             kinds[0], strict=True) if a != b)  # fmt: skip
+            raise ValueError(
+                f"controller {spec!r}: {part!r} differs from {parts[0]!r} in its {what}; a "
+                "group pools the seeds of one method (compare unlike controllers as NAME=... "
+                "entries of their own)"
+            )
 
 
 def parse_named_policy(text: str) -> tuple[str, str]:
