@@ -182,16 +182,65 @@ def check_name(name: str, what: str = "name") -> str:
 
 
 def check_file_output(
-    path: str | Path, overwrite: bool = False, option: str = "--overwrite"
+    path: str | Path,
+    overwrite: bool = False,
+    option: str = "--overwrite",
+    make_parent: bool = True,
 ) -> Path:
-    """Refuse an output file before any computing: a folder, or an existing file unless
-    ``overwrite`` (:class:`OutputError`, one line naming it); returns it as a Path."""
+    """Refuse an output file before any computing (:class:`OutputError`, one line naming
+    it); returns it as a Path.
+
+    Refused: a folder; an existing file unless ``overwrite``; a symbolic link (neither
+    followed nor replaced); a folder that does not exist (unless ``make_parent``: the
+    command makes it), a file where its folder goes, a folder where no file can be
+    created, a name too long for the file system."""
     path = Path(path)
+    _check_name_lengths(path)
     if path.is_dir():
         raise OutputError(f"output {path}: is a folder, where this command writes a file")
     if (path.exists() or path.is_symlink()) and not overwrite:
         raise OutputError(f"output {path}: the file exists; pass {option} to replace it")
+    if path.is_symlink():
+        raise OutputError(
+            f"output {path}: is a symbolic link (to {os.readlink(path)}); it is neither "
+            "followed nor replaced: remove it or choose another name"
+        )
+    where = _nearest_existing(path.absolute().parent)
+    if not where.is_dir():
+        raise OutputError(f"output {path}: {where} is a file, not a folder")
+    if make_parent is False and where != path.absolute().parent:
+        raise OutputError(f"output {path}: the folder {path.parent} does not exist")
+    _probe(path, where)
     return path
+
+
+def _probe(out: Path, where: Path) -> None:
+    """Refuse ``out`` when no file can be created in the folder ``where`` (read-only, no
+    permission), or when its name is too long for the file system."""
+    try:
+        probe = Path(tempfile.mkdtemp(prefix=_staging_name("probe"), suffix=STAGING_SUFFIX,
+                                      dir=where))  # fmt: skip
+    except OSError as exc:
+        raise OutputError(
+            f"output {out}: cannot write in {where} ({exc.strerror or exc})"
+        ) from None
+    probe.rmdir()
+
+
+#: the longest file name [bytes] (Linux's NAME_MAX, and macOS's)
+NAME_MAX = 255
+
+
+def _check_name_lengths(out: Path) -> None:
+    """Refuse a path with a name longer than :data:`NAME_MAX` bytes (which the file system
+    would refuse only when the command writes, after its computing)."""
+    for part in out.parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX:
+            raise OutputError(
+                f"output {out}: a name in it is {size} bytes long, longer than the "
+                f"{NAME_MAX} bytes a file name may have"
+            )
 
 
 def invoked_command() -> str:
@@ -264,8 +313,13 @@ def remove_stale_temporaries(
     return removed
 
 
+#: the longest part of an output's name that its staging folder's name repeats (so that
+#: ``.<name>.<pid>.<random>.auvpf-staging`` fits a file name's 255 bytes)
+STAGING_NAME_CHARS = 60
+
+
 def _staging_name(name: str) -> str:
-    return f".{name}.{os.getpid()}."
+    return f".{name[:STAGING_NAME_CHARS]}.{os.getpid()}."
 
 
 def _staging_owner_alive(dirname: str) -> bool:
@@ -306,14 +360,23 @@ def _visible_entries(folder: Path) -> list[str]:
     )  # fmt: skip
 
 
-def check_output(out: str | Path, overwrite: bool = False, option: str = "--overwrite") -> Path:
+def check_output(
+    out: str | Path,
+    overwrite: bool = False,
+    option: str = "--overwrite",
+    writes: tuple[str, ...] = (),
+) -> Path:
     """Refuse an output folder before any computing; returns it as a Path.
 
     Refused (:class:`OutputError`, one line naming the folder): a path that exists
     and is not a folder; an existing non-empty folder unless ``overwrite``; a
-    folder where no file can be created (read-only, no permission).
+    folder where no file can be created (read-only, no permission); a dangling symbolic
+    link; a name too long for the file system. ``writes`` names what the command writes
+    there (``"metrics.json"``, ``"runs/"`` for a folder): a folder where a file goes, a
+    file where a folder goes and a symbolic link at any of them are refused too.
     """
     out = Path(out)
+    _check_name_lengths(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"output {out}: exists and is not a folder")
     if out.is_dir():
@@ -325,17 +388,27 @@ def check_output(out: str | Path, overwrite: bool = False, option: str = "--over
                 "command's files in it "
                 "(nothing else is touched), or choose another folder"
             )
+    if out.is_symlink() and not out.exists():
+        raise OutputError(
+            f"output {out}: is a symbolic link to {os.readlink(out)}, which does not exist; "
+            "it is neither followed nor replaced"
+        )
     where = _nearest_existing(out.absolute())
     if not where.is_dir():
         raise OutputError(f"output {out}: {where} is not a folder")
-    try:
-        probe = Path(tempfile.mkdtemp(prefix=_staging_name("probe"), suffix=STAGING_SUFFIX,
-                                      dir=where))  # fmt: skip
-    except OSError as exc:
-        raise OutputError(
-            f"output {out}: cannot write in {where} ({exc.strerror or exc})"
-        ) from None
-    probe.rmdir()
+    _probe(out, where)
+    for item in (*writes, MANIFEST_NAME):
+        target = out / item.rstrip("/")
+        if target.is_symlink():
+            raise OutputError(
+                f"output {out}: {target} is a symbolic link (to {os.readlink(target)}), where "
+                "this command writes; a link inside an output folder is neither followed nor "
+                "replaced"
+            )
+        if target.exists() and target.is_dir() != item.endswith("/"):
+            what = ("a folder, where this command writes a file" if target.is_dir()
+                    else "a file, where this command writes a folder")  # fmt: skip
+            raise OutputError(f"output {out}: {target} is {what}")
     return out
 
 
@@ -383,7 +456,8 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         name = out.absolute().name
         if parent.is_dir():  # what a killed earlier run of this output left
             for e in os.scandir(parent):
-                if (e.name.startswith(f".{name}.") and e.name.endswith(STAGING_SUFFIX)
+                if (e.name.startswith(f".{name[:STAGING_NAME_CHARS]}.")
+                        and e.name.endswith(STAGING_SUFFIX)
                         and not _staging_owner_alive(e.name)):  # fmt: skip
                     shutil.rmtree(e.path, ignore_errors=True)
         try:

@@ -9,6 +9,7 @@ from typing import Any
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
 __all__ = [
+    "COMPARISON_FILES",
     "add_pdf_argument",
     "add_precision_argument",
     "add_scenario_arguments",
@@ -23,6 +24,10 @@ __all__ = [
     "print_summary",
     "scenario_from_args",
 ]
+
+#: what every ``evaluate`` / ``compare`` / ``paper`` output holds (checked before computing:
+#: a folder or a symbolic link in their place is refused; ``auvpf.storage.check_output``)
+COMPARISON_FILES = ("metrics.json", "report.md")
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:

@@ -18,9 +18,10 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf compare``."""
+    from auvpf.cli.common import COMPARISON_FILES
     from auvpf.storage import check_output
 
-    check_output(args.out, args.overwrite)  # before any computing
+    check_output(args.out, args.overwrite, writes=COMPARISON_FILES)  # before computing
     pairs = [parse_named_policy(t) for t in args.controllers]
     names = [n for n, _ in pairs]
     dup = sorted({n for n in names if names.count(n) > 1})

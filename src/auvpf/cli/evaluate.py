@@ -19,10 +19,11 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf evaluate``."""
+    from auvpf.cli.common import COMPARISON_FILES
     from auvpf.control.pid import PID_VARIANTS
     from auvpf.storage import NAME_PATTERN, check_name, check_output
 
-    check_output(args.out, args.overwrite)  # before any computing
+    check_output(args.out, args.overwrite, writes=COMPARISON_FILES)  # before computing
     if args.name:
         name = check_name(args.name, "--name")  # a folder of the output: runs/<name>/
     elif args.policy in PID_VARIANTS:

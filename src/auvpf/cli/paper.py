@@ -84,7 +84,7 @@ def own_earlier_output(out: str | Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
-    from auvpf.cli.common import figure_formats
+    from auvpf.cli.common import COMPARISON_FILES, figure_formats
     from auvpf.control.policy import available_policies
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
     from auvpf.evaluation.scenarios import make_scenario
@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"auvpf paper: {args.out} holds only an earlier auvpf paper's output, unchanged: "
               "replacing it", file=sys.stderr)  # fmt: skip
         args.overwrite = True
-    check_output(args.out, args.overwrite)  # before any computing
+    check_output(args.out, args.overwrite, writes=COMPARISON_FILES)  # before computing
     shipped = set(available_policies())
     missing = [spec for name, spec in PAPER_CONTROLLERS.items()
                if spec != "pid" and spec not in shipped and name not in OPTIONAL]  # fmt: skip

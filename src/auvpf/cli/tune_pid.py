@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     from auvpf.storage import atomic_write, check_file_output
 
     if args.out:  # before the search: it takes minutes
-        check_file_output(args.out, args.overwrite)
+        check_file_output(args.out, args.overwrite, make_parent=False)
     evaluate = functools.partial(evaluate_gains, vehicle=args.vehicle or "remus100")
     res = tune_pid(evaluate, seed=args.seed, n_paths=args.paths, n_random=args.random,
                    rounds=args.rounds, max_time_s=args.max_time, log=log)  # fmt: skip

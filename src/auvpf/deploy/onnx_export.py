@@ -327,6 +327,9 @@ def export_onnx(
     if out.exists() and not overwrite:
         raise ValueError(f"--out {out}: the file exists; pass --overwrite to replace it")
     if not out.parent.is_dir():
+        above = next((p for p in out.parents if p.exists()), None)
+        if above is not None and not above.is_dir():
+            raise ValueError(f"--out {out}: {above} is a file, not a folder")
         raise FileNotFoundError(f"--out {out}: the folder {out.parent} does not exist")
     policy = load_policy(spec)
     files = _policy_files(spec)
