@@ -276,6 +276,8 @@ def start_run(
 
     seeds, parts = list(plan["seeds"]), list(plan["parts"])
     inits = init_dirs(Path(plan["init"]) if plan.get("init") else None, seeds)
+    for folder in inits or []:
+        check_init_config(folder, cfg)
     if cfg.train.validate_every:  # a bad validation scenario stops before anything is written
         from auvpf.training.validation import validation_scenario
 
@@ -341,6 +343,32 @@ def _resume(out: Path, command: str, quiet: bool) -> int:
     init = init_dirs(Path(plan["init"]), seeds) if plan.get("init") and not started else None
     train_seeds(cfg, dirs, seeds, plan["parts"], init=init, resume=True, quiet=quiet)
     return 0
+
+
+def check_init_config(folder: Path, cfg: Any) -> None:
+    """Refuse to start Part II from the Part I checkpoint in ``folder`` (``--init``) when
+    it was trained under other controller settings than this run's Part I (its
+    observation, scales, filter, guidance, Δt: ``auvpf.tasks.config.CONTROLLER_FIELDS``
+    and ``FIXED_CONTROLLER_FIELDS``): its networks and replay buffer hold another input."""
+    from auvpf.tasks.config import CONTROLLER_FIELDS, FIXED_CONTROLLER_FIELDS
+    from auvpf.training.checkpoint import read_checkpoint_meta
+    from auvpf.training.config import config_from_dict, task_config
+
+    meta = read_checkpoint_meta(folder)
+    recorded = meta.get("config")
+    if not isinstance(recorded, dict):
+        return
+    where = folder / "checkpoint.json"
+    theirs_cfg = config_from_dict(recorded, str(where))
+    theirs = task_config(theirs_cfg, theirs_cfg.part1).to_dict()
+    ours = task_config(cfg, cfg.part1).to_dict()
+    for key in (*CONTROLLER_FIELDS, *FIXED_CONTROLLER_FIELDS):
+        if theirs.get(key) != ours.get(key):
+            raise ValueError(
+                f"--init {folder.parent}: {where} was trained with task.{key} = "
+                f"{theirs.get(key)!r}, but this run has task.{key} = {ours.get(key)!r}; "
+                "Part II continues Part I's networks and replay buffer, which hold its input"
+            )
 
 
 def _check_config(out: Path, cfg: Any, seeds: Sequence[int]) -> None:
