@@ -46,3 +46,21 @@ def test_init_from_a_part1_at_another_time_step_is_refused(tmp_path, capsys):
     assert main(["train", "--part", "2", "--init", str(a), "--out", str(out), "--quiet"]) == 2
     assert "task.dt = 0.05, but this run has task.dt = 0.1" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_checkpoint_of_another_input_size_is_one_plain_line(tmp_path):
+    import io
+
+    import numpy as np
+    import pytest
+
+    from auvpf.training.checkpoint import CheckpointError, StoredCheckpoint, restore_checkpoint
+
+    buf = io.BytesIO()
+    np.savez(buf, **{"['kernel']": np.zeros((13, 4), np.float32)})
+    ckpt = StoredCheckpoint(tmp_path / "checkpoint.json", {"arrays": "c.npz"}, buf.getvalue())
+    with pytest.raises(CheckpointError) as exc:
+        restore_checkpoint(ckpt, {"kernel": np.zeros((10, 4), np.float32)})
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert "its array ['kernel'] is 13x4 float32, where this run's config makes 10x4" in msg

@@ -270,8 +270,10 @@ def restore_checkpoint(ckpt: StoredCheckpoint, template: Any) -> Any:
         ref = np.asarray(ref)
         if arr.shape != ref.shape or arr.dtype != ref.dtype:
             raise CheckpointError(
-                f"{npz}: array {name} has shape {arr.shape} {arr.dtype}, the run expects "
-                f"{ref.shape} {ref.dtype} (different config?)"
+                f"{npz}: was written under another agent or task: its array {name} is "
+                f"{'x'.join(map(str, arr.shape)) or 'a scalar'} {arr.dtype}, where this run's "
+                f"config makes {'x'.join(map(str, ref.shape)) or 'a scalar'} {ref.dtype} "
+                "(another network size, observation or buffer size)"
             )
         leaves.append(jnp.array(arr))
     return jax.tree_util.tree_unflatten(treedef, leaves)
