@@ -48,6 +48,7 @@ __all__ = [
     "RunLockError",
     "append_command",
     "atomic_write",
+    "check_fault_spec",
     "check_file_output",
     "check_name",
     "check_output",
@@ -74,6 +75,31 @@ TMP_SUFFIX = ".tmp"
 
 FAULT_ENV = "AUVPF_FAULT"
 _fault_hits: dict[str, int] = {}
+#: every fault point's name (``$AUVPF_FAULT`` naming another is refused at the start of
+#: every command, :func:`check_fault_spec`); an atomic write with ``fault=F`` has the
+#: points ``F-write`` and ``F-commit``
+FAULT_POINTS = (
+    *(f"{f}-{stage}" for f in ("checkpoint-npz", "checkpoint-json", "checkpoint-prev",
+                               "policy-npz", "policy-json") for stage in ("write", "commit")),
+    "export", "log-row", "output-swap", "sweep-trial", "validation-row",
+)  # fmt: skip
+
+
+def check_fault_spec() -> None:
+    """Refuse a ``$AUVPF_FAULT`` that names an unknown point or a count that is not a
+    positive integer (it would be ignored, and the test that set it would prove nothing)."""
+    spec = os.environ.get(FAULT_ENV)
+    if not spec:
+        return
+    for item in spec.split(","):
+        point, _, n = item.strip().partition("=")
+        if point not in FAULT_POINTS:
+            raise ValueError(
+                f"${FAULT_ENV} = {spec!r}: {point!r} is not a fault point "
+                f"(known: {', '.join(FAULT_POINTS)})"
+            )
+        if n and not (n.isdigit() and int(n) >= 1):
+            raise ValueError(f"${FAULT_ENV} = {spec!r}: {item.strip()!r}: N must be >= 1")
 
 
 class OutputError(ValueError):

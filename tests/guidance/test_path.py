@@ -43,7 +43,7 @@ def test_each_format_loads_the_same_path(tmp_path, fmt):
     [
         ("x,y,z\n0,0,0\n", "at least two points"),
         ("x,y,z\n0,0,0\n1,2\n", "row 2 has 2 columns"),
-        ("x,y\n0,0\n1,1\n", "row 1 must be the header 'x,y,z'"),
+        ("x,y\n0,0\n1,1\n", "line 1 must be the header 'x,y,z'"),
         ("x,y,z\n0,0,0\n1,nan,2\n", "row 2 has a non-finite value"),
         ("x,y,z\n0,0,0\n5,5,5\n5,5,5\n", "row 3 repeats row 2"),
         ("x,y,z\n0,0,0\n1,a,2\n", "row 2 is not numeric"),

@@ -105,7 +105,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        from auvpf.storage import check_fault_spec
+
+        check_fault_spec()
         return int(args.func(args) or 0)
+    except KeyboardInterrupt:  # Ctrl-C: one line, the shell's status for SIGINT
+        print(f"auvpf {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (ValueError, FileNotFoundError, KeyError) as exc:
         # one line, whatever the message (a parser's may run to several)
         print(f"auvpf {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)

@@ -15,6 +15,7 @@ __all__ = [
     "add_scenario_arguments",
     "add_trajectory_argument",
     "add_vehicle_argument",
+    "cli_value",
     "compare_and_report",
     "figure_formats",
     "int_range",
@@ -28,6 +29,15 @@ __all__ = [
 #: what every ``evaluate`` / ``compare`` / ``paper`` output holds (checked before computing:
 #: a folder or a symbolic link in their place is refused; ``auvpf.storage.check_output``)
 COMPARISON_FILES = ("metrics.json", "report.md")
+
+
+def cli_value(text: str) -> Any:
+    """The value of a command line's ``KEY=VALUE`` (``auvpf.mapping.read_value``: JSON,
+    else the text), with ``none`` read as JSON's ``null`` (what the messages of an unset
+    field such as ``task.turn_speed`` call it)."""
+    from auvpf.mapping import read_value
+
+    return None if text.strip().lower() == "none" else read_value(text)
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
@@ -149,6 +159,12 @@ def parse_seed_list(text: str, option: str = "--seeds") -> list[int]:
 
 def scenario_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~auvpf.evaluation.scenarios.Scenario` the options describe."""
+    fixed = str(args.scenario) == "paper" or str(args.scenario).startswith("suite:")
+    if fixed and getattr(args, "seed_start", PART2_SEED_START) != PART2_SEED_START:
+        raise ValueError(
+            f"--seed-start {args.seed_start}: scenario {args.scenario!r} has fixed paths and "
+            "seeds of its own (--seed-start is for part2 and path files)"
+        )
     return make_scenario(args.scenario, seeds=args.seeds, seed_start=args.seed_start,
                          current=parse_current(args.current), max_time_s=args.max_time,
                          vehicle=args.vehicle)  # fmt: skip

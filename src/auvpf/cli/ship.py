@@ -19,7 +19,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``auvpf ship``."""
     from auvpf.storage import invoked_command
 
-    change = ship.parse_guidance_change(args.guidance_change or [])  # checked before scoring
+    items = [f"{k}=null" if v.strip().lower() == "none" else f"{k}={v}"
+             for k, _, v in (i.partition("=") for i in args.guidance_change or [])]  # fmt: skip
+    change = ship.parse_guidance_change(items)  # checked before scoring
+    # a number is stored as the float it is (``guidance_gain=5`` is 5.0, as in a config)
+    change = {k: float(v) if type(v) is int else v for k, v in change.items()}
     _check_runs(args.runs)
     _check_out_dir(Path(args.out_dir))
     ship.ship_policy(

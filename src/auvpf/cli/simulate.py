@@ -70,8 +70,9 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--action",
         type=_parse_action,
-        default=(0.0, 0.0, 0.0),
-        help="constant action in [-1,1]^3 (default 0,0,0 = tau_u 5 N, no torque)",
+        default=None,
+        help="constant action in [-1,1]^3 (default 0,0,0 = tau_u 5 N, no torque); "
+        "not with --controller zero",
     )
     from auvpf.cli.common import MAX_SEED, MAX_TIME_S, int_range
 
@@ -113,6 +114,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    if args.controller == "zero" and args.action is not None:
+        raise ValueError(
+            f"--action {','.join(f'{a:g}' for a in args.action)}: --controller zero applies "
+            "no thrust and no torque; give --controller constant for a fixed action"
+        )
     out = check_output(args.out, args.overwrite)  # before any computing
     kwargs: dict[str, Any] = {}
     if args.current is not None:
@@ -127,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
         env_id = "auvpf/PathFollowing-v0"
         kwargs["waypoints"] = args.scenario
     env = gym.make(env_id, max_episode_steps=args.steps, **kwargs)
-    action = ZERO_ACTION if args.controller == "zero" else args.action
+    action = ZERO_ACTION if args.controller == "zero" else (args.action or (0.0, 0.0, 0.0))
     traj = rollout(ConstantController(action), env, seed=args.seed,
                    meta={"controller": args.controller, "scenario": args.scenario,
                          **({"vehicle": args.vehicle} if args.vehicle else {})})  # fmt: skip

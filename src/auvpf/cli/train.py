@@ -89,7 +89,7 @@ def _command(args: argparse.Namespace) -> str:
 
 def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     """The config overrides of ``--set``, ``--vehicle`` and the per-part budget options."""
-    from auvpf.mapping import read_value
+    from auvpf.cli.common import cli_value
 
     ov: dict[str, dict[str, Any]] = {}
     for item in args.set:
@@ -97,7 +97,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         section, dot, name = key.partition(".")
         if not sep or not dot:
             raise ValueError(f"--set expects SECTION.KEY=VALUE, got '{item}'")
-        ov.setdefault(section, {})[name] = read_value(value)
+        ov.setdefault(section, {})[name] = cli_value(value)
     if args.vehicle is not None:
         from auvpf.vehicle.params import available_vehicles, load_vehicle
 

@@ -67,9 +67,22 @@ def build_core(
         if kind not in ("path", "fixed"):
             raise ConfigError(f"waypoints= is only for auvpf/PathFollowing-v0, not {kind!r}")
         if isinstance(waypoints, str | Path):
-            wp = load_waypoints(waypoints)
+            wp = load_waypoints(waypoints)  # refuses a waypoint above the surface too
         else:
             wp = validate_waypoints(waypoints)
+            above = np.flatnonzero(wp[:, 2] < 0.0)
+            if above.size:
+                i = int(above[0])
+                raise ConfigError(
+                    f"waypoints: row {i + 1} has z = {wp[i, 2]:.10g} m, above the sea surface "
+                    "(z is depth, NED, positive down: z >= 0)"
+                )
+        if np.all(np.linalg.norm(wp[1:] - wp[0], axis=1) <= cfg.switch_radius):
+            raise ConfigError(
+                f"{waypoints if isinstance(waypoints, str | Path) else 'waypoints'}: every "
+                f"waypoint is within {cfg.switch_radius:g} m of the start P0 (the acceptance "
+                "radius R_T), so a run would end at its first step"
+            )
         return make_core("fixed", cfg, vehicle, wp)
     return make_core(kind, cfg, vehicle)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +68,19 @@ def path_length(waypoints: Any) -> float:
     return float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
 
 
+def _has_complex(data: Any) -> bool:
+    """Whether a (nested) table of waypoints holds a complex number (which ``float``
+    conversion would silently cut to its real part)."""
+    if isinstance(data, complex):
+        return True
+    if isinstance(data, np.ndarray):
+        return bool(np.iscomplexobj(data)) or (data.dtype == object and any(
+            _has_complex(v) for v in data.ravel()))  # fmt: skip
+    if isinstance(data, list | tuple):
+        return any(_has_complex(v) for v in data)
+    return False
+
+
 def validate_waypoints(waypoints: Any, source: str = "waypoints") -> np.ndarray:
     """Check a path and return it as a float64 array of shape (N, 3).
 
@@ -74,6 +88,8 @@ def validate_waypoints(waypoints: Any, source: str = "waypoints") -> np.ndarray:
     two points, a wrong number of columns, a non-finite value or two equal
     consecutive points.
     """
+    if _has_complex(waypoints):
+        raise PathFileError(f"{source}: waypoints must be real numbers, got a complex value")
     try:
         wp = np.asarray(waypoints, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -107,23 +123,35 @@ def validate_waypoints(waypoints: Any, source: str = "waypoints") -> np.ndarray:
     return wp
 
 
+#: a CSV number: decimal or scientific notation (``float`` alone would also take ``5_0``
+#: as 50, ``nan`` and ``inf``, which are refused here or by the finite check)
+_CSV_NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*|\s*[+-]?(nan|inf)\s*", re.I)
+
+
 def _rows_from_csv(path: Path) -> list[list[float]]:
+    """The waypoints of a CSV file. Messages name the waypoint's row (row 1 = the first
+    waypoint, P0, as in the other formats) and its line in the file (the header is
+    line 1)."""
     with path.open(newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
-        rows = [r for r in reader if r and any(c.strip() for c in r)]
+        rows = [(reader.line_num, r) for r in reader if r and any(c.strip() for c in r)]
     if not rows:
         raise PathFileError(f"{path}: empty file")
-    header = [c.strip().lower() for c in rows[0]]
+    line, first = rows[0]
+    header = [c.strip().lower() for c in first]
     if header != ["x", "y", "z"]:
-        raise PathFileError(f"{path}: row 1 must be the header 'x,y,z', got {','.join(rows[0])!r}")
+        raise PathFileError(
+            f"{path}: line {line} must be the header 'x,y,z', got {','.join(first)!r}"
+        )
     out: list[list[float]] = []
-    for i, row in enumerate(rows[1:], start=1):
+    for i, (line, row) in enumerate(rows[1:], start=1):
         if len(row) != 3:
-            raise PathFileError(f"{path}: row {i} has {len(row)} columns, expected 3 (x, y, z)")
-        try:
-            out.append([float(c) for c in row])
-        except ValueError:
-            raise PathFileError(f"{path}: row {i} is not numeric: {','.join(row)!r}") from None
+            raise PathFileError(
+                f"{path}: row {i} has {len(row)} columns, expected 3 (x, y, z) (line {line})"
+            )
+        if not all(_CSV_NUMBER.fullmatch(c) for c in row):
+            raise PathFileError(f"{path}: row {i} is not numeric: {','.join(row)!r} (line {line})")
+        out.append([float(c) for c in row])
     return out
 
 
