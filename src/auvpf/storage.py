@@ -258,8 +258,16 @@ NAME_MAX = 255
 
 
 def _check_name_lengths(out: Path) -> None:
-    """Refuse a path with a name longer than :data:`NAME_MAX` bytes (which the file system
-    would refuse only when the command writes, after its computing)."""
+    """Refuse a path with a name longer than :data:`NAME_MAX` bytes, or one that is not
+    UTF-8 text (which the file system, or the outputs that record the path, would refuse
+    only when the command writes, after its computing)."""
+    try:  # the outputs record their own path as UTF-8 text (metrics.json, report.md)
+        str(out).encode("utf-8")
+    except UnicodeEncodeError:
+        raise OutputError(
+            f"output {str(out)!a}: the name is not UTF-8 text (its bytes were read under "
+            "an ASCII locale such as LC_ALL=C); use a UTF-8 locale or an ASCII name"
+        ) from None
     for part in out.parts:
         size = len(os.fsencode(part))
         if size > NAME_MAX:

@@ -118,3 +118,17 @@ def test_ctrl_c_is_one_line_and_exit_status_130(tmp_path):
     assert "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == "auvpf simulate: interrupted"
     assert not (tmp_path / "o").exists()
+
+
+def test_a_non_ascii_out_under_an_ascii_locale_is_refused_before_computing(tmp_path):
+    env = {**os.environ, "LC_ALL": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
+    out = tmp_path / "ü"
+    proc = subprocess.run(
+        [sys.executable, "-m", "auvpf.cli", "evaluate", "--policy", "pid", "--scenario", "paper",
+         "--max-time", "5", "--out", str(out)],
+        capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "engine:" not in proc.stderr  # nothing computed
+    assert "the name is not UTF-8 text" in proc.stderr.strip().splitlines()[-1]
+    assert not out.exists()
