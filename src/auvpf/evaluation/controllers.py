@@ -196,8 +196,9 @@ def _check_fixed_fields(name: str, policy: Any, core: Any) -> None:
         if isinstance(got, bool) or not isinstance(got, int | float) or abs(got - want) > 1e-12:
             raise ValueError(
                 f"controller {name}: {where} was trained with task.{key} = {got!r}, but the "
-                f"scenario steps at {key} = {want!r} (a policy acts at its own control step; "
-                "evaluate it at the step it was trained for, or retrain it)"
+                f"scenario steps at {key} = {want!r} (a policy acts at its own control step, "
+                "which the scenario cannot follow: retrain it at the scenario's, or run it in "
+                "an env built with its own)"
             )
 
 
