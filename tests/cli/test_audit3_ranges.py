@@ -47,3 +47,17 @@ def test_an_actuator_limit_above_the_vehicles_weight_is_refused(tmp_path, field,
     msg = str(exc.value)
     assert msg.startswith(f"{f}: field limits.{field} = {value!r} is beyond the physical range")
     assert "±299" in msg
+
+
+def test_train_refuses_a_step_its_validation_scenario_would_refuse(tmp_path, capsys):
+    """A run validated periodically on a scenario of Δt 0.1 s cannot be at 0.05 s: the
+    first validation would refuse its policy after training had started."""
+    out = tmp_path / "r"
+    code = main(["train", "--set", "task.dt=0.05", "--set", "train.validate_every=100",
+                 "--out", str(out), "--quiet"])  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    (line,) = [ln for ln in err.splitlines() if ln.startswith("auvpf train: error:")]
+    assert "task.dt = 0.05: train.validate_every = 100 scores the policy" in line
+    assert not out.exists()

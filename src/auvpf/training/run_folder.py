@@ -281,7 +281,9 @@ def start_run(
     if cfg.train.validate_every:  # a bad validation scenario stops before anything is written
         from auvpf.training.validation import validation_scenario
 
-        validation_scenario(cfg.train)
+        _check_step(cfg, validation_scenario(cfg.train))
+    else:
+        _check_step(cfg, None)
     lock = open_new_run(out, overwrite, command)
     try:
         append_command(out, command)
@@ -343,6 +345,35 @@ def _resume(out: Path, command: str, quiet: bool) -> int:
     init = init_dirs(Path(plan["init"]), seeds) if plan.get("init") and not started else None
     train_seeds(cfg, dirs, seeds, plan["parts"], init=init, resume=True, quiet=quiet)
     return 0
+
+
+def _check_step(cfg: Any, scenario: Any) -> None:
+    """A run at another control step Δt than the evaluation's: refused when its periodic
+    validation would score it on ``scenario`` (which refuses a policy of another step,
+    ``auvpf.evaluation.controllers.check_compatible``), else told once that ``evaluate``,
+    ``compare`` and ``ship`` will refuse its policies (``export`` and the Gymnasium envs
+    take them)."""
+    from auvpf.tasks.config import TaskConfig
+    from auvpf.training.config import task_config
+
+    dt = task_config(cfg, cfg.part2).dt
+    base = (scenario.env_kwargs.get("config") if scenario is not None else None) or TaskConfig()
+    if abs(dt - base.dt) <= 1e-12:
+        return
+    if scenario is not None:
+        raise ValueError(
+            f"task.dt = {dt!r}: train.validate_every = {cfg.train.validate_every} scores the "
+            f"policy on train.validate_scenario = {cfg.train.validate_scenario!r}, which steps "
+            f"at {base.dt:g} s and cannot follow another step; set task.dt = {base.dt:g} or "
+            "train.validate_every = 0"
+        )
+    from auvpf.training.pool import is_child
+
+    if is_child():  # the parent said it
+        return
+    _say(f"note: task.dt = {dt!r} s: auvpf's evaluation scenarios step at {base.dt:g} s, so "
+         "evaluate, compare and ship will refuse this run's policies (export and the "
+         "Gymnasium envs built with its task take them)")  # fmt: skip
 
 
 def check_init_config(folder: Path, cfg: Any) -> None:
