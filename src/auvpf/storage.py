@@ -639,6 +639,7 @@ def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
                 folder.rmdir()
         raise
     fsync_dir(out)
+    (stage / SWAP_NAME).unlink()  # the commit point: from here on a kill leaves it whole
     left = sorted(n for n in old if n not in {str(f) for f in files} and (out / n).is_file())
     if left:
         print(
