@@ -10,6 +10,7 @@ import pytest
 
 from auvpf.cli import main
 from auvpf.control.policy import available_policies, load_policy
+from auvpf.tasks.config import TaskConfig
 from auvpf.training.ship import (
     median_index,
     parse_guidance_change,
@@ -251,7 +252,14 @@ def test_shipped_recipe_policies_record_their_observation_and_the_snapshot_rule(
     policy = load_policy(name)
     assert policy.algorithm == name
     assert policy.obs_size == 13 and policy.meta["observation"] == "invariant_tau"
-    assert policy.task_overrides == {"observation": "invariant_tau", "theta_d_max": 0.5236}
+    overrides = policy.task_overrides
+    assert {k: overrides.pop(k) for k in ("observation", "theta_d_max")} == {
+        "observation": "invariant_tau", "theta_d_max": 0.5236,
+    }  # fmt: skip
+    # the rest of the controller's fields (filter, scales, lookahead) are the defaults
+    defaults = TaskConfig().to_dict()
+    assert overrides == {k: defaults[k] for k in overrides}
+    assert set(overrides) == {"lookahead", "filter_time_constant", "filter_surge", "obs_max"}
     ship = policy.meta["shipping"]
     assert "suite:val" in ship["rule"] and "snapshot" in ship["rule"]
     assert "test" not in ship["rule"]
