@@ -48,6 +48,7 @@ __all__ = [
     "RunLockError",
     "append_command",
     "atomic_write",
+    "check_fault_spec",
     "check_file_output",
     "check_name",
     "check_output",
@@ -74,6 +75,31 @@ TMP_SUFFIX = ".tmp"
 
 FAULT_ENV = "AUVPF_FAULT"
 _fault_hits: dict[str, int] = {}
+#: every fault point's name (``$AUVPF_FAULT`` naming another is refused at the start of
+#: every command, :func:`check_fault_spec`); an atomic write with ``fault=F`` has the
+#: points ``F-write`` and ``F-commit``
+FAULT_POINTS = (
+    *(f"{f}-{stage}" for f in ("checkpoint-npz", "checkpoint-json", "checkpoint-prev",
+                               "policy-npz", "policy-json") for stage in ("write", "commit")),
+    "export", "log-row", "output-swap", "sweep-trial", "validation-row",
+)  # fmt: skip
+
+
+def check_fault_spec() -> None:
+    """Refuse a ``$AUVPF_FAULT`` that names an unknown point or a count that is not a
+    positive integer (it would be ignored, and the test that set it would prove nothing)."""
+    spec = os.environ.get(FAULT_ENV)
+    if not spec:
+        return
+    for item in spec.split(","):
+        point, _, n = item.strip().partition("=")
+        if point not in FAULT_POINTS:
+            raise ValueError(
+                f"${FAULT_ENV} = {spec!r}: {point!r} is not a fault point "
+                f"(known: {', '.join(FAULT_POINTS)})"
+            )
+        if n and not (n.isdigit() and int(n) >= 1):
+            raise ValueError(f"${FAULT_ENV} = {spec!r}: {item.strip()!r}: N must be >= 1")
 
 
 class OutputError(ValueError):
@@ -182,16 +208,73 @@ def check_name(name: str, what: str = "name") -> str:
 
 
 def check_file_output(
-    path: str | Path, overwrite: bool = False, option: str = "--overwrite"
+    path: str | Path,
+    overwrite: bool = False,
+    option: str = "--overwrite",
+    make_parent: bool = True,
 ) -> Path:
-    """Refuse an output file before any computing: a folder, or an existing file unless
-    ``overwrite`` (:class:`OutputError`, one line naming it); returns it as a Path."""
+    """Refuse an output file before any computing (:class:`OutputError`, one line naming
+    it); returns it as a Path.
+
+    Refused: a folder; an existing file unless ``overwrite``; a symbolic link (neither
+    followed nor replaced); a folder that does not exist (unless ``make_parent``: the
+    command makes it), a file where its folder goes, a folder where no file can be
+    created, a name too long for the file system."""
     path = Path(path)
+    _check_name_lengths(path)
     if path.is_dir():
         raise OutputError(f"output {path}: is a folder, where this command writes a file")
     if (path.exists() or path.is_symlink()) and not overwrite:
         raise OutputError(f"output {path}: the file exists; pass {option} to replace it")
+    if path.is_symlink():
+        raise OutputError(
+            f"output {path}: is a symbolic link (to {os.readlink(path)}); it is neither "
+            "followed nor replaced: remove it or choose another name"
+        )
+    where = _nearest_existing(path.absolute().parent)
+    if not where.is_dir():
+        raise OutputError(f"output {path}: {where} is a file, not a folder")
+    if make_parent is False and where != path.absolute().parent:
+        raise OutputError(f"output {path}: the folder {path.parent} does not exist")
+    _probe(path, where)
     return path
+
+
+def _probe(out: Path, where: Path) -> None:
+    """Refuse ``out`` when no file can be created in the folder ``where`` (read-only, no
+    permission), or when its name is too long for the file system."""
+    try:
+        probe = Path(tempfile.mkdtemp(prefix=_staging_name("probe"), suffix=STAGING_SUFFIX,
+                                      dir=where))  # fmt: skip
+    except OSError as exc:
+        raise OutputError(
+            f"output {out}: cannot write in {where} ({exc.strerror or exc})"
+        ) from None
+    probe.rmdir()
+
+
+#: the longest file name [bytes] (Linux's NAME_MAX, and macOS's)
+NAME_MAX = 255
+
+
+def _check_name_lengths(out: Path) -> None:
+    """Refuse a path with a name longer than :data:`NAME_MAX` bytes, or one that is not
+    UTF-8 text (which the file system, or the outputs that record the path, would refuse
+    only when the command writes, after its computing)."""
+    try:  # the outputs record their own path as UTF-8 text (metrics.json, report.md)
+        str(out).encode("utf-8")
+    except UnicodeEncodeError:
+        raise OutputError(
+            f"output {str(out)!a}: the name is not UTF-8 text (its bytes were read under "
+            "an ASCII locale such as LC_ALL=C); use a UTF-8 locale or an ASCII name"
+        ) from None
+    for part in out.parts:
+        size = len(os.fsencode(part))
+        if size > NAME_MAX:
+            raise OutputError(
+                f"output {out}: a name in it is {size} bytes long, longer than the "
+                f"{NAME_MAX} bytes a file name may have"
+            )
 
 
 def invoked_command() -> str:
@@ -264,8 +347,13 @@ def remove_stale_temporaries(
     return removed
 
 
+#: the longest part of an output's name that its staging folder's name repeats (so that
+#: ``.<name>.<pid>.<random>.auvpf-staging`` fits a file name's 255 bytes)
+STAGING_NAME_CHARS = 60
+
+
 def _staging_name(name: str) -> str:
-    return f".{name}.{os.getpid()}."
+    return f".{name[:STAGING_NAME_CHARS]}.{os.getpid()}."
 
 
 def _staging_owner_alive(dirname: str) -> bool:
@@ -306,14 +394,23 @@ def _visible_entries(folder: Path) -> list[str]:
     )  # fmt: skip
 
 
-def check_output(out: str | Path, overwrite: bool = False, option: str = "--overwrite") -> Path:
+def check_output(
+    out: str | Path,
+    overwrite: bool = False,
+    option: str = "--overwrite",
+    writes: tuple[str, ...] = (),
+) -> Path:
     """Refuse an output folder before any computing; returns it as a Path.
 
     Refused (:class:`OutputError`, one line naming the folder): a path that exists
     and is not a folder; an existing non-empty folder unless ``overwrite``; a
-    folder where no file can be created (read-only, no permission).
+    folder where no file can be created (read-only, no permission); a dangling symbolic
+    link; a name too long for the file system. ``writes`` names what the command writes
+    there (``"metrics.json"``, ``"runs/"`` for a folder): a folder where a file goes, a
+    file where a folder goes and a symbolic link at any of them are refused too.
     """
     out = Path(out)
+    _check_name_lengths(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"output {out}: exists and is not a folder")
     if out.is_dir():
@@ -325,17 +422,27 @@ def check_output(out: str | Path, overwrite: bool = False, option: str = "--over
                 "command's files in it "
                 "(nothing else is touched), or choose another folder"
             )
+    if out.is_symlink() and not out.exists():
+        raise OutputError(
+            f"output {out}: is a symbolic link to {os.readlink(out)}, which does not exist; "
+            "it is neither followed nor replaced"
+        )
     where = _nearest_existing(out.absolute())
     if not where.is_dir():
         raise OutputError(f"output {out}: {where} is not a folder")
-    try:
-        probe = Path(tempfile.mkdtemp(prefix=_staging_name("probe"), suffix=STAGING_SUFFIX,
-                                      dir=where))  # fmt: skip
-    except OSError as exc:
-        raise OutputError(
-            f"output {out}: cannot write in {where} ({exc.strerror or exc})"
-        ) from None
-    probe.rmdir()
+    _probe(out, where)
+    for item in (*writes, MANIFEST_NAME):
+        target = out / item.rstrip("/")
+        if target.is_symlink():
+            raise OutputError(
+                f"output {out}: {target} is a symbolic link (to {os.readlink(target)}), where "
+                "this command writes; a link inside an output folder is neither followed nor "
+                "replaced"
+            )
+        if target.exists() and target.is_dir() != item.endswith("/"):
+            what = ("a folder, where this command writes a file" if target.is_dir()
+                    else "a file, where this command writes a folder")  # fmt: skip
+            raise OutputError(f"output {out}: {target} is {what}")
     return out
 
 
@@ -373,6 +480,9 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     out = check_output(out, overwrite)
     existed = out.is_dir()
     if existed:
+        for e in os.scandir(out):  # a swap that a killed command left half done: undone
+            if e.name.endswith(STAGING_SUFFIX) and not _staging_owner_alive(e.name):
+                roll_back_stale_swap(Path(e.path), out)
         remove_stale_temporaries(out, recursive=False)
         stage = make_staging(out, "output")
     else:
@@ -380,7 +490,8 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
         name = out.absolute().name
         if parent.is_dir():  # what a killed earlier run of this output left
             for e in os.scandir(parent):
-                if (e.name.startswith(f".{name}.") and e.name.endswith(STAGING_SUFFIX)
+                if (e.name.startswith(f".{name[:STAGING_NAME_CHARS]}.")
+                        and e.name.endswith(STAGING_SUFFIX)
                         and not _staging_owner_alive(e.name)):  # fmt: skip
                     shutil.rmtree(e.path, ignore_errors=True)
         try:
@@ -409,9 +520,29 @@ def staged_output(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
             shutil.rmtree(stage, ignore_errors=True)
 
 
-def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
-    # check every target first: nothing moves unless everything can
+def _link_in(out: Path, rel: Path) -> Path | None:
+    """The first symbolic link on the way from ``out`` to ``out / rel`` (``rel`` itself
+    included), or None."""
+    here = out
+    for part in rel.parts:
+        here = here / part
+        if here.is_symlink():
+            return here
+    return None
+
+
+def _check_targets(stage: Path, out: Path, files: list[Path]) -> None:
+    """Every target of ``files`` in ``out`` can take its file: no folder where a file goes,
+    no file where a folder goes, and no symbolic link on the way (a link inside an output
+    folder is neither followed nor replaced)."""
     for f in files:
+        link = _link_in(out, f)
+        if link is not None:
+            raise OutputError(
+                f"output {out}: {link} is a symbolic link (to {os.readlink(link)}), where this "
+                "command writes; a link inside an output folder is neither followed nor "
+                "replaced: remove it or choose another folder; nothing was written"
+            )
         target = out / f
         if target.is_dir():
             raise OutputError(
@@ -424,12 +555,91 @@ def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
                     f"output {out}: {out / parent} is a file, where this command writes a "
                     "folder; nothing was written"
                 )
-    old = _read_manifest(out).get("files", {})
-    for f in files:
-        (out / f).parent.mkdir(parents=True, exist_ok=True)
-        os.replace(stage / f, out / f)
-    os.replace(stage / MANIFEST_NAME, out / MANIFEST_NAME)
+    device = os.stat(stage).st_dev
+    for folder in sorted({out / p for f in files for p in f.parents}):
+        if folder.is_dir() and os.stat(folder).st_dev != device:
+            raise OutputError(
+                f"output {out}: {folder} is on another file system (a mount point), where "
+                "this command's files cannot be renamed into place; nothing was written"
+            )
+    if (out / MANIFEST_NAME).is_symlink() or (out / MANIFEST_NAME).is_dir():
+        raise OutputError(
+            f"output {out}: {out / MANIFEST_NAME} is not a plain file; nothing was written"
+        )
+
+
+#: in a staging folder: the swap under way (the files it replaces and those it adds)
+SWAP_NAME = ".swap.json"
+#: in a staging folder: hard links to the files the swap replaces (their old versions)
+ASIDE_NAME = ".replaced"
+
+
+def _keep_aside(src: Path, dst: Path) -> None:
+    """``dst`` becomes the old version of ``src``: a hard link (free), else a copy."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:  # a file system without hard links
+        shutil.copy2(src, dst, follow_symlinks=False)
+
+
+def _undo_swap(stage: Path, out: Path, entries: list[tuple[str, bool]]) -> None:
+    """Put ``out`` back as it was before a swap from ``stage`` began: each replaced file's
+    old version back, each added file removed (``entries``: relative path, had an old
+    file)."""
+    for name, had in reversed(entries):
+        with contextlib.suppress(OSError):
+            if had and (stage / ASIDE_NAME / name).exists():
+                os.replace(stage / ASIDE_NAME / name, out / name)
+            elif not had and not (stage / name).exists() and (out / name).is_file():
+                (out / name).unlink()  # it was moved in from the stage: this command's
+
+
+def roll_back_stale_swap(stage: Path, out: Path) -> bool:
+    """Undo the swap that a killed command left half done in its staging folder ``stage``
+    (inside ``out``); returns whether there was one."""
+    try:
+        entries = json.loads((stage / SWAP_NAME).read_text(encoding="utf-8"))["entries"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    _undo_swap(stage, out, [(str(n), bool(h)) for n, h in entries])
     fsync_dir(out)
+    return True
+
+
+def _move_into(stage: Path, out: Path, files: list[Path]) -> None:
+    """Swap the staged output set into ``out`` whole, or not at all.
+
+    Every target is checked first (:func:`_check_targets`). The swap's list is written
+    (the staging folder's ``.swap.json``) and each file it replaces is kept aside as a
+    hard link, so that a failure part-way puts every file back, and a kill part-way is
+    put back by the next command that writes there (:func:`roll_back_stale_swap`)."""
+    _check_targets(stage, out, files)
+    old = _read_manifest(out).get("files", {})
+    names = [*(str(f) for f in files), MANIFEST_NAME]
+    entries = [(n, (out / n).exists()) for n in names]
+    for n, had in entries:
+        if had:
+            _keep_aside(out / n, stage / ASIDE_NAME / n)
+    atomic_write(stage / SWAP_NAME, json.dumps({"entries": entries}) + "\n")
+    made: list[Path] = []  # folders created in out, in creation order
+    try:
+        for n in names:
+            for parent in reversed(Path(n).parents):
+                if str(parent) != "." and not (out / parent).exists():
+                    (out / parent).mkdir()
+                    made.append(out / parent)
+            if fault_point("output-swap"):
+                crash()
+            os.replace(stage / n, out / n)
+    except BaseException:
+        _undo_swap(stage, out, entries)
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
+    fsync_dir(out)
+    (stage / SWAP_NAME).unlink()  # the commit point: from here on a kill leaves it whole
     left = sorted(n for n in old if n not in {str(f) for f in files} and (out / n).is_file())
     if left:
         print(

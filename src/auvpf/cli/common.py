@@ -9,11 +9,13 @@ from typing import Any
 from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_current
 
 __all__ = [
+    "COMPARISON_FILES",
     "add_pdf_argument",
     "add_precision_argument",
     "add_scenario_arguments",
     "add_trajectory_argument",
     "add_vehicle_argument",
+    "cli_value",
     "compare_and_report",
     "figure_formats",
     "int_range",
@@ -24,12 +26,28 @@ __all__ = [
     "scenario_from_args",
 ]
 
+#: what every ``evaluate`` / ``compare`` / ``paper`` output holds (checked before computing:
+#: a folder or a symbolic link in their place is refused; ``auvpf.storage.check_output``)
+COMPARISON_FILES = ("metrics.json", "report.md")
+
+
+def cli_value(text: str) -> Any:
+    """The value of a command line's ``KEY=VALUE`` (``auvpf.mapping.read_value``: JSON,
+    else the text), with ``none`` read as JSON's ``null`` (what the messages of an unset
+    field such as ``task.turn_speed`` call it)."""
+    from auvpf.mapping import read_value
+
+    return None if text.strip().lower() == "none" else read_value(text)
+
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     """The scenario and output options shared by ``evaluate`` and ``compare``."""
-    p.add_argument("--scenario", required=True, metavar="paper|part2|FILE",
-                   help="the paper's test path, seeded Part II random paths, or a path file "
-                        "(CSV x,y,z / YAML / JSON, start point first)")  # fmt: skip
+    p.add_argument("--scenario", required=True, metavar="paper|part2|suite:NAME|FILE",
+                   help="the paper's test path, seeded Part II random paths, a suite "
+                        "(suite:val, suite:test: multi-leg paths; suite:families-val, "
+                        "suite:families-test, suite:FAMILY-val: the path families, "
+                        "docs/evaluation.md), or a path file (CSV x,y,z / YAML / JSON, "
+                        "start point first)")  # fmt: skip
     p.add_argument("--seeds", type=int_range(1, MAX_RUNS, "runs"), default=None, metavar="N",
                    help=f"number of runs, 1 to {MAX_RUNS} (part2: default 10; a FILE: "
                         "default 1)")  # fmt: skip
@@ -144,6 +162,12 @@ def parse_seed_list(text: str, option: str = "--seeds") -> list[int]:
 
 def scenario_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~auvpf.evaluation.scenarios.Scenario` the options describe."""
+    fixed = str(args.scenario) == "paper" or str(args.scenario).startswith("suite:")
+    if fixed and getattr(args, "seed_start", PART2_SEED_START) != PART2_SEED_START:
+        raise ValueError(
+            f"--seed-start {args.seed_start}: scenario {args.scenario!r} has fixed paths and "
+            "seeds of its own (--seed-start is for part2 and path files)"
+        )
     return make_scenario(args.scenario, seeds=args.seeds, seed_start=args.seed_start,
                          current=parse_current(args.current), max_time_s=args.max_time,
                          vehicle=args.vehicle)  # fmt: skip

@@ -126,4 +126,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
-    p.set_defaults(func=run, seed_start=0)
+    from auvpf.evaluation.scenarios import PART2_SEED_START
+
+    p.set_defaults(func=run, seed_start=PART2_SEED_START)  # a file's seeded runs: part2's

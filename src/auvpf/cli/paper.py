@@ -60,7 +60,8 @@ def own_earlier_output(out: str | Path) -> bool:
 
     True when its ``metrics.json`` was written by ``auvpf paper``, every file in it is one
     that its output manifest (``.auvpf-output.json``) lists, none is missing, and each
-    still has the recorded SHA-256: nothing in it is a user's. Such a folder is replaced
+    still has the recorded SHA-256, and none is a symbolic link: nothing in it is a
+    user's. Such a folder is replaced
     by a re-run without ``--overwrite``; any other non-empty folder still needs it.
     """
     out = Path(out)
@@ -71,7 +72,10 @@ def own_earlier_output(out: str | Path) -> bool:
         return False
     if not (isinstance(files, dict) and str(command).startswith("auvpf paper")):
         return False
-    present = {p.relative_to(out).as_posix() for p in out.rglob("*") if not p.is_dir()}
+    entries = list(out.rglob("*"))
+    if any(p.is_symlink() for p in entries):  # a link is the user's, never an earlier output
+        return False
+    present = {p.relative_to(out).as_posix() for p in entries if not p.is_dir()}
     if present - {".auvpf-output.json"} != set(files):
         return False
     for name, digest in files.items():
@@ -86,7 +90,7 @@ def own_earlier_output(out: str | Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
-    from auvpf.cli.common import figure_formats
+    from auvpf.cli.common import COMPARISON_FILES, figure_formats
     from auvpf.control.pid import PID_VARIANTS
     from auvpf.control.policy import available_policies
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
@@ -97,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"auvpf paper: {args.out} holds only an earlier auvpf paper's output, unchanged: "
               "replacing it", file=sys.stderr)  # fmt: skip
         args.overwrite = True
-    check_output(args.out, args.overwrite)  # before any computing
+    check_output(args.out, args.overwrite, writes=COMPARISON_FILES)  # before computing
     shipped = set(available_policies())
     missing = [spec for name, spec in PAPER_CONTROLLERS.items() if spec not in PID_VARIANTS
                and spec not in shipped and name not in OPTIONAL]  # fmt: skip

@@ -87,7 +87,51 @@ def resolve_controller(spec: str) -> Policy | PolicyGroup:
         return resolve_policy(spec)
     if not all(parts):
         raise ValueError(f"controller {spec!r}: an empty entry in a comma-separated group")
-    return PolicyGroup([resolve_policy(p) for p in parts], parts)
+    members = [resolve_policy(p) for p in parts]
+    _check_group(spec, parts, members)
+    return PolicyGroup(members, parts)
+
+
+def _identity(policy: Any, spec: str) -> str:
+    """What makes two members the same controller: a learned policy's weights (their
+    SHA-256, so a copy or a symlink alias is the same), else the spec and its gains."""
+    digest = (getattr(policy, "meta", None) or {}).get("sha256")
+    if isinstance(digest, str):
+        return f"weights {digest}"
+    gains = getattr(policy, "gains", None)
+    return f"{type(policy).__name__} {gains!r} {controller_task(policy)!r}"
+
+
+def _kind(policy: Any) -> tuple[str, str, str]:
+    """The kind of controller a group's members must share (the seeds of one method):
+    its class, its algorithm and its task settings."""
+    algo = str(getattr(policy, "algorithm", ""))
+    return type(policy).__name__, algo, repr(sorted(controller_task(policy).items()))
+
+
+def _check_group(spec: str, parts: list[str], members: list[Any]) -> None:
+    """A group's members are distinct seeds of one kind of controller: the same policy
+    twice (a symlink or a copy too) would count one seed as two, and unlike controllers
+    (a PID and a learned policy, TD3 and DDPG) are not seeds of one method."""
+    seen: dict[str, str] = {}
+    for part, member in zip(parts, members, strict=True):
+        key = _identity(member, part)
+        if key in seen:
+            raise ValueError(
+                f"controller {spec!r}: {part!r} is the same policy as {seen[key]!r}; a group's "
+                "members are distinct seeds (one counted twice would narrow the interval)"
+            )
+        seen[key] = part
+    kinds = [_kind(m) for m in members]
+    for part, kind in zip(parts[1:], kinds[1:], strict=True):
+        if kind != kinds[0]:
+            what = next(w for w, a, b in zip(("class", "algorithm", "task settings"), kind,
+                                             kinds[0], strict=True) if a != b)  # fmt: skip
+            raise ValueError(
+                f"controller {spec!r}: {part!r} differs from {parts[0]!r} in its {what}; a "
+                "group pools the seeds of one method (compare unlike controllers as NAME=... "
+                "entries of their own)"
+            )
 
 
 def parse_named_policy(text: str) -> tuple[str, str]:
@@ -134,9 +178,34 @@ def _residual_text(residual: float, surge: Any) -> str:
     return text if surge is None else f"{text}, residual_surge = {float(surge):g}"
 
 
+def _check_fixed_fields(name: str, policy: Any, core: Any) -> None:
+    """Refuse a learned policy trained under another value of a field the scenario cannot
+    follow (``auvpf.tasks.config.FIXED_CONTROLLER_FIELDS``: its control step Δt)."""
+    from auvpf.tasks.config import FIXED_CONTROLLER_FIELDS
+
+    meta = getattr(policy, "meta", None)
+    task = meta.get("task") if isinstance(meta, Mapping) else None
+    cfg = task.get("config") if isinstance(task, Mapping) else None
+    if core is None or not isinstance(cfg, Mapping):
+        return
+    where = getattr(policy, "source", None) or "policy"
+    for key in FIXED_CONTROLLER_FIELDS:
+        if key not in cfg:
+            continue
+        got, want = cfg[key], getattr(core.config, key)
+        if isinstance(got, bool) or not isinstance(got, int | float) or abs(got - want) > 1e-12:
+            raise ValueError(
+                f"controller {name}: {where} was trained with task.{key} = {got!r}, but the "
+                f"scenario steps at {key} = {want!r} (a policy acts at its own control step, "
+                "which the scenario cannot follow: retrain it at the scenario's, or run it in "
+                "an env built with its own)"
+            )
+
+
 def check_compatible(name: str, policy: Any, env: Any) -> None:
     """Refuse a policy whose recorded observation maxima differ from the env's (eq. 11),
-    or a PID whose observation maxima, torque limits or Δt differ from the env's.
+    whose control step Δt differs from the scenario's, or a PID whose observation maxima,
+    torque limits or Δt differ from the env's.
 
     ``env`` is an environment or its task core.
 
@@ -153,6 +222,7 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
         if why is not None:
             raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")
         return
+    _check_fixed_fields(name, policy, core)
     limits = (getattr(policy, "meta", None) or {}).get("action_limits")
     if core is not None and isinstance(limits, Mapping):
         for key in ("tau_min", "tau_max"):

@@ -282,7 +282,8 @@ def make_scenario(
     if path.is_dir():
         raise ValueError(f"scenario {name!r}: is a folder, not a path file")
     if not path.is_file():
-        raise FileNotFoundError(f"scenario {name!r}: not 'paper' or 'part2' and no such path file")
+        raise FileNotFoundError(f"scenario {name!r}: not 'paper', 'part2' or a 'suite:' name, "
+                                "and no such path file")  # fmt: skip
     from auvpf.guidance.path import load_waypoints
     from auvpf.tasks.config import TaskConfig
 

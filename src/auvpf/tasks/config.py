@@ -23,6 +23,8 @@ from auvpf.tasks.rewards import RewardWeights
 
 __all__ = [
     "CONTROLLER_FIELDS",
+    "DT_RANGE",
+    "FIXED_CONTROLLER_FIELDS",
     "GUIDANCE_LAWS",
     "SWITCHING_RULES",
     "ConfigError",
@@ -34,12 +36,20 @@ __all__ = [
     "import_plugins",
 ]
 
-#: task fields that belong to the controller (its input and its guidance), not to the
-#: scenario: an evaluation builds each learned controller's env with its own values
+#: task fields that belong to the controller (its input, its guidance and its action
+#: filter), not to the scenario: an evaluation builds each learned controller's env with
+#: its own values (a policy trained with T_f = 0 or other ``obs_max`` is evaluated, shipped
+#: and exported with them)
 CONTROLLER_FIELDS = (
     "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
     "turn_speed", "turn_angle", "turn_preview", "waypoint_switching", "plugins",
+    "lookahead", "filter_time_constant", "filter_surge", "obs_max",
 )  # fmt: skip
+
+#: task fields a controller's behaviour depends on that a scenario cannot follow (the
+#: evaluation steps every controller on one clock): a policy whose value differs from the
+#: scenario's is refused (``auvpf.evaluation.controllers.check_compatible``)
+FIXED_CONTROLLER_FIELDS = ("dt",)
 
 #: waypoint switching rules (docs/model.md, *Switching*): ``sphere`` (eqs. 6-7) and
 #: ``passing`` (intermediate waypoints also by the along-track position; the last one by
@@ -54,6 +64,13 @@ GUIDANCE_LAWS = ("los", "ilos", "alos")
 
 #: how a path task's vehicle is pointed at the start (``PathConfig.start_heading``)
 START_HEADINGS = ("drawn", "path")
+
+#: range of the control and integration step Δt [s]: a control period of 100 Hz to 2 Hz
+#: around the paper's 0.1 s (Table 1). A longer step is one RK4 step over the stiff
+#: quadratic sway and heave damping, which diverges already near 0.1 s for a relative
+#: speed above 1-1.5 m/s (docs/reliability.md); a shorter one is below any thruster's
+#: bandwidth and makes an episode of 350 s more than 35,000 float32 clock steps
+DT_RANGE = (0.01, 0.5)
 
 #: physical range of a start surge speed u [m/s] (the REMUS 100 cruises at 1.5 m/s and
 #: reaches about 2.5 m/s at full thrust; it cannot be pushed backwards faster than 1 m/s)
@@ -239,8 +256,15 @@ class TaskConfig:
         import_plugins(self.plugins, "task config")
         for name in ("dt", "lookahead", "switch_radius"):
             v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ConfigError(f"task config: {name} = {v!r} must be a number")
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"task config: {name} = {v!r} must be a positive number")
+        if not DT_RANGE[0] <= self.dt <= DT_RANGE[1]:
+            raise ConfigError(
+                f"task config: dt = {self.dt!r} s is outside the range [{DT_RANGE[0]:g}, "
+                f"{DT_RANGE[1]:g}] s of a control step (the paper's is 0.1 s, Table 1)"
+            )
         if not (math.isfinite(self.filter_time_constant) and self.filter_time_constant >= 0):
             raise ConfigError(
                 f"task config: filter_time_constant = {self.filter_time_constant!r} must be >= 0"
@@ -388,7 +412,17 @@ class TaskConfig:
             )
 
     def replace(self, **changes: Any) -> TaskConfig:
-        """A copy with some fields changed."""
+        """A copy with some fields changed; a nested table (``obs_max``, ``reward``,
+        ``paths``, ``disturbance``) may be given as a mapping (as a saved policy's task
+        config holds it), which is parsed like a config file's table."""
+        from collections.abc import Mapping
+
+        for name, value in changes.items():
+            current = getattr(self, name, None)
+            if isinstance(value, Mapping) and dataclasses.is_dataclass(current):
+                changes[name] = dataclass_from_mapping(
+                    type(current), value, "task config", table=name
+                )
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

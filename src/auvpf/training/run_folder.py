@@ -276,10 +276,14 @@ def start_run(
 
     seeds, parts = list(plan["seeds"]), list(plan["parts"])
     inits = init_dirs(Path(plan["init"]) if plan.get("init") else None, seeds)
+    for folder in inits or []:
+        check_init_config(folder, cfg)
     if cfg.train.validate_every:  # a bad validation scenario stops before anything is written
         from auvpf.training.validation import validation_scenario
 
-        validation_scenario(cfg.train)
+        _check_step(cfg, validation_scenario(cfg.train))
+    else:
+        _check_step(cfg, None)
     lock = open_new_run(out, overwrite, command)
     try:
         append_command(out, command)
@@ -323,6 +327,7 @@ def _resume(out: Path, command: str, quiet: bool) -> int:
     if plan.get("backend", "jax") == "sb3":
         raise ValueError("--resume is supported by the jax backend only")
     seeds = list(plan["seeds"])
+    _check_config(out, cfg, seeds)
     parallel = len(seeds) > 1 and plan.get("parallel") == "processes"
     if not parallel:
         for gone in remove_stale_temporaries(out, tmp_files=OWN_FILES):
@@ -340,6 +345,78 @@ def _resume(out: Path, command: str, quiet: bool) -> int:
     init = init_dirs(Path(plan["init"]), seeds) if plan.get("init") and not started else None
     train_seeds(cfg, dirs, seeds, plan["parts"], init=init, resume=True, quiet=quiet)
     return 0
+
+
+def _check_step(cfg: Any, scenario: Any) -> None:
+    """A run at another control step Δt than the evaluation's: refused when its periodic
+    validation would score it on ``scenario`` (which refuses a policy of another step,
+    ``auvpf.evaluation.controllers.check_compatible``), else told once that ``evaluate``,
+    ``compare`` and ``ship`` will refuse its policies (``export`` and the Gymnasium envs
+    take them)."""
+    from auvpf.tasks.config import TaskConfig
+    from auvpf.training.config import task_config
+
+    dt = task_config(cfg, cfg.part2).dt
+    base = (scenario.env_kwargs.get("config") if scenario is not None else None) or TaskConfig()
+    if abs(dt - base.dt) <= 1e-12:
+        return
+    if scenario is not None:
+        raise ValueError(
+            f"task.dt = {dt!r}: train.validate_every = {cfg.train.validate_every} scores the "
+            f"policy on train.validate_scenario = {cfg.train.validate_scenario!r}, which steps "
+            f"at {base.dt:g} s and cannot follow another step; set task.dt = {base.dt:g} or "
+            "train.validate_every = 0"
+        )
+    from auvpf.training.pool import is_child
+
+    if is_child():  # the parent said it
+        return
+    _say(f"note: task.dt = {dt!r} s: auvpf's evaluation scenarios step at {base.dt:g} s, so "
+         "evaluate, compare and ship will refuse this run's policies (export and the "
+         "Gymnasium envs built with its task take them)")  # fmt: skip
+
+
+def check_init_config(folder: Path, cfg: Any) -> None:
+    """Refuse to start Part II from the Part I checkpoint in ``folder`` (``--init``) when
+    it was trained under other controller settings than this run's Part I (its
+    observation, scales, filter, guidance, Δt: ``auvpf.tasks.config.CONTROLLER_FIELDS``
+    and ``FIXED_CONTROLLER_FIELDS``): its networks and replay buffer hold another input."""
+    from auvpf.tasks.config import CONTROLLER_FIELDS, FIXED_CONTROLLER_FIELDS
+    from auvpf.training.checkpoint import read_checkpoint_meta
+    from auvpf.training.config import config_from_dict, task_config
+
+    meta = read_checkpoint_meta(folder)
+    recorded = meta.get("config")
+    if not isinstance(recorded, dict):
+        return
+    where = folder / "checkpoint.json"
+    theirs_cfg = config_from_dict(recorded, str(where))
+    theirs = task_config(theirs_cfg, theirs_cfg.part1).to_dict()
+    ours = task_config(cfg, cfg.part1).to_dict()
+    for key in (*CONTROLLER_FIELDS, *FIXED_CONTROLLER_FIELDS):
+        if theirs.get(key) != ours.get(key):
+            raise ValueError(
+                f"--init {folder.parent}: {where} was trained with task.{key} = "
+                f"{theirs.get(key)!r}, but this run has task.{key} = {ours.get(key)!r}; "
+                "Part II continues Part I's networks and replay buffer, which hold its input"
+            )
+
+
+def _check_config(out: Path, cfg: Any, seeds: Sequence[int]) -> None:
+    """Refuse a ``config.json`` edited since the run's checkpoints were written (each
+    records the config; a seed of a process pool has its own ``config.json``, checked
+    when its own resume starts)."""
+    from auvpf.training.checkpoint import check_recorded_config
+    from auvpf.training.config import config_from_dict, config_to_dict
+
+    current = config_to_dict(cfg)
+
+    def normalize(data: dict[str, Any]) -> dict[str, Any]:
+        return config_to_dict(config_from_dict(data, "recorded config"))
+
+    for d in seed_dirs(out, seeds):
+        if d == out or not (d / "config.json").is_file():
+            check_recorded_config(d, current, normalize, str(out / "config.json"))
 
 
 def _resume_command(out: Path, seed: int, plan: dict[str, Any]) -> list[str]:
