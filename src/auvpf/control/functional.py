@@ -188,12 +188,18 @@ def functional_controller(
 
     Known: :class:`~auvpf.control.policy.Policy` (plain-data MLP) and
     :class:`~auvpf.control.pid.PidPolicy` with one gain set, each with its own
-    ``predict`` (a subclass that overrides it is run by its ``predict``). An MLP runs
-    in ``precision`` (see the module docstring); the PID always in float64.
+    ``predict`` (a subclass that overrides it is run by its ``predict``), and the
+    :class:`~auvpf.control.mpc.MpcPolicy` (a structure that reads the episode state,
+    ``reads_state``; it runs in the engine only). An MLP runs in ``precision`` (see the
+    module docstring); the PID always in float64; the MPC in float32, the core's.
     """
     check_precision(precision)
+    from auvpf.control.mpc import MpcPolicy
     from auvpf.control.pid import PidGains, PidPolicy
     from auvpf.control.policy import Policy
+
+    if isinstance(policy, MpcPolicy):
+        return policy.functional()  # type: ignore[return-value]
 
     if isinstance(policy, Policy) and type(policy).predict is Policy.predict:
         sizes = (policy.obs_size, *(int(w.shape[1]) for w, _ in policy.layers))

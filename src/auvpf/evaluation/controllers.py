@@ -25,8 +25,8 @@ __all__ = [
 
 
 def resolve_policy(spec: str) -> Policy:
-    """A controller from ``pid``, ``pid-ilos``, ``pid-alos``, ``pid:GAINS.json``, a saved
-    policy or a shipped policy name.
+    """A controller from ``pid``, ``pid-ilos``, ``pid-alos``, ``pid:GAINS.json``, ``mpc``,
+    ``mpc:OPTIONS.json`` (:mod:`auvpf.control.mpc`), a saved policy or a shipped policy name.
 
     Raises
     ------
@@ -41,6 +41,10 @@ def resolve_policy(spec: str) -> Policy:
         return load_pid(spec)
     if spec.startswith("pid:"):
         return load_pid(spec[4:])
+    if spec == "mpc" or spec.startswith("mpc:"):
+        from auvpf.control.mpc import load_mpc
+
+        return load_mpc(spec[4:] if spec.startswith("mpc:") else None)  # type: ignore[return-value]
     try:
         from auvpf.control.policy import load_policy
     except ImportError as exc:
@@ -99,6 +103,8 @@ def parse_named_policy(text: str) -> tuple[str, str]:
             return text, text
         if text.startswith("pid:"):
             return "pid", text
+        if text == "mpc" or text.startswith("mpc:"):
+            return "mpc", text
         raise ValueError(f"controller {text!r}: expected NAME=PATH or NAME=pid")
     from auvpf.storage import check_name
 

@@ -152,9 +152,15 @@ class MixedFn:
     def init(self, params: Any) -> Any:
         return tuple(fn.init(p) for fn, p in zip(self.fns, params["p"], strict=True))
 
-    def apply(self, params: Any, obs: Any, state: Any) -> tuple[Any, Any]:
-        outs = [fn.apply(p, obs, st) for fn, p, st in
-                zip(self.fns, params["p"], state, strict=True)]  # fmt: skip
+    def apply(
+        self, params: Any, obs: Any, state: Any, env: Any = None, core: Any = None
+    ) -> tuple[Any, Any]:
+        """Every structure's ``(action, state)``; one that declares ``reads_state`` (the MPC,
+        :mod:`auvpf.control.mpc`) also gets the lane's true episode state ``env`` and its
+        task ``core``."""
+        outs = [fn.apply(p, obs, st, env, core) if getattr(fn, "reads_state", False)
+                else fn.apply(p, obs, st)
+                for fn, p, st in zip(self.fns, params["p"], state, strict=True)]  # fmt: skip
         action = outs[0][0]
         for j in range(1, len(outs)):
             action = jnp.where(params["which"] == j, outs[j][0], action)
@@ -254,7 +260,7 @@ def _step_lane(
     from auvpf.guidance.los import track_errors
 
     cfg = core.config
-    action, cs = ctrl.apply(params, c.obs, c.cs)
+    action, cs = ctrl.apply(params, c.obs, c.cs, c.s, core)
     bad = ~jnp.all(jnp.isfinite(action))
     action = jnp.clip(action, -1.0, 1.0)
     ns, obs, reward, term, _, info = core.step(c.s, action)
@@ -683,7 +689,7 @@ def plan_groups(
 ) -> list[tuple[Any, tuple[ControllerFn, ...], list[int]]]:
     """Group lanes: ``entries[i] = (core, fn)`` → ``[(core, fns, entry indices), ...]``.
 
-    One group per core and MLP structure; cheap structures (the PID) join the
+    One group per core and expensive structure (an MLP, the MPC); cheap structures (the PID) join the
     first MLP group of their core when their lanes are at most half of its lanes
     (or at most 64: few lanes are nearly free), saving a compilation, else they
     form a group of their own.
@@ -700,11 +706,13 @@ def plan_groups(
             (heavy if _expensive(fn) else cheap).setdefault(fn, []).append(i)
         parts = [([fn], list(ix)) for fn, ix in heavy.items()]
         n_cheap = sum(len(ix) for ix in cheap.values()) * n_runs
+        # only an MLP group takes them in: beside the MPC a PID lane would pay for its planning
+        mlp = [p for p in parts if p[0][0].kind == "mlp"]
         if cheap:
-            if parts and n_cheap <= max(64, len(parts[0][1]) * n_runs // 2):
+            if mlp and n_cheap <= max(64, len(mlp[0][1]) * n_runs // 2):
                 for fn, ix in cheap.items():
-                    parts[0][0].append(fn)
-                    parts[0][1].extend(ix)
+                    mlp[0][0].append(fn)
+                    mlp[0][1].extend(ix)
             else:
                 parts.append((list(cheap), [i for ix in cheap.values() for i in ix]))
         groups.extend((core, tuple(fns), ix) for fns, ix in parts)
