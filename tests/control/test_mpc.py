@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import jax
 import jax.numpy as jnp
@@ -118,9 +119,9 @@ def test_a_wrong_option_is_refused_with_a_one_line_message(field, value):
 
 
 def test_a_horizon_that_is_not_whole_steps_or_shorter_than_a_knot_is_refused():
-    with pytest.raises(ValueError, match="knot_s = 5.0 must be at most horizon_s = 2.0"):
+    with pytest.raises(ValueError, match=re.escape("knot_s = 5.0 must be at most horizon_s = 2.0")):
         MpcConfig(horizon_s=2.0, knot_s=5.0)
-    with pytest.raises(ValueError, match="horizon_s = 2.05 is not a whole number"):
+    with pytest.raises(ValueError, match=re.escape("horizon_s = 2.05 is not a whole number")):
         MpcPolicy(MpcConfig(horizon_s=2.05))
 
 
@@ -132,10 +133,10 @@ def test_an_options_file_is_read_and_a_wrong_one_names_the_file_and_field(tmp_pa
     assert (pol.config.samples, pol.config.horizon_s, pol.config.knot_s) == (16, 6.0, 1.0)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"sample": 16}))
-    with pytest.raises(ValueError, match=f"{bad}: unknown mpc option 'sample'"):
+    with pytest.raises(ValueError, match=re.escape(f"{bad}: unknown mpc option 'sample'")):
         load_mpc(bad)
     bad.write_text(json.dumps({"samples": 0}))
-    with pytest.raises(ValueError, match=f"{bad}: mpc option samples = 0 must be"):
+    with pytest.raises(ValueError, match=re.escape(f"{bad}: mpc option samples = 0 must be")):
         load_mpc(bad)
     with pytest.raises(FileNotFoundError, match="no such file"):
         load_mpc(tmp_path / "none.json")

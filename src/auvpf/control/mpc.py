@@ -11,8 +11,10 @@ Each candidate is a closed loop, not an open torque sequence::
 
 with the PID of :func:`auvpf.tasks.pid_law.pid_step` (the tuned gains) on the rollout's
 own LOS errors and integrators, the mean plan shifted by one step from the previous
-control step (warm start), and Gaussian noise ε drawn per *knot* (held for ``knot_s``),
-so a long horizon needs few random numbers. One candidate is the mean plan itself and
+control step (warm start), and Gaussian noise ε drawn per *knot* (every ``knot_s``),
+linear between knots and zero at the first step, so a long horizon needs few random
+numbers and the action applied now changes only as fast as the mean plan does (plain
+per-step noise made the applied torques chatter). One candidate is the mean plan itself and
 one is the plain PID (all offsets zero): inside the horizon the best candidate is never
 worse than the PID under the planner's cost. Because the PID steers every candidate,
 a 10-15 s horizon covers a torque-saturated turn, where an open-loop sample of that
@@ -26,7 +28,8 @@ inside it, so the legs after the next waypoint enter the cost before the turn)::
 
 with d the 3D distance to the path's polyline (the metrics' path error) and the cost held
 once the rollout reaches the last waypoint. The weights are normalised by
-``λ = temperature · (mean(J) - min(J))``: w_j ∝ exp(-(J_j - min J) / λ).
+``λ = temperature · (mean(J) - min(J))``: w_j ∝ exp(-(J_j - min J) / λ), and the mean
+plan moves ``step_size`` of the way to the weighted mean of the candidates.
 
 The planner's model is the task core's own step (:func:`model_step`): the scenario's
 nominal vehicle parameters, its constant ocean current (``TaskConfig.current``: the
@@ -65,6 +68,7 @@ MPC_RANGES: dict[str, tuple[float, float]] = {
     "knot_s": (0.1, 20.0),
     "samples": (2, 4096),
     "temperature": (1e-4, 100.0),
+    "step_size": (0.01, 1.0),
     "noise_surge": (0.0, 2.0),
     "noise_pitch": (0.0, 2.0),
     "noise_yaw": (0.0, 2.0),
@@ -90,6 +94,9 @@ class MpcConfig:
     """Candidates per control step (two of them are the mean plan and the plain PID)."""
     temperature: float = 0.1
     """MPPI temperature relative to the candidates' cost spread (small: near the best)."""
+    step_size: float = 1.0
+    """How far the mean plan moves towards the candidates' weighted mean each step (1:
+    plain MPPI; smaller: less step-to-step jitter in the applied action)."""
     noise_surge: float = 0.1
     """Standard deviation of the surge offset [action units, 1 = half the range]."""
     noise_pitch: float = 0.3
@@ -119,9 +126,8 @@ class MpcConfig:
                 kind = "an integer" if is_int else "a number"
                 raise ValueError(f"mpc option {f.name} = {v!r} must be {kind} in [{lo:g}, {hi:g}]")
         if self.knot_s > self.horizon_s:
-            raise ValueError(
-                f"mpc option knot_s = {self.knot_s!r} must be at most horizon_s = {self.horizon_s!r}"
-            )
+            raise ValueError(f"mpc option knot_s = {self.knot_s!r} must be at most "
+                             f"horizon_s = {self.horizon_s!r}")  # fmt: skip
 
     def steps(self, dt: float) -> tuple[int, int]:
         """(horizon, knot) in control steps of ``dt``; ValueError if not whole numbers."""
@@ -270,6 +276,18 @@ def rollout_cost(core: Any, cfg: MpcConfig, s: Any, integral: Any, offsets: Any)
     return jnp.where(jnp.isfinite(total), total, jnp.float32(3e38))
 
 
+def _knot_noise(key: Any, n: int, h: int, k: int) -> Any:
+    """(n, h, 3) standard noise, linear between knots every ``k`` steps, zero at step 0:
+    the action applied now moves only by the mean plan's own step-to-step change."""
+    n_knots = -(-h // k)
+    z = jax.random.normal(key, (n, n_knots, 3), jnp.float32)
+    z = jnp.concatenate([jnp.zeros((n, 1, 3), jnp.float32), z], axis=1)
+    pos = np.arange(h) / k
+    i = np.floor(pos).astype(np.int32)
+    frac = jnp.asarray(pos - i, jnp.float32)[None, :, None]
+    return z[:, i] * (1.0 - frac) + z[:, np.minimum(i + 1, n_knots)] * frac
+
+
 @dataclass(frozen=True)
 class MpcFn:
     """The engine's structure of the MPC (hashable): a controller that reads the episode
@@ -298,10 +316,8 @@ class MpcFn:
                              "without residual control")  # fmt: skip
         key, plan, integral = state
         key, sub = jax.random.split(key)
-        n_knots = -(-h // k)
         sigma = jnp.asarray([cfg.noise_surge, cfg.noise_pitch, cfg.noise_yaw], jnp.float32)
-        eps = jax.random.normal(sub, (cfg.samples, n_knots, 3), jnp.float32) * sigma
-        eps = jnp.repeat(eps, k, axis=1)[:, :h]
+        eps = _knot_noise(sub, cfg.samples, h, k) * sigma
         cand = plan[None] + eps
         cand = cand.at[0].set(plan).at[1].set(0.0)  # the mean plan; the plain PID
         cand = jnp.clip(cand, -2.0, 2.0)
@@ -309,7 +325,7 @@ class MpcFn:
         lowest = jnp.min(cost)
         lam = cfg.temperature * (jnp.mean(cost) - lowest) + 1e-6
         w = jax.nn.softmax(-(cost - lowest) / lam)
-        new_plan = jnp.tensordot(w, cand, axes=1)
+        new_plan = plan + cfg.step_size * (jnp.tensordot(w, cand, axes=1) - plan)
         a, integral = _pid(core, env, integral)
         action = jnp.clip(a + new_plan[0], -1.0, 1.0)
         shifted = jnp.concatenate([new_plan[1:], new_plan[-1:]], axis=0)

@@ -689,8 +689,8 @@ def plan_groups(
 ) -> list[tuple[Any, tuple[ControllerFn, ...], list[int]]]:
     """Group lanes: ``entries[i] = (core, fn)`` → ``[(core, fns, entry indices), ...]``.
 
-    One group per core and expensive structure (an MLP, the MPC); cheap structures (the PID) join the
-    first MLP group of their core when their lanes are at most half of its lanes
+    One group per core and expensive structure (an MLP, the MPC); cheap structures (the
+    PID) join the first MLP group of their core when their lanes are at most half of its lanes
     (or at most 64: few lanes are nearly free), saving a compilation, else they
     form a group of their own.
     """
