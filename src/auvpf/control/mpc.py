@@ -99,15 +99,15 @@ class MpcConfig:
     plain MPPI; smaller: less step-to-step jitter in the applied action)."""
     noise_surge: float = 0.1
     """Standard deviation of the surge offset [action units, 1 = half the range]."""
-    noise_pitch: float = 0.3
+    noise_pitch: float = 0.15
     """Standard deviation of the pitch offset [action units]."""
-    noise_yaw: float = 0.3
+    noise_yaw: float = 0.15
     """Standard deviation of the yaw offset [action units]."""
     w_path: float = 1.0
     """Weight of the squared 3D path error [1/m²] per step."""
     w_speed: float = 1.0
     """Weight of the squared surge speed error [s²/m²] per step."""
-    w_smooth: float = 2.0
+    w_smooth: float = 20.0
     """Weight of the squared normalised torque change of τ_q, τ_r per step."""
     w_progress: float = 1.0
     """Weight of the path length left at the horizon's end [1/m]."""
