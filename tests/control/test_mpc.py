@@ -38,12 +38,16 @@ def test_the_planners_step_is_the_cores_step_with_a_current_and_a_waypoint_switc
     core = make_core("fixed", cfg, waypoints=[[0, 0, 20], [20, 0, 22], [20, 60, 22]])
     s, _ = core.reset(jax.random.key(3), jnp.asarray([0.0, 0.0, 1.0, 1.0]))
     actions = jax.random.uniform(jax.random.key(4), (300, 3), minval=-1.0, maxval=1.0)
-    mine = s
-    step = jax.jit(core.step)
-    mstep = jax.jit(lambda st, a: model_step(core, st, a))
-    for a in actions:
-        s, *_ = step(s, a)
-        mine, _ = mstep(mine, a)
+
+    @jax.jit
+    def both(s):
+        def body(c, a):
+            ref, mine = c
+            return (core.step(ref, a)[0], model_step(core, mine, a)[0]), None
+
+        return jax.lax.scan(body, (s, s), actions)[0]
+
+    s, mine = both(s)
     assert int(s.segment) == 1  # the switch happened, in both
     # stated tolerance: float32 rounding of two separately compiled programs over 300 steps
     for name in ("eta", "nu", "tau", "time"):
@@ -58,11 +62,10 @@ def test_the_rollout_cost_of_the_plain_pid_on_the_path_is_the_path_left():
     core = make_core("fixed", TaskConfig(), waypoints=[[0, 0, 20], [500, 0, 20]])
     s, _ = core.reset(jax.random.key(0), jnp.asarray([0.0, 0.0, 1.0, 1.0]))
     cfg = dataclasses.replace(MpcConfig(), w_speed=0.0, w_smooth=0.0, horizon_s=10.0)
-    cost = float(rollout_cost(core, cfg, s, jnp.zeros(3), jnp.zeros((100, 3))))
-    assert cost == pytest.approx(500.0 - 10.0, abs=0.5)
-    # a candidate that steers off (yaw offset 0.5 for the whole horizon) costs more
-    off = jnp.zeros((100, 3)).at[:, 2].set(0.5)
-    assert float(rollout_cost(core, cfg, s, jnp.zeros(3), off)) > cost + 1.0
+    off = jnp.zeros((2, 100, 3)).at[1, :, 2].set(0.5)  # the plain PID; a yaw offset of 0.5
+    costs = jax.jit(jax.vmap(lambda o: rollout_cost(core, cfg, s, jnp.zeros(3), o)))(off)
+    assert float(costs[0]) == pytest.approx(500.0 - 10.0, abs=0.5)
+    assert float(costs[1]) > float(costs[0]) + 1.0  # steering off the line costs more
 
 
 def run_mpc(spec, policies, **kw):
@@ -70,6 +73,7 @@ def run_mpc(spec, policies, **kw):
                         policies, **kw)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_on_a_straight_line_started_on_the_path_it_holds_the_path(tmp_path):
     line = tmp_path / "line.csv"
     line.write_text("x,y,z\n0,0,20\n120,0,20\n")
@@ -80,6 +84,7 @@ def test_on_a_straight_line_started_on_the_path_it_holds_the_path(tmp_path):
     assert m["completion_time_s"] < 125.0  # [s] 115 m at about 1 m/s after the start at 0.2
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_and_another_seed_another_run(short_path_file):
     a = MpcPolicy(SMALL)
     b = MpcPolicy(dataclasses.replace(SMALL, seed=7))
@@ -89,6 +94,7 @@ def test_same_seed_same_run_and_another_seed_another_run(short_path_file):
     assert first[0][0].metrics["chattering_index"] != first[1][0].metrics["chattering_index"]
 
 
+@pytest.mark.slow
 def test_without_noise_it_is_the_pid_it_plans_around(short_path_file):
     # zero noise: every candidate is the zero plan, so the action is the PID's own (float32
     # on the true state, where the functional PID is float64 on the observation)
