@@ -203,3 +203,21 @@ def test_a_full_disk_is_one_line_and_leaves_nothing(tiny_disk, capsys):
     err = one_error_line(capsys.readouterr().err, "simulate")
     assert "No space left on device" in err
     assert list(tiny_disk.iterdir()) == []  # the staging folder is gone too
+
+
+def test_the_summary_counts_completions_aligns_names_and_lists_every_output(tmp_path, capsys):
+    from auvpf.cli.common import print_summary
+
+    (tmp_path / "figures").mkdir()
+    metrics = {"controllers": {
+        "td3": {"completed": False, "path_error_rms_m": 20.305, "completion_time_s": 700.04,
+                "runs": {"a": {"completed": True}, "b": {"completed": False}}},
+        "pid-slow": {"completed": True, "path_error_rms_m": 0.444, "completion_time_s": None},
+    }}  # fmt: skip
+    print_summary(metrics, str(tmp_path))
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == ("td3       completed 1/2  mean path error RMS 20.305 m  "
+                        "mean completion time 700.0 s")  # fmt: skip
+    assert lines[1] == "pid-slow  completed 1/1  path error RMS 0.444 m  completion time n/a"
+    assert lines[2] == (f"wrote {tmp_path}/metrics.json, {tmp_path}/report.md, "
+                        f"{tmp_path}/figures/")  # fmt: skip

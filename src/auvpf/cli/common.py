@@ -203,11 +203,24 @@ def compare_and_report(controllers: dict[str, Any], scenario: Any,
 
 
 def print_summary(metrics: dict[str, Any], out: str) -> None:
-    """One line per controller of ``metrics.json``, then where the outputs are."""
-    for name, m in metrics["controllers"].items():
+    """One aligned line per controller of ``metrics.json`` (its completions as a count, the
+    mean RMS and completion time over its runs), then every output it wrote."""
+    from pathlib import Path
+
+    ctrl = metrics["controllers"]
+    width = max((len(n) for n in ctrl), default=0)
+    for name, m in ctrl.items():
+        runs = m.get("runs") or {}
+        n = len(runs) or 1
+        done = (sum(1 for r in runs.values() if r.get("completed")) if runs
+                else int(bool(m.get("completed"))))  # fmt: skip
         rms = m.get("path_error_rms_m")
         t = m.get("completion_time_s")
-        print(f"{name}: completed={m['completed']} path error RMS="
-              f"{'n/a' if rms is None else f'{rms:.3f} m'} completion time="
+        mean = "mean " if n > 1 else ""
+        print(f"{name:<{width}}  completed {done}/{n}  {mean}path error RMS "
+              f"{'n/a' if rms is None else f'{rms:.3f} m'}  {mean}completion time "
               f"{'n/a' if t is None else f'{t:.1f} s'}")  # fmt: skip
-    print(f"wrote {out}/metrics.json, {out}/report.md")
+    written = [f"{out}/metrics.json", f"{out}/report.md"]
+    kept = ("figures/", "runs/", "view.html")
+    written += [f"{out}/{p}" for p in kept if (Path(out) / p).exists()]
+    print("wrote " + ", ".join(written))
