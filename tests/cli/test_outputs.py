@@ -221,3 +221,16 @@ def test_the_summary_counts_completions_aligns_names_and_lists_every_output(tmp_
     assert lines[1] == "pid-slow  completed 1/1  path error RMS 0.444 m  completion time n/a"
     assert lines[2] == (f"wrote {tmp_path}/metrics.json, {tmp_path}/report.md, "
                         f"{tmp_path}/figures/")  # fmt: skip
+
+
+def test_quiet_prints_no_progress_lines(tmp_path, capsys):
+    from auvpf.cli import main
+
+    out = tmp_path / "o"
+    args = ["evaluate", "--policy", "pid", "--scenario", "suite:loop-val", "--seeds", "2",
+            "--max-time", "20", "--no-figures", "--quiet", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    cap = capsys.readouterr()
+    assert cap.err == ""
+    assert cap.out.splitlines()[0].startswith("pid  completed 0/2  mean path error RMS ")
+    assert (out / "metrics.json").is_file()

@@ -65,6 +65,9 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (one per run and per engine group); "
+                        "the summary and errors are still printed")  # fmt: skip
     add_pdf_argument(p)
     add_precision_argument(p)
 
@@ -195,7 +198,8 @@ def compare_and_report(controllers: dict[str, Any], scenario: Any,
 
     metrics = run_comparison(controllers, scenario, args.out, overwrite=args.overwrite,
                              figures=not args.no_figures, command=invoked_command(),
-                             log=log, save_trajectories=args.save_trajectories,
+                             log=None if getattr(args, "quiet", False) else log,
+                             save_trajectories=args.save_trajectories,
                              precision=args.precision,
                              figure_formats=figure_formats(args))  # fmt: skip
     print_summary(metrics, args.out)
