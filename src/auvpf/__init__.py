@@ -24,4 +24,28 @@ def load_policy(path: Any) -> Any:
     return _load(path)
 
 
-__all__ = ["__version__", "load_policy"]
+def make_env(env_id: str, policy: Any = None, **kwargs: Any) -> Any:
+    """``gymnasium.make(env_id, **kwargs)`` with the task settings ``policy`` was trained
+    for (its observation, guidance, filter, residual: ``policy.task_overrides``), so that
+    ``policy.predict(obs)`` gets the observation it expects::
+
+        policy = auvpf.load_policy("td3")
+        env = auvpf.make_env("auvpf/PathFollowing-v0", policy, waypoints="path.csv")
+
+    A ``config`` in ``kwargs`` is the base the policy's settings are applied to; a PID
+    or ``None`` adds nothing.
+    """
+    import gymnasium as gym
+
+    from auvpf.evaluation.controllers import controller_task
+
+    own = controller_task(policy) if policy is not None else {}
+    if own:
+        from auvpf.tasks.config import TaskConfig
+
+        base = kwargs.pop("config", None) or TaskConfig()
+        kwargs["config"] = base.replace(**own)
+    return gym.make(env_id, **kwargs)
+
+
+__all__ = ["__version__", "load_policy", "make_env"]

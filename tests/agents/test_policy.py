@@ -155,3 +155,26 @@ def test_a_failed_save_leaves_the_old_policy_and_no_temporary_file(tmp_path, mon
     assert (tmp_path / "policy.npz").read_bytes() != before["policy.npz"]  # new weights ...
     with pytest.raises(PolicyError, match="SHA-256 does not match"):  # ... the old .json refuses
         load_policy(tmp_path / "policy.npz")
+
+
+def test_make_env_gives_a_shipped_policy_the_observation_it_was_trained_for():
+    import auvpf
+
+    policy = auvpf.load_policy("td3")
+    assert policy.obs_size != 10  # the recipe's observation, not the paper's eq. (8)
+    env = auvpf.make_env("auvpf/PathFollowing-v0", policy)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == (policy.obs_size,)
+        action, _ = policy.predict(obs)
+        assert action.shape == (3,)
+        assert env.unwrapped.core.config.observation == policy.task_overrides["observation"]
+    finally:
+        env.close()
+    plain = auvpf.make_env("auvpf/PathFollowing-v0")
+    try:
+        obs, _ = plain.reset(seed=0)
+        with pytest.raises(ValueError, match=r"auvpf.make_env\(ENV_ID, policy\)"):
+            policy.predict(obs)
+    finally:
+        plain.close()

@@ -148,7 +148,8 @@ class Policy:
         if x.ndim not in (1, 2) or x.shape[-1] != self.obs_size:
             raise ValueError(
                 f"observation has shape {x.shape}; the policy expects ({self.obs_size},) or "
-                f"(N, {self.obs_size})"
+                f"(N, {self.obs_size}) (build its environment with auvpf.make_env(ENV_ID, "
+                "policy), which applies the task settings it was trained for)"
             )
         y = forward(self._layers64, x.astype(np.float64), self.hidden_activation,
                     self.output_activation)  # fmt: skip
