@@ -41,6 +41,15 @@ class AgentConfig:
     """The smoothing noise is clipped to [-clip, clip] (eq. 19)."""
     exploration_noise: float = 0.1
     """Std of the Gaussian noise added to the actor's action while collecting (not in the paper)."""
+    exploration_noise_max: float = 0.0
+    """Per-environment exploration noise (FastTD3, Seo et al. 2025): with ``train.num_envs``
+    = N > 1 and this > 0, environment e collects with std ``exploration_noise + e / (N - 1)
+    * (exploration_noise_max - exploration_noise)``, a fixed spread from the smallest to
+    the largest; 0 = every environment uses ``exploration_noise``."""
+    n_step: int = 1
+    """Length of the multi-step return of the critic target: ``y = sum_{k<m} gamma^k r_k +
+    gamma^m (1 - terminated) min Q'(s_m, .)``, m <= ``n_step`` stopping at the episode's
+    end or the newest stored transition; 1 = the one-step target of eq. 18."""
     batch_size: int = 128
     """Minibatch size of every gradient update (Table 1)."""
     buffer_size: int = 100_000
@@ -120,6 +129,8 @@ AGENT_RANGES: dict[str, Any] = {
     "target_noise": Range(0),
     "target_noise_clip": Range(0),
     "exploration_noise": Range(0),
+    "exploration_noise_max": Range(0),
+    "n_step": Range(1, 64),
     "batch_size": Range(1, INT_MAX),
     "buffer_size": Range(1, INT_MAX),
     "weight_init": ("pytorch", "flax"),

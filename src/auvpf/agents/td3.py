@@ -169,11 +169,13 @@ class TD3:
     def critic_target(self, state: AgentState, batch: Batch, noise: Array) -> Array:
         """y = r + gamma (1 - terminated) min_i Q'_i(s', clip(mu'(s') + noise, -1, 1)) (eq. 18).
 
-        ``noise`` is the already clipped smoothing noise (zeros for DDPG).
+        ``noise`` is the already clipped smoothing noise (zeros for DDPG). An n-step batch
+        (``batch.discount`` set) holds the m-step reward sum and gamma^m in place of gamma.
         """
         next_action = jnp.clip(self.act(state.actor_target, batch.next_obs) + noise, -1.0, 1.0)
         q_next = self.q_values(state.critic_target, batch.next_obs, next_action).min(axis=0)
-        return batch.reward + self.config.gamma * (1.0 - batch.terminated) * q_next
+        disc = self.config.gamma if batch.discount is None else batch.discount  # n-step: gamma^m
+        return batch.reward + disc * (1.0 - batch.terminated) * q_next
 
     def critic_loss(self, params: Any, batch: Batch, y: Array) -> tuple[Array, Array]:
         """``(sum_i mean((Q_i(s, a) - y)^2), mean Q)``: the critic step's loss (step 2)."""

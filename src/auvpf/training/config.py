@@ -43,12 +43,19 @@ class TrainConfig:
 
     learning_starts: int = 10_000
     """Warm-up: uniformly random actions and no updates while the buffer holds fewer transitions."""
+    num_envs: int = 1
+    """Environments of one seed stepping together (a vector step) and sharing its replay
+    buffer; each vector step stores ``num_envs`` transitions. 1 = the paper's single
+    environment. Step counts (``total_steps``, ``learning_starts``, the periods below and
+    ``global_step``) count transitions, ``num_envs`` per vector step."""
     train_freq: int = 1
-    """Gradient updates happen every ``train_freq`` environment steps."""
+    """Gradient updates happen every ``train_freq`` vector steps (environment steps with
+    ``num_envs = 1``)."""
     gradient_steps: int = 1
-    """Gradient updates each time they happen (1 with train_freq 1 = the paper's one per step)."""
+    """Gradient updates each time they happen: ``gradient_steps / train_freq`` updates per
+    vector step (1 with train_freq 1 and one environment = the paper's one per step)."""
     chunk_steps: int = 1_000
-    """Environment steps per jitted chunk (``lax.scan``); logging happens between chunks."""
+    """Vector steps per jitted chunk (``lax.scan``); logging happens between chunks."""
     checkpoint_every: int = 50_000
     """A checkpoint is written after the chunk that crosses each multiple of this many steps."""
     keep_buffer: bool = True
@@ -159,6 +166,7 @@ FIELD_RANGES: dict[str, dict[str, Any]] = {
     "agent": AGENT_RANGES,
     "train": {
         "learning_starts": Range(0, _INT_MAX),
+        "num_envs": Range(1, 65_536),
         "train_freq": Range(1, _INT_MAX),
         "gradient_steps": Range(0, 10_000),
         "chunk_steps": Range(1, _INT_MAX),
@@ -334,6 +342,22 @@ def _validate(cfg: RunConfig) -> None:
     if a.buffer_size < a.batch_size:
         raise ConfigError(
             f"agent.buffer_size = {a.buffer_size} must be >= agent.batch_size = {a.batch_size}"
+        )
+    n = cfg.train.num_envs
+    if a.buffer_size < a.n_step * n:
+        raise ConfigError(
+            f"agent.buffer_size = {a.buffer_size} must be >= agent.n_step * train.num_envs "
+            f"= {a.n_step * n}"
+        )
+    if a.exploration_noise_max and n == 1:
+        raise ConfigError(
+            f"agent.exploration_noise_max = {a.exploration_noise_max}: a spread of noise "
+            "stds over environments needs train.num_envs > 1"
+        )
+    if a.exploration_noise_max and a.exploration_noise_max < a.exploration_noise:
+        raise ConfigError(
+            f"agent.exploration_noise_max = {a.exploration_noise_max} must be 0 (off) or >= "
+            f"agent.exploration_noise = {a.exploration_noise}"
         )
 
 

@@ -19,6 +19,14 @@ One step (collection, then learning):
 
 A step does nothing once the part's episode count or step budget is reached, so
 every chunk has the same length (and the same compiled code) to the end.
+
+With ``train.num_envs`` = N > 1 (:func:`make_step`), a step is a vector step: N
+environments (``vmap`` of the core) act, step and reset together, their N transitions
+go into the one buffer (:func:`~auvpf.agents.replay.buffer_add_many`) and the updates
+of step 4 follow, ``gradient_steps`` every ``train_freq`` vector steps. The per-episode
+fields of the carry and of :class:`StepOut` then have a trailing axis of N; ``step`` and
+``global_step`` count transitions (N a vector step). N = 1 is the single-environment
+program, unchanged.
 """
 
 from __future__ import annotations
@@ -30,7 +38,15 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from auvpf.agents.replay import Batch, ReplayBuffer, buffer_add, buffer_init, buffer_sample
+from auvpf.agents.replay import (
+    Batch,
+    ReplayBuffer,
+    buffer_add,
+    buffer_add_many,
+    buffer_init,
+    buffer_sample_nstep,
+)
+from auvpf.agents.replay import buffer_sample as _uniform
 from auvpf.agents.td3 import TD3, AgentState
 from auvpf.training.config import TrainConfig
 
@@ -108,18 +124,37 @@ def nonfinite_code(a_pol: Array, reward: Array, obs: Array, critic_loss: Array) 
     return bits.astype(jnp.int32)
 
 
-def init_carry(agent: TD3, core: Any, key: Array, buffer_size: int | None = None) -> Carry:
-    """A fresh carry: new networks, an empty buffer and a reset environment."""
+def init_carry(
+    agent: TD3, core: Any, key: Array, buffer_size: int | None = None, num_envs: int = 1
+) -> Carry:
+    """A fresh carry: new networks, an empty buffer and ``num_envs`` reset environments."""
     k_agent, k_env, key = jax.random.split(key, 3)
-    buf = buffer_init(buffer_size or agent.config.buffer_size, agent.obs_size, agent.action_size)
-    env_state, obs = core.reset(k_env)
-    return _fresh_counters(agent.init(k_agent), buf, env_state, obs, key, jnp.int32(0))
+    buf = buffer_init(buffer_size or agent.config.buffer_size, agent.obs_size, agent.action_size,
+                      ends=agent.config.n_step > 1)  # fmt: skip
+    env_state, obs = reset_envs(core, k_env, num_envs)
+    return _fresh_counters(agent.init(k_agent), buf, env_state, obs, key, jnp.int32(0), num_envs)
+
+
+def reset_envs(core: Any, key: Array, num_envs: int) -> tuple[Any, Array]:
+    """``core.reset`` of one environment (``num_envs = 1``: unbatched, from ``key`` itself)
+    or of ``num_envs`` (a leading axis; environment e from the e-th of ``split(key, N)``)."""
+    if num_envs == 1:
+        return core.reset(key)
+    return jax.vmap(core.reset)(jax.random.split(key, num_envs))
+
+
+def carry_num_envs(c: Carry) -> int:
+    """The number of environments of an unbatched carry (its per-episode fields' axis)."""
+    return 1 if c.ep_length.ndim == 0 else int(c.ep_length.shape[-1])
 
 
 def _fresh_counters(
-    ag: AgentState, buf: ReplayBuffer, es: Any, obs: Array, key: Array, global_step: Array
-) -> Carry:
-    z32, zf = jnp.int32(0), jnp.float32(0.0)
+    ag: AgentState, buf: ReplayBuffer, es: Any, obs: Array, key: Array, global_step: Array,
+    num_envs: int = 1,
+) -> Carry:  # fmt: skip
+    z32 = jnp.int32(0)
+    per_env = (lambda x: x) if num_envs == 1 else (lambda x: jnp.full((num_envs,), x))
+    zi, zf = per_env(jnp.int32(0)), per_env(jnp.float32(0.0))
     carry = Carry(
         agent=ag,
         buffer=buf,
@@ -130,11 +165,11 @@ def _fresh_counters(
         global_step=jnp.asarray(global_step, jnp.int32),
         episode=z32,
         ep_return=zf,
-        ep_length=z32,
+        ep_length=zi,
         ep_critic_loss=zf,
         ep_actor_loss=zf,
-        ep_n_critic=z32,
-        ep_n_actor=z32,
+        ep_n_critic=zi,
+        ep_n_actor=zi,
     )
     # distinct buffers for every leaf: the chunk donates its argument
     return jax.tree.map(lambda x: jnp.array(x, copy=True), carry)
@@ -143,14 +178,21 @@ def _fresh_counters(
 def next_part_carry(prev: Carry, core: Any, keep_buffer: bool) -> Carry:
     """Carry that starts a new part from ``prev``: same agent, new env, counters at zero.
 
-    The replay buffer is kept (``keep_buffer``) or emptied; the global step continues.
+    The replay buffer is kept (``keep_buffer``) or emptied; the global step continues. A
+    kept buffer's newest rows (the episodes the part's end cut) are marked as episode ends
+    where it keeps them, so that no n-step return runs on into the new part.
     """
+    n = carry_num_envs(prev)
     key, k_env = jax.random.split(prev.key)
-    env_state, obs = core.reset(k_env)
+    env_state, obs = reset_envs(core, k_env, n)
     buf = prev.buffer
     if not keep_buffer:
-        buf = buffer_init(buf.capacity, buf.data.obs.shape[-1], buf.data.action.shape[-1])
-    return _fresh_counters(prev.agent, buf, env_state, obs, key, prev.global_step)
+        buf = buffer_init(buf.capacity, buf.data.obs.shape[-1], buf.data.action.shape[-1],
+                          ends=buf.ends is not None)  # fmt: skip
+    elif buf.ends is not None:
+        last = (buf.ptr - 1 - jnp.arange(n)) % buf.capacity
+        buf = buf._replace(ends=buf.ends.at[last].set(jnp.where(buf.size > 0, 1.0, 0.0)))
+    return _fresh_counters(prev.agent, buf, env_state, obs, key, prev.global_step, n)
 
 
 def mirror_batch(batch: Batch, flip: Array, obs_signs: Array, action_signs: Array) -> Batch:
@@ -164,9 +206,19 @@ def mirror_batch(batch: Batch, flip: Array, obs_signs: Array, action_signs: Arra
     )
 
 
-def _mirrored_sampler(core: Any, prob: float, batch_size: int) -> Callable[..., Batch]:
+def _mirrored_sampler(
+    core: Any, prob: float, batch_size: int, n_step: int = 1, stride: int = 1,
+    gamma: float = 0.99,
+) -> Callable[..., Batch]:  # fmt: skip
     """``sample(buffer, key)``: a uniform minibatch, each transition mirrored with ``prob``
-    (``train.mirror``); with 0 the plain sample, with the same keys as before."""
+    (``train.mirror``); with 0 the plain sample, with the same keys as before. With
+    ``n_step > 1`` the transitions are n-step ones (``stride`` = the environments)."""
+
+    def buffer_sample(buf: ReplayBuffer, key: Array, b: int) -> Batch:
+        if n_step > 1:
+            return buffer_sample_nstep(buf, key, b, n_step, stride, gamma)
+        return _uniform(buf, key, b)
+
     if prob <= 0:
         return lambda buf, key: buffer_sample(buf, key, batch_size)
     from auvpf.tasks.observations import ACTION_MIRROR
@@ -206,15 +258,17 @@ def make_step(
     ``seed_axis``).
     """
     limit = total_steps if total_steps > 0 else _NO_LIMIT
-    sample = _mirrored_sampler(core, tcfg.mirror, agent.config.batch_size)
+    a = agent.config
+    sample = _mirrored_sampler(core, tcfg.mirror, a.batch_size, a.n_step, tcfg.num_envs, a.gamma)
     axis = SEED_AXIS if masked else None
     live = _live_step(agent, core, tcfg, _updates(agent, tcfg, sample, axis))
+    idle = _idle_step(tcfg.num_envs)
 
     def step(c: Carry) -> tuple[Carry, StepOut]:
         active = (c.episode < episodes) & (c.step < limit)
         if masked:
             return live(c, active)
-        return jax.lax.cond(active, live, _idle, c)
+        return jax.lax.cond(active, live, idle, c)
 
     return step
 
@@ -255,28 +309,33 @@ def _live_step(
     agent: TD3, core: Any, tcfg: TrainConfig, updates: Callable[..., tuple]
 ) -> Callable[..., tuple[Carry, StepOut]]:
     """``live(carry, gate=None)``: the step of a part still running (collection, then
-    learning); with ``gate`` (under ``vmap``) each effect is gated on it."""
+    learning); with ``gate`` (under ``vmap``) each effect is gated on it. With
+    ``train.num_envs`` > 1 it is a vector step (:func:`_vector_ops`)."""
     cfg = agent.config
     start_updates = max(tcfg.learning_starts, cfg.batch_size)
-    n_act = agent.action_size
+    n_act, n = agent.action_size, tcfg.num_envs
+    ops = _vector_ops(core, n, cfg.exploration_noise, cfg.exploration_noise_max)
+    keep_ends = cfg.n_step > 1
 
     def live(c: Carry, gate: Array | None = None) -> tuple[Carry, StepOut]:
         key, k_rand, k_noise, k_reset, k_upd = jax.random.split(c.key, 5)
         warm = c.buffer.size < tcfg.learning_starts
-        a_rand = jax.random.uniform(k_rand, (n_act,), jnp.float32, -1.0, 1.0)
-        noise = cfg.exploration_noise * jax.random.normal(k_noise, (n_act,), jnp.float32)
+        shape = (n_act,) if n == 1 else (n, n_act)
+        a_rand = jax.random.uniform(k_rand, shape, jnp.float32, -1.0, 1.0)
+        noise = ops.sigma * jax.random.normal(k_noise, shape, jnp.float32)
         a_pol = jnp.clip(agent.act(c.agent.actor, c.obs) + noise, -1.0, 1.0)
         action = jnp.where(warm, a_rand, a_pol)
 
-        es, next_obs, reward, terminated, truncated, info = core.step(c.env_state, action)
+        es, next_obs, reward, terminated, truncated, info = ops.step(c.env_state, action)
+        ended = terminated | truncated
         # bootstrap through truncation: only a true terminal state has terminated = 1
-        buf = buffer_add(
-            c.buffer, Batch(c.obs, action, reward, next_obs, terminated.astype(jnp.float32)), gate
-        )
-        done = terminated | truncated if gate is None else (terminated | truncated) & gate
-        es, obs = jax.lax.cond(done, lambda: core.reset(k_reset), lambda: (es, next_obs))
+        tr = Batch(c.obs, action, reward, next_obs, terminated.astype(jnp.float32))
+        buf = ops.add(c.buffer, tr, gate, ended if keep_ends else None)
+        done = ended if gate is None else ended & gate
+        es, obs = ops.reset(done, k_reset, es, next_obs)
 
-        do_upd = (buf.size >= start_updates) & (c.step % tcfg.train_freq == 0)
+        vstep = c.step if n == 1 else c.step // n  # train_freq counts vector steps
+        do_upd = (buf.size >= start_updates) & (vstep % tcfg.train_freq == 0)
         if gate is not None:
             do_upd = do_upd & gate
         ag, cl, al, nc, na = jax.lax.cond(do_upd, updates, _no_updates, c.agent, buf, k_upd)
@@ -286,7 +345,7 @@ def _live_step(
         ep_cl, ep_al = c.ep_critic_loss + cl, c.ep_actor_loss + al
         ep_nc, ep_na = c.ep_n_critic + nc, c.ep_n_actor + na
         nan = jnp.float32(jnp.nan)
-        bad = nonfinite_code(a_pol, reward, next_obs, cl)
+        bad = ops.nonfinite(a_pol, reward, next_obs, cl)
         out = StepOut(
             done=done,
             ep_return=ep_return,
@@ -294,21 +353,69 @@ def _live_step(
             success=jnp.asarray(info["is_success"], bool),
             critic_loss=jnp.where(ep_nc > 0, ep_cl / jnp.maximum(ep_nc, 1), nan),
             actor_loss=jnp.where(ep_na > 0, ep_al / jnp.maximum(ep_na, 1), nan),
-            global_step=c.global_step + 1,
+            global_step=ops.per_env(c.global_step + n),
             nonfinite=bad if gate is None else jnp.where(gate, bad, 0),
         )
         keep = lambda x: jnp.where(done, jnp.zeros_like(x), x)  # noqa: E731
+        n_done = done.astype(jnp.int32) if n == 1 else jnp.sum(done, dtype=jnp.int32)
         nxt = Carry(
-            agent=ag, buffer=buf, env_state=es, obs=obs, key=key, step=c.step + 1,
-            global_step=c.global_step + 1, episode=c.episode + done.astype(jnp.int32),
+            agent=ag, buffer=buf, env_state=es, obs=obs, key=key, step=c.step + n,
+            global_step=c.global_step + n, episode=c.episode + n_done,
             ep_return=keep(ep_return), ep_length=keep(ep_length), ep_critic_loss=keep(ep_cl),
             ep_actor_loss=keep(ep_al), ep_n_critic=keep(ep_nc), ep_n_actor=keep(ep_na),
         )  # fmt: skip
         if gate is not None:
             nxt, out = _gated(nxt, out, c, gate)
+            out = out._replace(global_step=ops.per_env(nxt.global_step))
         return nxt, out
 
     return live
+
+
+class _VectorOps(NamedTuple):
+    """What differs between one environment and a vector of them (:func:`_vector_ops`)."""
+
+    sigma: Any
+    step: Callable[..., tuple]
+    add: Callable[..., ReplayBuffer]
+    reset: Callable[..., tuple[Any, Array]]
+    nonfinite: Callable[..., Array]
+    per_env: Callable[[Array], Array]
+
+
+def _vector_ops(core: Any, n: int, sigma: float, sigma_max: float) -> _VectorOps:
+    """The operations of a step of one environment (``n = 1``: the unbatched program) or of
+    ``n`` environments: ``vmap`` of the core's step, N buffer rows, a reset of the
+    environments that ended (when any did), per-environment non-finite codes and
+    exploration noise stds (``agent.exploration_noise`` .. ``exploration_noise_max``)."""
+    if n == 1:
+        return _VectorOps(sigma, core.step, buffer_add, _reset_one(core), nonfinite_code,
+                          lambda x: x)  # fmt: skip
+    if sigma_max > 0:
+        stds = jnp.linspace(sigma, sigma_max, n, dtype=jnp.float32)[:, None]
+    else:
+        stds = jnp.float32(sigma)
+
+    def reset(done: Array, key: Array, es: Any, next_obs: Array) -> tuple[Any, Array]:
+        def fresh(es: Any, o: Array) -> tuple[Any, Array]:
+            new = reset_envs(core, key, n)
+            pick = lambda a, b: jnp.where(done.reshape((n,) + (1,) * (b.ndim - 1)), a, b)  # noqa: E731
+            return jax.tree.map(pick, new, (es, o))
+
+        return jax.lax.cond(jnp.any(done), fresh, lambda es, o: (es, o), es, next_obs)
+
+    def nonfinite(a_pol: Array, reward: Array, obs: Array, critic_loss: Array) -> Array:
+        return jax.vmap(nonfinite_code, in_axes=(0, 0, 0, None))(a_pol, reward, obs, critic_loss)
+
+    return _VectorOps(stds, jax.vmap(core.step), buffer_add_many, reset, nonfinite,
+                      lambda x: jnp.full((n,), x))  # fmt: skip
+
+
+def _reset_one(core: Any) -> Callable[..., tuple[Any, Array]]:
+    def reset(done: Array, key: Array, es: Any, next_obs: Array) -> tuple[Any, Array]:
+        return jax.lax.cond(done, lambda: core.reset(key), lambda: (es, next_obs))
+
+    return reset
 
 
 def _gated(nxt: Carry, out: StepOut, c: Carry, gate: Array) -> tuple[Carry, StepOut]:
@@ -325,19 +432,25 @@ def _gated(nxt: Carry, out: StepOut, c: Carry, gate: Array) -> tuple[Carry, Step
     return nxt, out._replace(global_step=nxt.global_step)
 
 
-def _idle(c: Carry) -> tuple[Carry, StepOut]:
-    """The step of a finished part: the carry unchanged, an output of no episode."""
-    zf = jnp.float32(0.0)
-    return c, StepOut(
-        done=jnp.asarray(False),
-        ep_return=zf,
-        ep_length=jnp.int32(0),
-        success=jnp.asarray(False),
-        critic_loss=zf,
-        actor_loss=zf,
-        global_step=c.global_step,
-        nonfinite=jnp.int32(0),
-    )
+def _idle_step(n: int) -> Callable[[Carry], tuple[Carry, StepOut]]:
+    """The step of a finished part: the carry unchanged, an output of no episode (with a
+    trailing axis of ``n`` environments where ``n > 1``)."""
+    per_env = (lambda x: x) if n == 1 else (lambda x: jnp.full((n,), x))
+
+    def idle(c: Carry) -> tuple[Carry, StepOut]:
+        zf = jnp.float32(0.0)
+        return c, StepOut(
+            done=per_env(jnp.asarray(False)),
+            ep_return=per_env(zf),
+            ep_length=per_env(jnp.int32(0)),
+            success=per_env(jnp.asarray(False)),
+            critic_loss=per_env(zf),
+            actor_loss=per_env(zf),
+            global_step=per_env(c.global_step),
+            nonfinite=per_env(jnp.int32(0)),
+        )
+
+    return idle
 
 
 def make_chunk(

@@ -95,17 +95,21 @@ def _stack(trees: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _template(agent: TD3, core: Any) -> Carry:
-    return jax.eval_shape(lambda k: init_carry(agent, core, k), jax.random.PRNGKey(0))
+def _template(agent: TD3, core: Any, num_envs: int = 1) -> Carry:
+    return jax.eval_shape(lambda k: init_carry(agent, core, k, num_envs=num_envs),
+                          jax.random.PRNGKey(0))  # fmt: skip
 
 
-def _zeros(agent: TD3, core: Any) -> Carry:
-    return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), _template(agent, core))
+def _zeros(agent: TD3, core: Any, num_envs: int = 1) -> Carry:
+    return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), _template(agent, core, num_envs))
 
 
-def load_trainer_state(folder: Path, agent: TD3, core: Any) -> tuple[Carry, dict[str, Any]]:
-    """The trainer state (Carry) and metadata of ``folder``'s latest checkpoint."""
-    return load_checkpoint(folder, _zeros(agent, core))
+def load_trainer_state(
+    folder: Path, agent: TD3, core: Any, num_envs: int = 1
+) -> tuple[Carry, dict[str, Any]]:
+    """The trainer state (Carry) and metadata of ``folder``'s latest checkpoint (a run of
+    ``train.num_envs`` environments)."""
+    return load_checkpoint(folder, _zeros(agent, core, num_envs))
 
 
 def _policy_meta(carry: Carry, cfg: RunConfig, core: Any, part: int, seed: int) -> dict:
@@ -270,16 +274,17 @@ def _first_carries(
 ) -> list[Carry]:
     """The carries a part starts from: the previous part's, ``init``'s Part I checkpoints,
     or new ones from the seeds."""
-    keep = run.cfg.train.keep_buffer
+    keep, n_envs = run.cfg.train.keep_buffer, run.cfg.train.num_envs
     if carries is not None:
         return [next_part_carry(c, core, keep) for c in carries]
     if init:
         prev = make_part_core(run.cfg, 1 if part == 2 else 2)
         return [
-            next_part_carry(load_trainer_state(Path(d), run.agent, prev)[0], core, keep)
+            next_part_carry(load_trainer_state(Path(d), run.agent, prev, n_envs)[0], core, keep)
             for d in init
         ]
-    return [init_carry(run.agent, core, jax.random.PRNGKey(s)) for s in run.seeds]
+    return [init_carry(run.agent, core, jax.random.PRNGKey(s), num_envs=n_envs)
+            for s in run.seeds]  # fmt: skip
 
 
 def _resume_state(run: _Seeds, parts: Sequence[int]) -> _Resumed | None:
@@ -297,7 +302,7 @@ def _resume_state(run: _Seeds, parts: Sequence[int]) -> _Resumed | None:
         raise CheckpointError(
             f"the checkpoint is from part {start_part}, the run's plan has parts {list(parts)}"
         )
-    zeros = _zeros(run.agent, make_part_core(run.cfg, start_part))
+    zeros = _zeros(run.agent, make_part_core(run.cfg, start_part), run.cfg.train.num_envs)
     carries = [restore_checkpoint(c, zeros) for c in chosen]
     wall0 = float(metas[0].get("wall_time_s", 0.0))
     for d, m in zip(run.dirs, metas, strict=True):
@@ -330,7 +335,8 @@ def _finished_parts(run: _Seeds, finished: Sequence[int]) -> list[dict[int, int]
                                       f"{why}")  # fmt: skip
             counts[i][part] = int(done[0].meta["episode"])
             if not _policy_matches(folder, part, int(s), done[0].global_step):
-                carry = restore_checkpoint(done[0], _zeros(run.agent, core))
+                carry = restore_checkpoint(done[0], _zeros(run.agent, core,
+                                                           run.cfg.train.num_envs))  # fmt: skip
                 export_actor(folder, carry, run.cfg, core, part, int(s))
                 _say(f"{folder}: its policy was missing or damaged; wrote it again from its "
                      "checkpoint")  # fmt: skip

@@ -133,7 +133,7 @@ def export_checkpoint_policy(seed_dir: str | Path) -> Path:
     meta = read_checkpoint_meta(seed_dir)
     part = int(meta["part"])
     core = make_part_core(cfg, part)
-    carry, _ = load_trainer_state(seed_dir, make_agent(cfg), core)
+    carry, _ = load_trainer_state(seed_dir, make_agent(cfg), core, cfg.train.num_envs)
     export_actor(seed_dir / "latest", carry, cfg, core, part, _seed_of(seed_dir, run_file))
     return seed_dir / "latest"
 
