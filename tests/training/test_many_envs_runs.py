@@ -83,13 +83,13 @@ def test_four_envs_resume_after_a_kill_bit_for_bit_and_log_every_env_episode(tmp
     meta = json.loads((ref / "checkpoint.json").read_text())
     a, b = _arrays(ref / meta["arrays"]), _arrays(run / meta["arrays"])
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
-    assert a["['obs']"].shape[0] == 4 and a["['buffer'].ends"].shape == (2000,)
+    assert a[".obs"].shape[0] == 4 and a[".buffer.ends"].shape == (2000,)
     rows = _rows(run / "episodes.csv")
     assert rows == _rows(ref / "episodes.csv")
     # every environment's finished episodes: as many rows as the checkpoint counts, whose
     # lengths with the unfinished ones make up all 4 x 800 transitions
     assert len(rows) == meta["episode"] > 4 * (800 // 150) - 4
-    unfinished = a["['ep_length']"]
+    unfinished = a[".ep_length"]
     assert sum(int(r[KEEP.index("length")]) for r in rows) + int(unfinished.sum()) == 3200
     assert {int(r[KEEP.index("length")]) for r in rows} <= set(range(1, 151))
 
