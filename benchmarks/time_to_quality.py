@@ -59,7 +59,8 @@ CANDIDATES: dict[str, tuple[str, list[str]]] = {
             "train.validate_every=50000",
         ],
     ),
-    "fast": ("fast", []),
+    # the shipped candidate (src/auvpf/data/configs/fast.toml), validated as it learns
+    "fast": ("fast", ["train.validate_every=50000"]),
 }
 COLUMNS = ("candidate", "seed", "global_step", "wall_s", "completed", "runs", "rms_m",
            "chattering", "meets_bar")  # fmt: skip
@@ -130,6 +131,11 @@ def run_seed(name: str, seed: int, core: int, out: Path, full: bool, extra: list
             proc.send_signal(signal.SIGTERM)
             proc.wait(60)
         log.close()
+    return table_rows(name, seed, folder)
+
+
+def table_rows(name: str, seed: int, folder: Path) -> list[dict]:
+    """The rows of :data:`COLUMNS` of one trained seed folder."""
     return [
         {"candidate": name, "seed": seed, "global_step": int(r["global_step"]),
          "wall_s": round(float(r["wall_s"]), 1), "completed": int(r["completed"]),
@@ -139,13 +145,16 @@ def run_seed(name: str, seed: int, core: int, out: Path, full: bool, extra: list
     ]  # fmt: skip
 
 
-def summary(rows: list[dict], names: list[str], seeds: list[int]) -> str:
-    """The Markdown table: per candidate, the time each seed first met the bar."""
+def summary(rows: list[dict], names: list[str], seeds: list[int] | None) -> str:
+    """The Markdown table: per candidate, the time each seed first met the bar (``seeds``
+    None: each candidate's seeds in ``rows``)."""
     lines = ["| candidate | seeds | time to bar per seed [s] | median [s] | spread [s] | never |",
              "|---|---|---|---|---|---|"]  # fmt: skip
     for name in names:
         times, never = {}, []
-        for s in seeds:
+        mine = seeds if seeds is not None else sorted({r["seed"] for r in rows
+                                                       if r["candidate"] == name})  # fmt: skip
+        for s in mine:
             hit = [r for r in rows if r["candidate"] == name and r["seed"] == s and r["meets_bar"]]
             if hit:
                 times[s] = min(float(r["wall_s"]) for r in hit)
@@ -154,7 +163,7 @@ def summary(rows: list[dict], names: list[str], seeds: list[int]) -> str:
         per = ", ".join(f"{s}: {t:.0f}" for s, t in times.items()) or "–"
         med = f"{statistics.median(times.values()):.0f}" if times else "–"
         spread = f"{min(times.values()):.0f}–{max(times.values()):.0f}" if times else "–"
-        lines.append(f"| {name} | {len(seeds)} | {per} | {med} | {spread} | "
+        lines.append(f"| {name} | {len(mine)} | {per} | {med} | {spread} | "
                      f"{', '.join(map(str, never)) or '–'} |")  # fmt: skip
     return "\n".join(lines)
 
@@ -190,10 +199,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--full", action="store_true", help="train to the end of each budget")
     p.add_argument("--max-wall-s", type=float, default=3600.0, help="stop a seed after this")
     p.add_argument("--set", action="append", default=[], help="an override for every run")
+    p.add_argument(
+        "--collect",
+        nargs="+",
+        type=Path,
+        metavar="DIR",
+        help="train nothing: tabulate the <candidate>/seed_<n> folders in DIRs",
+    )
     a = p.parse_args(argv)
     seeds = [int(s) for s in a.seeds.split(",")]
     cores = [int(c) for c in a.cores.split(",")]
     a.out.mkdir(parents=True, exist_ok=True)
+    if a.collect:
+        rows = []
+        for d in a.collect:
+            for folder in sorted(d.glob("*/seed_*")):
+                rows += table_rows(folder.parent.name, int(folder.name[5:]), folder)
+        return _write(rows, sorted({r["candidate"] for r in rows}), None, a.out)
     jobs = [(n, s) for n in a.candidates for s in seeds]
     rows: list[dict] = []
     from concurrent.futures import ThreadPoolExecutor
@@ -210,13 +232,17 @@ def main(argv: list[str] | None = None) -> int:
     with ThreadPoolExecutor(len(cores)) as pool:
         for got in pool.map(one, jobs):
             rows += got
-    with gzip.open(a.out / "time_to_quality.csv.gz", "wt", newline="") as fh:
+    return _write(rows, a.candidates, seeds, a.out)
+
+
+def _write(rows: list[dict], names: list[str], seeds: list[int] | None, out: Path) -> int:
+    with gzip.open(out / "time_to_quality.csv.gz", "wt", newline="") as fh:
         w = csv.DictWriter(fh, COLUMNS)
         w.writeheader()
         w.writerows(rows)
-    print(summary(rows, a.candidates, seeds))
+    print(summary(rows, names, seeds))
     if rows:
-        plot(rows, a.out / "time_to_quality.png")
+        plot(rows, out / "time_to_quality.png")
     return 0
 
 

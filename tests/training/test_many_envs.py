@@ -250,3 +250,42 @@ def test_bad_many_env_options_are_one_line_errors(overrides, message):
     with pytest.raises(ConfigError) as err:
         load_config("td3", overrides=overrides)
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.slow  # a vmapped and a single-seed compilation
+def test_vmapped_seeds_of_vector_envs_match_single_seed_runs():
+    cfg, agent = setup(num_envs=2, agent={"n_step": 2})
+    keys = jax.random.split(jax.random.PRNGKey(5), 2)
+    batched = jax.vmap(lambda k: init_carry(agent, CORE, k, num_envs=2))(keys)
+    batched, out = make_chunk(agent, CORE, cfg.train, episodes=8, n_seeds=2)(batched)
+    single_chunk = make_chunk(agent, CORE, cfg.train, episodes=8)
+    ends = []
+    for i in range(2):
+        single, sout = single_chunk(init_carry(agent, CORE, keys[i], num_envs=2))
+        # other batch shapes: the last float32 bits may differ (the tolerance of test_loop)
+        np.testing.assert_allclose(
+            single.agent.actor["params"]["Dense_0"]["kernel"],
+            batched.agent.actor["params"]["Dense_0"]["kernel"][i],
+            rtol=1e-5,
+            atol=1e-6,
+        )
+        for name in ("episode", "step", "global_step"):
+            assert int(getattr(single, name)) == int(getattr(batched, name)[i])
+        np.testing.assert_array_equal(np.asarray(sout.done), np.asarray(out.done)[i])
+        np.testing.assert_array_equal(single.buffer.ends, batched.buffer.ends[i])
+        ends.append(int(single.step))
+    assert int(single.episode) >= 8 and max(ends) < 2 * 30  # both finished inside the chunk
+    assert ends[0] != ends[1], "the seeds should finish at different steps"
+
+
+def test_the_shipped_fast_config_is_the_recipe_task_with_16_envs_and_fasttd3_options():
+    from auvpf.training.config import shipped_config
+
+    fast = load_config("td3", shipped_config("fast"))
+    recipe = load_config("td3", shipped_config("recipe"))
+    assert fast.task == recipe.task and fast.part2.max_steps == recipe.part2.max_steps
+    assert (fast.agent.caps_temporal, fast.agent.caps_spatial) == (2.0, 1.0)
+    assert (fast.train.num_envs, fast.train.gradient_steps, fast.train.train_freq) == (16, 4, 1)
+    assert (fast.agent.n_step, fast.agent.exploration_noise_max) == (3, 0.4)
+    # 100 k gradient updates in all: 1/4 per transition of the 400 k
+    assert (fast.part1.total_steps + fast.part2.total_steps) // 16 * 4 == 100_000
