@@ -41,14 +41,13 @@ from jax import Array
 from auvpf.agents.replay import (
     Batch,
     ReplayBuffer,
-    buffer_add,
-    buffer_add_many,
     buffer_init,
     buffer_sample_nstep,
 )
 from auvpf.agents.replay import buffer_sample as _uniform
 from auvpf.agents.td3 import TD3, AgentState
 from auvpf.training.config import TrainConfig
+from auvpf.training.vector import reset_envs, vector_ops
 
 __all__ = [
     "NONFINITE",
@@ -113,17 +112,6 @@ NONFINITE: dict[int, str] = {
 }
 
 
-def nonfinite_code(a_pol: Array, reward: Array, obs: Array, critic_loss: Array) -> Array:
-    """The :data:`NONFINITE` bits of one step (int32)."""
-    bits = (
-        jnp.where(jnp.all(jnp.isfinite(a_pol)), 0, 1)
-        | jnp.where(jnp.isfinite(reward), 0, 2)
-        | jnp.where(jnp.all(jnp.isfinite(obs)), 0, 4)
-        | jnp.where(jnp.isfinite(critic_loss), 0, 8)
-    )
-    return bits.astype(jnp.int32)
-
-
 def init_carry(
     agent: TD3, core: Any, key: Array, buffer_size: int | None = None, num_envs: int = 1
 ) -> Carry:
@@ -133,14 +121,6 @@ def init_carry(
                       ends=agent.config.n_step > 1)  # fmt: skip
     env_state, obs = reset_envs(core, k_env, num_envs)
     return _fresh_counters(agent.init(k_agent), buf, env_state, obs, key, jnp.int32(0), num_envs)
-
-
-def reset_envs(core: Any, key: Array, num_envs: int) -> tuple[Any, Array]:
-    """``core.reset`` of one environment (``num_envs = 1``: unbatched, from ``key`` itself)
-    or of ``num_envs`` (a leading axis; environment e from the e-th of ``split(key, N)``)."""
-    if num_envs == 1:
-        return core.reset(key)
-    return jax.vmap(core.reset)(jax.random.split(key, num_envs))
 
 
 def carry_num_envs(c: Carry) -> int:
@@ -310,11 +290,11 @@ def _live_step(
 ) -> Callable[..., tuple[Carry, StepOut]]:
     """``live(carry, gate=None)``: the step of a part still running (collection, then
     learning); with ``gate`` (under ``vmap``) each effect is gated on it. With
-    ``train.num_envs`` > 1 it is a vector step (:func:`_vector_ops`)."""
+    ``train.num_envs`` > 1 it is a vector step (:func:`~auvpf.training.vector.vector_ops`)."""
     cfg = agent.config
     start_updates = max(tcfg.learning_starts, cfg.batch_size)
     n_act, n = agent.action_size, tcfg.num_envs
-    ops = _vector_ops(core, n, cfg.exploration_noise, cfg.exploration_noise_max)
+    ops = vector_ops(core, n, cfg.exploration_noise, cfg.exploration_noise_max)
     keep_ends = cfg.n_step > 1
 
     def live(c: Carry, gate: Array | None = None) -> tuple[Carry, StepOut]:
@@ -370,52 +350,6 @@ def _live_step(
         return nxt, out
 
     return live
-
-
-class _VectorOps(NamedTuple):
-    """What differs between one environment and a vector of them (:func:`_vector_ops`)."""
-
-    sigma: Any
-    step: Callable[..., tuple]
-    add: Callable[..., ReplayBuffer]
-    reset: Callable[..., tuple[Any, Array]]
-    nonfinite: Callable[..., Array]
-    per_env: Callable[[Array], Array]
-
-
-def _vector_ops(core: Any, n: int, sigma: float, sigma_max: float) -> _VectorOps:
-    """The operations of a step of one environment (``n = 1``: the unbatched program) or of
-    ``n`` environments: ``vmap`` of the core's step, N buffer rows, a reset of the
-    environments that ended (when any did), per-environment non-finite codes and
-    exploration noise stds (``agent.exploration_noise`` .. ``exploration_noise_max``)."""
-    if n == 1:
-        return _VectorOps(sigma, core.step, buffer_add, _reset_one(core), nonfinite_code,
-                          lambda x: x)  # fmt: skip
-    if sigma_max > 0:
-        stds = jnp.linspace(sigma, sigma_max, n, dtype=jnp.float32)[:, None]
-    else:
-        stds = jnp.float32(sigma)
-
-    def reset(done: Array, key: Array, es: Any, next_obs: Array) -> tuple[Any, Array]:
-        def fresh(es: Any, o: Array) -> tuple[Any, Array]:
-            new = reset_envs(core, key, n)
-            pick = lambda a, b: jnp.where(done.reshape((n,) + (1,) * (b.ndim - 1)), a, b)  # noqa: E731
-            return jax.tree.map(pick, new, (es, o))
-
-        return jax.lax.cond(jnp.any(done), fresh, lambda es, o: (es, o), es, next_obs)
-
-    def nonfinite(a_pol: Array, reward: Array, obs: Array, critic_loss: Array) -> Array:
-        return jax.vmap(nonfinite_code, in_axes=(0, 0, 0, None))(a_pol, reward, obs, critic_loss)
-
-    return _VectorOps(stds, jax.vmap(core.step), buffer_add_many, reset, nonfinite,
-                      lambda x: jnp.full((n,), x))  # fmt: skip
-
-
-def _reset_one(core: Any) -> Callable[..., tuple[Any, Array]]:
-    def reset(done: Array, key: Array, es: Any, next_obs: Array) -> tuple[Any, Array]:
-        return jax.lax.cond(done, lambda: core.reset(key), lambda: (es, next_obs))
-
-    return reset
 
 
 def _gated(nxt: Carry, out: StepOut, c: Carry, gate: Array) -> tuple[Carry, StepOut]:
