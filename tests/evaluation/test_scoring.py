@@ -92,7 +92,7 @@ def test_ship_validates_on_part2_or_the_validation_suite_only(tmp_path, capsys):
     assert [s for _, s, _ in val.runs] == list(range(2000, 2050)) and val.max_time_s == 100.0
     assert len(ship_scenario("suite:val", 5).runs) == 5
     for bad in ("paper", "suite:test", "my_path.csv"):
-        with pytest.raises(ValueError, match="ship validates on part2 or suite:val"):
+        with pytest.raises(ValueError, match="ship validates on part2, suite:val or a family"):
             ship_scenario(bad)
     with pytest.raises(ValueError, match="--validation must be at least 1"):
         ship_scenario("suite:val", 0)
@@ -100,5 +100,5 @@ def test_ship_validates_on_part2_or_the_validation_suite_only(tmp_path, capsys):
     assert (
         main(["ship", "x", str(tmp_path), "--scenario", "suite:test", "--out-dir", str(out)]) == 2
     )
-    assert "never on the paper's test path or suite:test" in capsys.readouterr().err
+    assert "never on the paper's test path or a test suite" in capsys.readouterr().err
     assert not out.exists()

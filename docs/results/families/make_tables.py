@@ -34,6 +34,8 @@ STUDIES = {
     "test": ("`suite:families-test`, started on the path (nominal)", "pid"),
     "test-current": ("`suite:families-test` in a (0.2, 0.2, 0) m/s current", "pid-ilos"),
     "val-mpc": ("`suite:families-val`: the MPC bound against the PID", "pid"),
+    "fa-val": ("Round FA on `suite:families-val` (nominal)", "pid"),
+    "fa-val-current": ("Round FA on `suite:families-val` in the current", "pid-ilos"),
 }
 
 
