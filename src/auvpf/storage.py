@@ -191,6 +191,25 @@ def atomic_write(
     return path
 
 
+def write_csv_gz(path: str | Path, columns: Any, rows: Any) -> Path:
+    """Rows (mappings) as a gzip-compressed CSV written atomically, with the same bytes for
+    the same rows (gzip's time stamp 0 and no file name in its header); None is an
+    empty cell."""
+    import csv
+    import gzip
+    import io
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for r in rows:
+        writer.writerow(["" if r[c] is None else r[c] for c in columns])
+    blob = io.BytesIO()
+    with gzip.GzipFile(filename="", fileobj=blob, mode="wb", mtime=0) as gz:
+        gz.write(buf.getvalue().encode("utf-8"))
+    return atomic_write(path, blob.getvalue())
+
+
 #: a name that becomes a file name: a plain name, never a path (no ``/``, no ``..``)
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 

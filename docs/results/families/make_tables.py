@@ -55,13 +55,9 @@ def export(pairs: list[str]) -> None:
                              "family": path.rsplit("-seed_", 1)[0], "run": run,
                              "seed": seeds.get(path, ""),
                              **{k: m.get(k) for k in COLUMNS[5:]}})  # fmt: skip
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
-    for r in rows:
-        w.writerow(["" if r[c] is None else r[c] for c in COLUMNS])
-    with open(RUNS, "wb") as fh, gzip.GzipFile(filename="", fileobj=fh, mode="wb", mtime=0) as gz:
-        gz.write(buf.getvalue().encode("utf-8"))
+    from auvpf.storage import write_csv_gz
+
+    write_csv_gz(RUNS, COLUMNS, rows)
 
 
 def read_rows() -> list[dict[str, Any]]:

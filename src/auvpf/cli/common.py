@@ -12,6 +12,7 @@ __all__ = [
     "COMPARISON_FILES",
     "add_pdf_argument",
     "add_precision_argument",
+    "add_run_arguments",
     "add_scenario_arguments",
     "add_trajectory_argument",
     "add_vehicle_argument",
@@ -55,6 +56,18 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    default=PART2_SEED_START, metavar="S",
                    help=f"first reset seed of the runs (default {PART2_SEED_START}; "
                         "the PID was tuned on seeds below 1000)")  # fmt: skip
+    add_run_arguments(p)
+    p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines on stderr (one per run and per engine group); "
+                        "the summary and errors are still printed")  # fmt: skip
+    add_pdf_argument(p)
+    add_precision_argument(p)
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """``--current``, ``--max-time``, ``--vehicle``, ``--out`` and ``--overwrite``: how each
+    run is made and where its results go (``evaluate``, ``compare``, ``frontier``)."""
     p.add_argument("--current", default=None, metavar="VX,VY,VZ",
                    help="constant ocean current in the earth frame [m/s]")  # fmt: skip
     p.add_argument("--max-time", type=parse_max_time, default=3000.0, metavar="SECONDS",
@@ -64,12 +77,6 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
-    p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress lines on stderr (one per run and per engine group); "
-                        "the summary and errors are still printed")  # fmt: skip
-    add_pdf_argument(p)
-    add_precision_argument(p)
 
 
 def add_pdf_argument(p: argparse.ArgumentParser) -> None:

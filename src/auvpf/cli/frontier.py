@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``frontier`` sub-command."""
-    from auvpf.cli.common import MAX_RUNS, add_vehicle_argument, int_range, parse_max_time
+    from auvpf.cli.common import MAX_RUNS, add_run_arguments, int_range
 
     p = subparsers.add_parser(
         "frontier",
@@ -117,15 +117,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--points", action="append", metavar="METRICS_JSON",
                    help="an 'auvpf compare' metrics.json on the same scenario: its "
                         "controllers are held against the frontier; repeat for more")  # fmt: skip
-    p.add_argument("--current", default=None, metavar="VX,VY,VZ",
-                   help="constant ocean current in the earth frame [m/s]")  # fmt: skip
-    p.add_argument("--max-time", type=parse_max_time, default=3000.0, metavar="SECONDS",
-                   help="time limit of a run (default 3000 s)")  # fmt: skip
-    add_vehicle_argument(p)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--overwrite", action="store_true",
-                   help="write into an existing non-empty folder, replacing only this "
-                        "command's files")  # fmt: skip
+    add_run_arguments(p)
     from auvpf.evaluation.scenarios import PART2_SEED_START
 
     p.set_defaults(func=run, seed_start=PART2_SEED_START)  # a file's seeded runs: part2's

@@ -23,10 +23,7 @@ draws one panel per family: each base's curve, and every other controller as a p
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import gzip
-import io
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -191,14 +188,10 @@ def frontier_verdicts(
 
 
 def write_rows(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
-    """The sweep's rows as a gzip-compressed CSV (``mtime`` 0: the same rows, the same bytes)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(_COLUMNS)
-    for r in rows:
-        w.writerow(["" if r[c] is None else r[c] for c in _COLUMNS])
-    with open(path, "wb") as fh, gzip.GzipFile(filename="", fileobj=fh, mode="wb", mtime=0) as gz:
-        gz.write(buf.getvalue().encode("utf-8"))
+    """The sweep's rows as a gzip-compressed CSV (the same rows, the same bytes)."""
+    from auvpf.storage import write_csv_gz
+
+    write_csv_gz(path, _COLUMNS, rows)
 
 
 def draw_frontier(curves: Mapping[str, Any], verdicts: Mapping[str, Any], path: Path) -> Path:
