@@ -34,30 +34,43 @@ STUDIES = {
     "test": ("`suite:families-test`, started on the path (nominal)", "pid"),
     "test-current": ("`suite:families-test` in a (0.2, 0.2, 0) m/s current", "pid-ilos"),
     "val-mpc": ("`suite:families-val`: the MPC bound against the PID", "pid"),
+    "val-mpc-current": (
+        "`suite:families-val`, first 2 paths per family, in the current: the MPC bound",
+        "pid-ilos",
+    ),
     "fa-val": ("Round FA on `suite:families-val` (nominal)", "pid"),
     "fa-val-current": ("Round FA on `suite:families-val` in the current", "pid-ilos"),
 }
 
 
 def export(pairs: list[str]) -> None:
-    """Append (or replace) the studies ``STUDY=RUN_FOLDER`` in ``runs.csv.gz``."""
-    rows = [r for r in read_rows() if r["study"] not in {p.split("=", 1)[0] for p in pairs}]
-    for pair in pairs:
-        study, folder = pair.split("=", 1)
-        if study not in STUDIES:
-            raise SystemExit(f"unknown study {study!r} (known: {', '.join(STUDIES)})")
-        doc = json.loads((Path(folder) / "metrics.json").read_text(encoding="utf-8"))
-        seeds = dict(zip(doc["scenario"]["runs"], doc["scenario"]["seeds"], strict=True))
-        for name, entry in doc["controllers"].items():
-            for run, m in entry["runs"].items():
-                path = run.split("-", 1)[1] if run[:1] == "s" and run[1:2].isdigit() else run
-                rows.append({"study": study, "controller": name,
-                             "family": path.rsplit("-seed_", 1)[0], "run": run,
-                             "seed": seeds.get(path, ""),
-                             **{k: m.get(k) for k in COLUMNS[5:]}})  # fmt: skip
+    """Append (or replace) the studies ``STUDY=RUN_FOLDER[,RUN_FOLDER...]`` in
+    ``runs.csv.gz``."""
     from auvpf.storage import write_csv_gz
 
+    rows = [r for r in read_rows() if r["study"] not in {p.split("=", 1)[0] for p in pairs}]
+    for pair in pairs:
+        study, folders = pair.split("=", 1)
+        if study not in STUDIES:
+            raise SystemExit(f"unknown study {study!r} (known: {', '.join(STUDIES)})")
+        for folder in folders.split(","):  # a study may be several runs (one per family)
+            rows.extend(_rows(study, Path(folder)))
     write_csv_gz(RUNS, COLUMNS, rows)
+
+
+def _rows(study: str, folder: Path) -> list[dict[str, Any]]:
+    """One study's rows from one ``auvpf compare`` folder's ``metrics.json``."""
+    doc = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+    seeds = dict(zip(doc["scenario"]["runs"], doc["scenario"]["seeds"], strict=True))
+    rows = []
+    for name, entry in doc["controllers"].items():
+        for run, m in entry["runs"].items():
+            path = run.split("-", 1)[1] if run[:1] == "s" and run[1:2].isdigit() else run
+            rows.append({"study": study, "controller": name,
+                         "family": path.rsplit("-seed_", 1)[0], "run": run,
+                         "seed": seeds.get(path, ""),
+                         **{k: m.get(k) for k in COLUMNS[5:]}})  # fmt: skip
+    return rows
 
 
 def read_rows() -> list[dict[str, Any]]:
