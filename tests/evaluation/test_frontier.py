@@ -95,6 +95,10 @@ def test_robustness_takes_a_family_suite_as_one_scenario_per_family():
     scs = suite_scenarios(["suite:families-val", "suite:val"], 2)
     assert [s.name for s in scs] == [f"suite:{f}-val" for f in FAMILIES] + ["suite:val"]
     assert all(len(s.runs) == 2 for s in scs)
+    from auvpf.evaluation.robustness import expand_levels
+
+    with pytest.raises(ValueError, match="swept one family at a time"):
+        expand_levels(make_scenario("suite:families-val", seeds=1), {"current": [0.1]})
 
 
 def test_ship_validates_on_family_validation_suites_only():

@@ -212,6 +212,9 @@ def expand_levels(
     from auvpf.tasks.config import TaskConfig
     from auvpf.tasks.disturbances import DisturbanceLevels
 
+    if scenario.parts:  # its parts would run unwidened: one scenario per family instead
+        raise ValueError(f"scenario {scenario.name}: a family suite is swept one family at a "
+                         "time (suite_scenarios gives its parts)")  # fmt: skip
     runs, labels, values = [], [], []
     for sweep, levels in sweeps.items():
         for level in levels:
