@@ -10,7 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from auvpf.guidance.path import load_waypoints, validate_waypoints
+from auvpf.guidance.path import (
+    check_below_surface,
+    check_leaves_start,
+    load_waypoints,
+    validate_waypoints,
+)
 from auvpf.tasks.config import ConfigError, ObservationScale, RewardWeights, TaskConfig
 from auvpf.tasks.core import OVERRIDE_FIELDS, TaskCore, make_core
 from auvpf.tasks.layout import (  # noqa: F401  (the wrappers' packing, re-exported)
@@ -70,19 +75,9 @@ def build_core(
             wp = load_waypoints(waypoints)  # refuses a waypoint above the surface too
         else:
             wp = validate_waypoints(waypoints)
-            above = np.flatnonzero(wp[:, 2] < 0.0)
-            if above.size:
-                i = int(above[0])
-                raise ConfigError(
-                    f"waypoints: row {i + 1} has z = {wp[i, 2]:.10g} m, above the sea surface "
-                    "(z is depth, NED, positive down: z >= 0)"
-                )
-        if np.all(np.linalg.norm(wp[1:] - wp[0], axis=1) <= cfg.switch_radius):
-            raise ConfigError(
-                f"{waypoints if isinstance(waypoints, str | Path) else 'waypoints'}: every "
-                f"waypoint is within {cfg.switch_radius:g} m of the start P0 (the acceptance "
-                "radius R_T), so a run would end at its first step"
-            )
+            check_below_surface(wp, "waypoints", ConfigError)
+        source = waypoints if isinstance(waypoints, str | Path) else "waypoints"
+        check_leaves_start(wp, cfg.switch_radius, source, ConfigError)
         return make_core("fixed", cfg, vehicle, wp)
     return make_core(kind, cfg, vehicle)
 

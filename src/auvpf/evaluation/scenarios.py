@@ -284,17 +284,11 @@ def make_scenario(
     if not path.is_file():
         raise FileNotFoundError(f"scenario {name!r}: not 'paper', 'part2' or a 'suite:' name, "
                                 "and no such path file")  # fmt: skip
-    from auvpf.guidance.path import load_waypoints
+    from auvpf.guidance.path import check_leaves_start, load_waypoints
     from auvpf.tasks.config import TaskConfig
 
     wp = load_waypoints(path)  # validates; raises PathFileError (a ValueError)
-    radius = TaskConfig().switch_radius
-    if np.all(np.linalg.norm(wp[1:] - wp[0], axis=1) <= radius):
-        raise ValueError(
-            f"{path}: every waypoint is within {radius:g} m of the start P0 (the acceptance "
-            f"radius R_T), so a run would end at its first step; give a path that leaves the "
-            f"start by more than {radius:g} m"
-        )
+    check_leaves_start(wp, TaskConfig().switch_radius, path, ValueError)
     kwargs["waypoints"] = str(path)
     n = 1 if seeds is None else seeds
     if n == 1:

@@ -22,6 +22,8 @@ __all__ = [
     "PAPER_START",
     "PAPER_WAYPOINTS",
     "PathFileError",
+    "check_below_surface",
+    "check_leaves_start",
     "load_waypoints",
     "path_length",
     "validate_waypoints",
@@ -183,6 +185,30 @@ def _rows_from_data(data: Any, path: Path) -> list[list[float]]:
     return out
 
 
+def check_below_surface(wp: np.ndarray, source: Any, error: type = PathFileError) -> None:
+    """Refuse (``error``, naming ``source`` and the row) a waypoint above the sea surface."""
+    above = np.flatnonzero(wp[:, 2] < 0.0)
+    if above.size:
+        i = int(above[0])
+        raise error(
+            f"{source}: row {i + 1} has z = {wp[i, 2]:.10g} m, above the sea surface (z is "
+            "depth, NED, positive down: z >= 0)"
+        )
+
+
+def check_leaves_start(
+    wp: np.ndarray, radius: float, source: Any, error: type = PathFileError
+) -> None:
+    """Refuse (``error``, naming ``source``) a path whose every waypoint lies within the
+    acceptance radius R_T of its start P0: a run on it would end at its first step."""
+    if np.all(np.linalg.norm(wp[1:] - wp[0], axis=1) <= radius):
+        raise error(
+            f"{source}: every waypoint is within {radius:g} m of the start P0 (the acceptance "
+            f"radius R_T), so a run would end at its first step; give a path that leaves the "
+            f"start by more than {radius:g} m"
+        )
+
+
 def load_waypoints(path: str | Path) -> np.ndarray:
     """Load a path file (``.csv``, ``.yaml``/``.yml`` or ``.json``) as an (N, 3) array.
 
@@ -226,13 +252,7 @@ def _load_waypoints(p: Path) -> np.ndarray:
         if not all(math.isfinite(v) for v in row):
             raise PathFileError(f"{p}: row {i} has a non-finite value: {row}")
     wp = validate_waypoints(rows, source=str(p))
-    above = np.flatnonzero(wp[:, 2] < 0.0)
-    if above.size:
-        i = int(above[0])
-        raise PathFileError(
-            f"{p}: row {i + 1} has z = {wp[i, 2]:.10g} m, above the sea surface (z is depth, "
-            "NED, positive down: z >= 0)"
-        )
+    check_below_surface(wp, p)
     return wp
 
 
