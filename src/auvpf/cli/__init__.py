@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "sweep": "auvpf.cli.sweep",
     "tune-pid": "auvpf.cli.tune_pid",
     "frontier": "auvpf.cli.frontier",
+    "distill": "auvpf.cli.distill",
 }
 
 

@@ -161,10 +161,14 @@ def retrain_command(seed_dir: str | Path, out: str | None = None) -> str:
     even where the run was started under other defaults or resumed by hand.
     """
     from auvpf.training.config import config_from_dict, config_to_dict, load_config
+    from auvpf.training.distill import DISTILL_CONFIG
+    from auvpf.training.distill import retrain_command as distill_command
 
     seed_dir = Path(seed_dir)
     if seed_dir.name == "latest":
         seed_dir = seed_dir.parent
+    if (seed_dir / DISTILL_CONFIG).is_file():  # a policy distilled from the MPC
+        return distill_command(seed_dir, out)
     cfg_file, run_file = _run_files(seed_dir)
     data = config_to_dict(config_from_dict(json.loads(cfg_file.read_text()), str(cfg_file)))
     algo = data["agent"]["algo"]

@@ -1,0 +1,98 @@
+"""``auvpf distill --seed N --out DIR [--config FILE.json] [--set FIELD=VALUE ...]``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+__all__ = ["distill_config", "register", "run"]
+
+
+def distill_config(config: str | None, sets: list[str], seed: int) -> Any:
+    """The :class:`~auvpf.training.distill.DistillConfig` of a JSON file's fields and
+    ``--set FIELD=VALUE`` items (each value JSON, or a plain string), and the seed."""
+    import dataclasses
+
+    from auvpf.training.distill import DistillConfig
+
+    fields = {f.name for f in dataclasses.fields(DistillConfig)}
+    values: dict[str, Any] = {}
+    if config is not None:
+        p = Path(config)
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise FileNotFoundError(f"--config {p}: no such file") from None
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--config {p}: not a JSON file ({exc})") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"--config {p}: expected a mapping of distill options")
+        for k in data:
+            if k not in fields:
+                raise ValueError(f"--config {p}: unknown distill option {k!r} "
+                                 f"(known: {', '.join(sorted(fields))})")  # fmt: skip
+        values.update(data)
+    for item in sets:
+        key, eq, text = item.partition("=")
+        if not eq or key not in fields:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of "
+                             f"{', '.join(sorted(fields))}")  # fmt: skip
+        try:
+            values[key] = json.loads(text)
+        except ValueError:
+            values[key] = text
+    if "hidden" in values and isinstance(values["hidden"], list):
+        values["hidden"] = tuple(values["hidden"])
+    values["seed"] = seed
+    try:
+        return DistillConfig(**values)
+    except TypeError as exc:
+        raise ValueError(f"distill options: {exc}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf distill``."""
+    from auvpf.cli.common import log
+    from auvpf.storage import append_command, check_output, invoked_command, staged_output
+    from auvpf.training.distill import distill
+
+    check_output(args.out, args.overwrite)  # before any computing
+    cfg = distill_config(args.config, args.set, args.seed)
+    say = (lambda _m: None) if args.quiet else log
+    with staged_output(args.out, args.overwrite) as tmp:
+        final = distill(cfg, tmp, log=say)
+        append_command(tmp, invoked_command())
+    rows = [json.loads(r) for r in (Path(args.out) / "distill.jsonl").read_text().splitlines()]
+    last = rows[-1]
+    print(f"distilled {last['labelled_steps']} labelled steps in {last['wall_s']:.0f} s "
+          f"({len(rows)} DAgger iterations)")  # fmt: skip
+    print(f"wrote {Path(args.out) / final.name}, part2/snapshots/, distill.json, distill.jsonl")
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``distill`` sub-command."""
+    p = subparsers.add_parser(
+        "distill",
+        help="train a policy by imitating the MPC (DAgger) on the path families",
+        description="Distil the MPC (the optimal-control bound) into a policy MLP by "
+        "DAgger: episodes of the training paths are driven by the MPC and then more and "
+        "more by the policy, every step labelled with the MPC's action; the policy is "
+        "regressed onto all labels so far. Writes a run folder with policy.json and one "
+        "snapshot per iteration (part2/snapshots/), which auvpf ship --snapshots takes "
+        "(docs/agents.md, Distilling the MPC).",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the whole run (default 0)")
+    p.add_argument("--out", required=True, help="the run folder (new or empty)")
+    p.add_argument("--config", metavar="FILE.json",
+                   help="a JSON mapping of distill options (auvpf.training.distill."
+                        "DistillConfig)")  # fmt: skip
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="one distill option, e.g. residual=0 (end to end) or lanes=64; "
+                        "repeatable")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no per-iteration progress lines")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a non-empty --out")  # fmt: skip
+    p.set_defaults(func=run)

@@ -1,0 +1,343 @@
+"""A learned controller distilled from the MPC: DAgger on the path families.
+
+The MPC (:mod:`auvpf.control.mpc`) is the project's optimal-control bound: it is the
+most accurate controller on every path family, but it plans 48 candidate rollouts of
+12 s through the vehicle model at every step, and it needs the true state and the
+whole path. Distillation turns it into a policy that sees only an observation
+(:mod:`auvpf.tasks.observations`) and costs one small MLP per step, the paper's kind of
+controller (Fig. 5), written as an ordinary policy file that ``evaluate``, ``compare``,
+``ship`` and ``export`` take unchanged.
+
+DAgger (Ross, Gordon and Bagnell 2011, "A reduction of imitation learning and
+structured prediction to no-regret online learning"):
+
+1. **Rollouts.** ``lanes`` episodes of the training task (the ``families`` mixture by
+   default; half of them started on the path, half displaced) run in one jitted,
+   vmapped scan. At each step the MPC computes its action from the true state; the
+   episode applies either that action (the *expert* lanes: every lane in iteration 0,
+   a fraction ``beta ** i`` later) or the current policy's (the *learner* lanes), so
+   that later datasets hold the states the policy itself visits.
+2. **Labels.** Every recorded step is the policy's observation and the MPC's action
+   in the policy's output units: the action itself (end to end, ``residual = 0``), or
+   in residual mode (:attr:`TaskConfig.residual`: the policy corrects the base PID)
+   the MPC's offset from the base PID divided by the bound, clipped to [-1, 1].
+   Each step is also stored mirrored about the path's vertical plane
+   (:attr:`Observation.mirror`, :data:`ACTION_MIRROR`): the task is symmetric.
+3. **Fit.** The policy MLP (ReLU hidden, tanh out) is regressed onto the labels of
+   every dataset so far (mean squared error, Adam), continuing from the previous
+   iteration's weights.
+
+Every draw comes from ``seed`` (training keys split from it, disjoint in use from the
+suites' reset seeds, :mod:`auvpf.seeds`); the same seed gives the same policy on the
+same machine. Each iteration's policy is written as a snapshot
+(``part2/snapshots/step_NNNNNNNNN.json``, the step being the labelled transitions so
+far) and the last as ``policy.json``, so ``auvpf ship --snapshots`` chooses among
+them on validation suites only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from auvpf.mlp import forward
+
+__all__ = ["DISTILL_CONFIG", "DistillConfig", "distill", "fit", "label_rollouts", "retrain_command"]
+
+#: the resolved options of a distill run folder (what marks a folder as one)
+DISTILL_CONFIG = "distill.json"
+
+
+@dataclass(frozen=True)
+class DistillConfig:
+    """Options of :func:`distill` (each checked in ``__post_init__``)."""
+
+    residual: float = 0.3
+    """Bound of the policy's correction of the base PID [action units]; 0: end to end."""
+    observation: str = "invariant_tau_uqr_next"
+    """The policy's observation (a registered variant; the next-leg preview by default:
+    the MPC anticipates turns, so the policy needs to see them coming)."""
+    generator: str = "families"
+    """Path generator of the training episodes."""
+    on_path: float = 0.5
+    """Fraction of each iteration's lanes started on the path (the rest displaced)."""
+    lanes: int = 32
+    """Episodes per iteration."""
+    steps: int = 1500
+    """Control steps per episode (0.1 s each)."""
+    iterations: int = 5
+    """DAgger iterations (the first is driven by the MPC alone)."""
+    beta: float = 0.5
+    """Iteration i > 0 lets the MPC drive a fraction ``beta ** i`` of its lanes."""
+    hidden: tuple[int, ...] = (200, 100)
+    """Hidden layer sizes of the policy MLP."""
+    epochs: int = 30
+    """Passes over the aggregated data per iteration."""
+    batch_size: int = 512
+    """Samples per gradient step."""
+    learning_rate: float = 1e-3
+    """Adam's step size."""
+    mirror: bool = True
+    """Also store every step mirrored about the path's vertical plane."""
+    seed: int = 0
+    """Seed of the episodes, the MPC's noise and the network."""
+    mpc: dict[str, Any] = field(default_factory=dict)
+    """Options of the expert MPC (:class:`~auvpf.control.mpc.MpcConfig` fields)."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "residual": (0.0, 2.0), "on_path": (0.0, 1.0), "lanes": (1, 4096),
+            "steps": (10, 100_000), "iterations": (1, 100), "beta": (0.0, 1.0),
+            "epochs": (1, 10_000), "batch_size": (1, 1 << 20),
+            "learning_rate": (1e-7, 1.0), "seed": (0, 2**31 - 1),
+        }  # fmt: skip
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and lo <= v <= hi)
+            ):
+                raise ValueError(f"distill option {name} = {v!r} must be in [{lo:g}, {hi:g}]")
+            if isinstance(lo, int) and not isinstance(v, int):
+                raise ValueError(f"distill option {name} = {v!r} must be an integer")
+        if not self.hidden or any(not isinstance(h, int) or h < 1 for h in self.hidden):
+            raise ValueError(f"distill option hidden = {self.hidden!r} must be positive ints")
+
+    def task_config(self, start_heading: str) -> Any:
+        """The policy's task: plain LOS guidance, the residual bound, the observation."""
+        from auvpf.tasks.config import PathConfig, TaskConfig
+
+        return TaskConfig(
+            observation=self.observation,
+            residual=self.residual,
+            max_steps=self.steps,
+            paths=PathConfig(generator=self.generator, start_heading=start_heading),
+        )
+
+
+def _cores(cfg: DistillConfig, start_heading: str) -> tuple[Any, Any]:
+    """(the policy's core, the MPC's core: the same task without residual control)."""
+    from auvpf.tasks.core import make_core
+
+    task = cfg.task_config(start_heading)
+    plant = dataclasses.replace(task, residual=0.0)
+    return make_core("path", task), make_core("path", plant)
+
+
+def _freeze(done: Any, old: Any, new: Any) -> Any:
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), old, new)
+
+
+def label_rollouts(
+    cfg: DistillConfig, start_heading: str, layers: list, key: Any, expert: Any
+) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """Run one batch of episodes (module docstring, step 1) and label every step.
+
+    ``expert`` is a (lanes,) bool array: which lanes the MPC drives (the rest: the
+    policy of ``layers``). Returns ``(obs (n, d), labels (n, 3), stats)`` of the steps
+    taken before each episode ended, and the path-error RMS over the driven steps.
+    """
+    run = _rollout_fn(cfg, start_heading)
+    params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in layers]
+    keys = jax.random.split(key, len(expert))
+    o, lab, alive, err = (np.asarray(x) for x in run(params, keys, jnp.asarray(expert)))
+    n_alive = alive.sum(axis=1)
+    stats = {
+        "steps": int(alive.sum()),
+        "ran_to_the_end": float(np.mean(n_alive == cfg.steps)),
+        "path_error_rms_m": float(np.sqrt(np.sum(err**2 * alive) / max(1, alive.sum()))),
+    }
+    return o[alive], lab[alive], stats
+
+
+_ROLLOUTS: dict[tuple, Any] = {}
+
+
+def _rollout_fn(cfg: DistillConfig, start_heading: str) -> Any:
+    """The jitted, vmapped episode of ``label_rollouts`` (cached per task and MPC)."""
+    from auvpf.control.mpc import MpcConfig, MpcPolicy
+
+    cache_key = (cfg.residual, cfg.observation, cfg.generator, cfg.steps,
+                 json.dumps(cfg.mpc, sort_keys=True), start_heading)  # fmt: skip
+    if cache_key in _ROLLOUTS:
+        return _ROLLOUTS[cache_key]
+    core, plant = _cores(cfg, start_heading)
+    mpc_fn, mpc_params = MpcPolicy(MpcConfig(**cfg.mpc), core.config.dt).functional()
+    bound = jnp.float32(cfg.residual)
+    on_path = start_heading == "path"
+
+    def lane(params: Any, k: Any, drive_expert: Any) -> tuple[Any, ...]:
+        k_reset, k_mpc = jax.random.split(k)
+        nan = jnp.float32(jnp.nan)
+        ov = jnp.asarray([nan, nan, 0.2, nan] if on_path else [nan] * 4, jnp.float32)
+        s, obs = core.reset(k_reset, ov)
+        ms = mpc_fn.init(mpc_params)
+        ms = (k_mpc, *ms[1:])
+
+        def body(carry: Any, _: Any) -> tuple[Any, Any]:
+            s, obs, ms, done = carry
+            env = s._replace(base=None) if cfg.residual > 0 else s
+            a_mpc, ms2 = mpc_fn.apply(mpc_params, obs, ms, env, plant)
+            if cfg.residual > 0:
+                label = jnp.clip((a_mpc - s.base[1]) / bound, -1.0, 1.0)
+            else:
+                label = a_mpc
+            mine = forward(params, obs, xp=jnp)
+            action = jnp.where(drive_expert, label, mine)
+            ns, nobs, _, term, trunc, info = core.step(s, action)
+            out = (obs, label, ~done, jnp.where(done, 0.0, info["path_error"]))
+            carry2 = _freeze(done, (s, obs, ms), (ns, nobs, ms2))
+            return (*carry2, done | term | trunc), out
+
+        init = (s, obs, ms, jnp.asarray(False))
+        _, outs = jax.lax.scan(body, init, None, length=cfg.steps)
+        return outs
+
+    fn = jax.jit(jax.vmap(lane, in_axes=(None, 0, 0)))
+    _ROLLOUTS[cache_key] = fn
+    return fn
+
+
+def _mirror(cfg: DistillConfig, obs: np.ndarray, lab: np.ndarray) -> tuple[Any, Any]:
+    from auvpf.tasks.observations import ACTION_MIRROR, get_observation
+
+    m = np.asarray(get_observation(cfg.observation).mirror, np.float32)
+    return np.concatenate([obs, obs * m]), np.concatenate([lab, lab * np.asarray(ACTION_MIRROR)])
+
+
+def init_layers(sizes: list[int], key: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    """PyTorch-style uniform(±1/√fan_in) layers of the sizes ``[in, h..., out]``."""
+    layers = []
+    for i, (a, b) in enumerate(itertools.pairwise(sizes)):
+        kw, kb = jax.random.split(jax.random.fold_in(key, i))
+        lim = 1.0 / math.sqrt(a)
+        w = jax.random.uniform(kw, (a, b), jnp.float32, -lim, lim)
+        bias = jax.random.uniform(kb, (b,), jnp.float32, -lim, lim)
+        layers.append((np.asarray(w), np.asarray(bias)))
+    return layers
+
+
+def fit(
+    layers: list, obs: np.ndarray, lab: np.ndarray, cfg: DistillConfig, key: Any,
+    opt_state: Any = None,
+) -> tuple[list, Any, float]:  # fmt: skip
+    """``cfg.epochs`` passes of Adam on the mean squared error of ``forward(obs)`` against
+    ``lab``; returns ``(layers, optimiser state, last epoch's mean loss)``."""
+    opt = optax.adam(cfg.learning_rate)
+    params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in layers]
+    opt_state = opt.init(params) if opt_state is None else opt_state
+    n = obs.shape[0]
+    bs = min(cfg.batch_size, n)
+    n_batches = n // bs
+    x_all, y_all = jnp.asarray(obs), jnp.asarray(lab)
+
+    def loss_fn(p: Any, x: Any, y: Any) -> Any:
+        return jnp.mean((forward(p, x, xp=jnp) - y) ** 2)
+
+    @jax.jit
+    def epoch(p: Any, st: Any, k: Any) -> tuple[Any, Any, Any]:
+        idx = jax.random.permutation(k, n)[: n_batches * bs].reshape(n_batches, bs)
+
+        def step(c: Any, i: Any) -> tuple[Any, Any]:
+            p, st = c
+            loss, g = jax.value_and_grad(loss_fn)(p, x_all[i], y_all[i])
+            upd, st = opt.update(g, st, p)
+            return (optax.apply_updates(p, upd), st), loss
+
+        (p, st), losses = jax.lax.scan(step, (p, st), idx)
+        return p, st, jnp.mean(losses)
+
+    loss = jnp.float32(jnp.nan)
+    for e in range(cfg.epochs):
+        params, opt_state, loss = epoch(params, opt_state, jax.random.fold_in(key, e))
+    out = [(np.asarray(w), np.asarray(b)) for w, b in params]
+    return out, opt_state, float(loss)
+
+
+def distill(cfg: DistillConfig, out: str | Path, log: Any = print) -> Path:
+    """Train a policy by DAgger from the MPC (module docstring) into the run folder
+    ``out``; returns the final ``policy.json``."""
+    from auvpf.training.logs import export_policy, policy_metadata
+
+    out = Path(out)
+    (out / "part2" / "snapshots").mkdir(parents=True, exist_ok=True)
+    root = jax.random.PRNGKey(cfg.seed)
+    core, _ = _cores(cfg, "path")
+    sizes = [core.obs_size, *cfg.hidden, 3]
+    layers = init_layers(sizes, jax.random.fold_in(root, 10_000))
+    data_o: list[np.ndarray] = []
+    data_l: list[np.ndarray] = []
+    opt_state = None
+    rows = []
+    n_on = round(cfg.lanes * cfg.on_path)
+    t0 = time.perf_counter()
+    total = 0
+    final = out / "policy.json"
+    for it in range(cfg.iterations):
+        frac = 1.0 if it == 0 else cfg.beta**it
+        k_it = jax.random.fold_in(root, it)
+        stats_it = []
+        for j, (heading, n) in enumerate((("path", n_on), ("drawn", cfg.lanes - n_on))):
+            if n == 0:
+                continue
+            sub = dataclasses.replace(cfg, lanes=n)
+            kd, ke = jax.random.split(jax.random.fold_in(k_it, j))
+            expert = np.asarray(jax.random.uniform(ke, (n,)) < frac) if it else np.ones(n, bool)
+            o, lab, st = label_rollouts(sub, heading, layers, kd, expert)
+            stats_it.append((heading, st))
+            if cfg.mirror:
+                o, lab = _mirror(cfg, o, lab)
+            data_o.append(o)
+            data_l.append(lab)
+            total += st["steps"]
+        obs = np.concatenate(data_o)
+        lab = np.concatenate(data_l)
+        layers, opt_state, loss = fit(layers, obs, lab, cfg, jax.random.fold_in(k_it, 99),
+                                      opt_state)  # fmt: skip
+        meta = policy_metadata("distill-mpc", "jax", core, "path", {
+            "part": 2, "seed": cfg.seed, "global_step": total,
+            "hyperparameters": _jsonable(dataclasses.asdict(cfg)),
+        })  # fmt: skip
+        snap = out / "part2" / "snapshots" / f"step_{total:09d}"
+        export_policy(snap, layers, meta)
+        row = {"iteration": it, "labelled_steps": total, "samples": int(obs.shape[0]),
+               "loss": loss, "wall_s": round(time.perf_counter() - t0, 1),
+               **{f"{h}_{k}": v for h, st in stats_it for k, v in st.items()}}  # fmt: skip
+        rows.append(row)
+        log(json.dumps(row))
+    export_policy(final.with_suffix(""), layers, meta)
+    text = "\n".join(json.dumps(r) for r in rows) + "\n"
+    (out / "distill.jsonl").write_text(text)
+    (out / DISTILL_CONFIG).write_text(json.dumps(_jsonable(dataclasses.asdict(cfg)), indent=1))
+    return final
+
+
+def retrain_command(folder: str | Path, out: str | None = None) -> str:
+    """The ``auvpf distill`` command line that reruns the distill run ``folder``."""
+    import shlex
+
+    data = json.loads((Path(folder) / DISTILL_CONFIG).read_text())
+    base = _jsonable(dataclasses.asdict(DistillConfig()))
+    seed = int(data.get("seed", 0))
+    words = ["auvpf", "distill", "--seed", str(seed),
+             "--out", out or str(Path("runs") / "retrain" / f"distill-seed{seed}")]  # fmt: skip
+    for key, value in data.items():
+        if key != "seed" and base.get(key) != value:
+            words += ["--set", shlex.quote(f"{key}={json.dumps(value)}")]
+    return " ".join(words)
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
