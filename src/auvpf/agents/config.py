@@ -1,4 +1,4 @@
-"""The agent's own configuration: TD3 / DDPG hyperparameters and their allowed values.
+"""The agent's own configuration: TD3 / DDPG / SAC / PPO hyperparameters and their allowed values.
 
 A training run's whole config (trainer, curriculum parts, task) is
 :mod:`auvpf.training.config`; its ``[agent]`` section is :class:`AgentConfig`.
@@ -15,10 +15,12 @@ __all__ = ["AGENT_RANGES", "ALGO_PRESETS", "INT_MAX", "AgentConfig", "Range"]
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """TD3 / DDPG hyperparameters (paper Table 1, docs/model.md)."""
+    """TD3 / DDPG hyperparameters (paper Table 1, docs/model.md), then SAC's and PPO's own."""
 
     algo: str = "td3"
-    """Algorithm name written into the policy metadata: ``"td3"`` or ``"ddpg"``."""
+    """Algorithm: ``"td3"`` or ``"ddpg"`` (:mod:`auvpf.agents.td3`), ``"sac"``
+    (:mod:`auvpf.agents.sac`) or ``"ppo"`` (:mod:`auvpf.agents.ppo`); written into the
+    policy metadata."""
     actor_hidden: tuple[int, ...] = (200, 100)
     """Hidden layer widths of the actor (Fig. 5: FC 200 - ReLU - FC 100 - ReLU - FC 3 - tanh)."""
     critic_hidden: tuple[int, ...] = (100, 100, 200)
@@ -71,8 +73,46 @@ class AgentConfig:
     recipe run's buffer), so λ_T = 1 scaled by |Q| outweighs the policy gradient about
     100 times and the actor collapses to a constant action (||μ(s) − μ(s')|| ≈ 1e-6)."""
 
+    # -- SAC (agent.algo = "sac"; auvpf.agents.sac) ---------------------------------------
+    alpha_init: float = 1.0
+    """SAC: the entropy temperature α at the start (α = exp(log α), log α is learned)."""
+    alpha_lr: float = 1e-3
+    """SAC: Adam learning rate of log α."""
+    target_entropy_scale: float = 1.0
+    """SAC: α is tuned towards the target entropy ``-target_entropy_scale * action_size``
+    (1 = the usual -dim(A), Haarnoja et al. 2018)."""
 
-#: what each algorithm changes in AgentConfig: DDPG is TD3 with one critic, no smoothing, delay 1
+    # -- PPO (agent.algo = "ppo"; auvpf.agents.ppo, auvpf.training.ppo_loop) --------------
+    rollout_steps: int = 64
+    """PPO: vector steps of each rollout (``rollout_steps * train.num_envs`` transitions
+    per update)."""
+    n_epochs: int = 4
+    """PPO: passes over each rollout."""
+    n_minibatches: int = 4
+    """PPO: minibatches each pass is split into (``rollout_steps * num_envs`` must be a
+    multiple of it)."""
+    gae_lambda: float = 0.95
+    """PPO: λ of the generalised advantage estimate (Schulman et al. 2016)."""
+    clip_eps: float = 0.2
+    """PPO: the ratio π/π_old is clipped to [1 - clip_eps, 1 + clip_eps] (Schulman et al. 2017)."""
+    ent_coef: float = 0.0
+    """PPO: weight of the entropy bonus in the loss."""
+    vf_coef: float = 0.5
+    """PPO: weight of the value loss 0.5 mean (V - R)^2."""
+    max_grad_norm: float = 0.5
+    """PPO: the global gradient norm is clipped to this; 0 = no clipping."""
+    log_std_init: float = -0.5
+    """PPO: the state-independent log-std of the Gaussian policy at the start."""
+    normalize_obs: bool = True
+    """PPO: observations are standardised by their running mean and variance (folded into
+    the shipped actor's first layer)."""
+    normalize_reward: bool = True
+    """PPO: rewards are divided by the running std of the discounted return."""
+
+
+#: what each algorithm changes in AgentConfig: DDPG is TD3 with one critic, no smoothing,
+#: delay 1; SAC updates its actor at every critic update and draws no added noise; PPO
+#: learns at the usual on-policy rates (Schulman et al. 2017; SB3's defaults)
 ALGO_PRESETS: dict[str, dict[str, Any]] = {
     "td3": {"algo": "td3"},
     "ddpg": {
@@ -82,6 +122,19 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
         "target_noise": 0.0,
         "target_noise_clip": 0.0,
     },
+    "sac": {
+        "algo": "sac",
+        "policy_delay": 1,
+        "target_noise": 0.0,
+        "target_noise_clip": 0.0,
+        "exploration_noise": 0.0,
+        "actor_lr": 3e-4,
+        "critic_lr": 3e-4,
+        "alpha_lr": 3e-4,
+        "batch_size": 256,
+    },
+    "ppo": {"algo": "ppo", "actor_lr": 3e-4, "critic_lr": 3e-4, "actor_hidden": (64, 64),
+            "critic_hidden": (64, 64)},  # fmt: skip
 }
 
 
@@ -117,7 +170,7 @@ INT_MAX = 2**31 - 1
 _WIDTH = Range(1, 65_536)
 #: field -> allowed values of :class:`AgentConfig` (a Range, or a tuple of choices)
 AGENT_RANGES: dict[str, Any] = {
-    "algo": ("td3", "ddpg"),
+    "algo": ("td3", "ddpg", "sac", "ppo"),
     "actor_hidden": _WIDTH,
     "critic_hidden": _WIDTH,
     "n_critics": Range(1, 16),
@@ -138,4 +191,20 @@ AGENT_RANGES: dict[str, Any] = {
     "caps_spatial": Range(0),
     "caps_sigma": Range(0),
     "caps_q_scale": (True, False),
+    # SAC
+    "alpha_init": Range(0, 1e6, lo_open=True),
+    "alpha_lr": Range(0, 1, lo_open=True),
+    "target_entropy_scale": Range(-100, 100),
+    # PPO
+    "rollout_steps": Range(1, 1_000_000),
+    "n_epochs": Range(1, 10_000),
+    "n_minibatches": Range(1, INT_MAX),
+    "gae_lambda": Range(0, 1),
+    "clip_eps": Range(0, 1, lo_open=True),
+    "ent_coef": Range(0, 1e3),
+    "vf_coef": Range(0, 1e3),
+    "max_grad_norm": Range(0, 1e6),
+    "log_std_init": Range(-20, 2),
+    "normalize_obs": (True, False),
+    "normalize_reward": (True, False),
 }

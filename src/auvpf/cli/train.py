@@ -34,7 +34,8 @@ def register(subparsers: Any) -> None:
     # fmt: off
     p = subparsers.add_parser("train", help="train TD3/DDPG: Part I (attitude) then Part II (path)",
                               description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--algo", choices=["td3", "ddpg"], help="algorithm (preset; default td3)")
+    p.add_argument("--algo", choices=["td3", "ddpg", "sac", "ppo"],
+                   help="algorithm (preset; default td3)")
     p.add_argument("--config", type=Path, help="TOML/YAML/JSON file of overrides")
     p.add_argument("--seed", type=int_range(0, MAX_SEED), help="random seed (default 0)")
     p.add_argument("--seeds", help="several seeds, e.g. 0,1,2 (one seed_<n>/ folder each)")

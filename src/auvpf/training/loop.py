@@ -10,7 +10,8 @@ same chunk over a leading seed axis of the carry.
 One step (collection, then learning):
 
 1. action = uniform random while the buffer holds fewer than ``learning_starts``
-   transitions, else ``clip(mu(s) + N(0, exploration_noise), -1, 1)``;
+   transitions, else ``clip(mu(s) + N(0, exploration_noise), -1, 1)`` (SAC: a draw of
+   its stochastic policy, :meth:`auvpf.agents.sac.SAC.sample_action`);
 2. env step; the transition ``(s, a, r, s', terminated)`` goes into the buffer with
    ``s'`` the true next observation (before any reset). Only termination stops the
    bootstrap: a time-limit truncation is stored as not terminated;
@@ -303,7 +304,10 @@ def _live_step(
         shape = (n_act,) if n == 1 else (n, n_act)
         a_rand = jax.random.uniform(k_rand, shape, jnp.float32, -1.0, 1.0)
         noise = ops.sigma * jax.random.normal(k_noise, shape, jnp.float32)
-        a_pol = jnp.clip(agent.act(c.agent.actor, c.obs) + noise, -1.0, 1.0)
+        if hasattr(agent, "sample_action"):  # SAC: a draw of its own stochastic policy
+            a_pol = agent.sample_action(c.agent, c.obs, k_noise)
+        else:
+            a_pol = jnp.clip(agent.act(c.agent.actor, c.obs) + noise, -1.0, 1.0)
         action = jnp.where(warm, a_rand, a_pol)
 
         es, next_obs, reward, terminated, truncated, info = ops.step(c.env_state, action)

@@ -79,11 +79,20 @@ def make_part_core(cfg: RunConfig, part: int) -> Any:
     return make_core(pcfg.task, task_config(cfg, pcfg), vehicle=cfg.train.vehicle)
 
 
-def make_agent(cfg: RunConfig) -> TD3:
-    """The agent of a run, sized by its task's observation (both parts share it)."""
+def make_agent(cfg: RunConfig) -> Any:
+    """The agent of a run (TD3/DDPG, SAC or PPO by ``agent.algo``), sized by its task's
+    observation (both parts share it)."""
     core = make_part_core(cfg, 1)
     if make_part_core(cfg, 2).obs_size != core.obs_size:
         raise ValueError("part1 and part2 have different observation sizes")
+    if cfg.agent.algo == "sac":
+        from auvpf.agents.sac import SAC
+
+        return SAC(cfg.agent, core.obs_size, core.action_size)
+    if cfg.agent.algo == "ppo":
+        from auvpf.agents.ppo import PPO
+
+        return PPO(cfg.agent, core.obs_size, core.action_size)
     return TD3(cfg.agent, core.obs_size, core.action_size)
 
 
