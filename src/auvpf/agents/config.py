@@ -133,8 +133,13 @@ ALGO_PRESETS: dict[str, dict[str, Any]] = {
         "alpha_lr": 3e-4,
         "batch_size": 256,
     },
-    "ppo": {"algo": "ppo", "actor_lr": 3e-4, "critic_lr": 3e-4, "actor_hidden": (64, 64),
-            "critic_hidden": (64, 64)},  # fmt: skip
+    "ppo": {
+        "algo": "ppo",
+        "actor_lr": 3e-4,
+        "critic_lr": 3e-4,
+        "actor_hidden": (64, 64),
+        "critic_hidden": (64, 64),
+    },
 }
 
 

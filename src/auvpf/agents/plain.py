@@ -50,9 +50,7 @@ def dense_init(key: Array, fan_in: int, width: int, init: str) -> dict[str, Arra
 def mlp_init(key: Array, sizes: Sequence[int], init: str = "pytorch") -> dict[str, Any]:
     """An MLP of layer sizes ``(in, h_1, ..., out)`` in the actor's layout."""
     keys = jax.random.split(key, len(sizes) - 1)
-    layers = {
-        f"Dense_{i}": dense_init(k, sizes[i], sizes[i + 1], init) for i, k in enumerate(keys)
-    }
+    layers = {f"Dense_{i}": dense_init(k, sizes[i], sizes[i + 1], init) for i, k in enumerate(keys)}
     return {"params": layers}
 
 

@@ -191,8 +191,8 @@ class SAC:
                 loss = jnp.mean(alpha * logp - q)
                 if c.caps_temporal > 0 or c.caps_spatial > 0:
                     act = lambda o: self.act(p[0], o)  # noqa: E731  the mean action
-                    l_t, l_s = caps_terms(act, batch.obs, batch.next_obs,
-                                          k_caps if c.caps_spatial > 0 else None, c.caps_sigma)  # fmt: skip
+                    k_s = k_caps if c.caps_spatial > 0 else None
+                    l_t, l_s = caps_terms(act, batch.obs, batch.next_obs, k_s, c.caps_sigma)
                     k = jax.lax.stop_gradient(jnp.abs(q).mean()) if c.caps_q_scale else 1.0
                     loss = loss + k * (c.caps_temporal * l_t + c.caps_spatial * l_s)
                 return loss, logp

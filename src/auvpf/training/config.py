@@ -282,7 +282,7 @@ def load_config(
 
     Parameters
     ----------
-    algo : {"td3", "ddpg"}
+    algo : {"td3", "ddpg", "sac", "ppo"}
         Algorithm preset applied on top of the defaults.
     path : str or Path, optional
         TOML (``.toml``) or YAML (``.yaml``/``.yml``) file of overrides.
@@ -359,6 +359,22 @@ def _validate(cfg: RunConfig) -> None:
             f"agent.exploration_noise_max = {a.exploration_noise_max} must be 0 (off) or >= "
             f"agent.exploration_noise = {a.exploration_noise}"
         )
+    if a.algo == "ppo":
+        _validate_ppo(cfg)
+
+
+def _validate_ppo(cfg: RunConfig) -> None:
+    """PPO's own consistency: whole minibatches, and no option of the replay trainer."""
+    a, t = cfg.agent, cfg.train
+    rollout = a.rollout_steps * t.num_envs
+    if rollout % a.n_minibatches:
+        raise ConfigError(
+            f"agent.n_minibatches = {a.n_minibatches} must divide agent.rollout_steps * "
+            f"train.num_envs = {rollout}"
+        )
+    if t.mirror > 0 or a.n_step > 1:
+        what = f"train.mirror = {t.mirror}" if t.mirror > 0 else f"agent.n_step = {a.n_step}"
+        raise ConfigError(f"{what}: PPO learns from its rollouts, not a replay buffer (set 0/1)")
 
 
 def config_to_dict(cfg: RunConfig) -> dict[str, Any]:

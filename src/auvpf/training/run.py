@@ -49,9 +49,6 @@ from auvpf.training.logs import (
 from auvpf.training.loop import (
     NONFINITE,
     Carry,
-    init_carry,
-    make_chunk,
-    next_part_carry,
     part_finished,
 )
 from auvpf.training.validation import ValidationLog, summary_row, validation_scenario
@@ -104,8 +101,30 @@ def _stack(trees: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
+def _loop(agent: Any) -> Any:
+    """The trainer module of ``agent``: :mod:`auvpf.training.ppo_loop` for PPO, else the
+    off-policy :mod:`auvpf.training.loop` (both give ``init_carry``, ``next_part_carry`` and
+    ``make_chunk``)."""
+    if agent.config.algo == "ppo":
+        from auvpf.training import ppo_loop
+
+        return ppo_loop
+    from auvpf.training import loop
+
+    return loop
+
+
+def shipped_layers(agent_state: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The policy layers of an agent state: its actor's, or what the state itself ships
+    (PPO: the actor with its observation standardisation folded in)."""
+    if hasattr(agent_state, "policy_layers"):
+        return agent_state.policy_layers()
+    return actor_layers(jax.device_get(agent_state.actor))
+
+
 def _template(agent: TD3, core: Any, num_envs: int = 1) -> Carry:
-    return jax.eval_shape(lambda k: init_carry(agent, core, k, num_envs=num_envs),
+    init = _loop(agent).init_carry
+    return jax.eval_shape(lambda k: init(agent, core, k, num_envs=num_envs),
                           jax.random.PRNGKey(0))  # fmt: skip
 
 
@@ -142,7 +161,7 @@ def export_actor(
 ) -> None:  # fmt: skip
     """Write the actor of ``carry`` as the policy ``folder/stem`` (with its metadata)."""
     meta = _policy_meta(carry, cfg, core, part, seed)
-    export_policy(folder / stem, actor_layers(jax.device_get(carry.agent.actor)), meta)
+    export_policy(folder / stem, shipped_layers(carry.agent), meta)
 
 
 def _policy_matches(folder: Path, part: int, seed: int, global_step: int) -> bool:
@@ -284,15 +303,16 @@ def _first_carries(
     """The carries a part starts from: the previous part's, ``init``'s Part I checkpoints,
     or new ones from the seeds."""
     keep, n_envs = run.cfg.train.keep_buffer, run.cfg.train.num_envs
+    lp = _loop(run.agent)
     if carries is not None:
-        return [next_part_carry(c, core, keep) for c in carries]
+        return [lp.next_part_carry(c, core, keep) for c in carries]
     if init:
         prev = make_part_core(run.cfg, 1 if part == 2 else 2)
         return [
-            next_part_carry(load_trainer_state(Path(d), run.agent, prev, n_envs)[0], core, keep)
+            lp.next_part_carry(load_trainer_state(Path(d), run.agent, prev, n_envs)[0], core, keep)
             for d in init
         ]
-    return [init_carry(run.agent, core, jax.random.PRNGKey(s), num_envs=n_envs)
+    return [lp.init_carry(run.agent, core, jax.random.PRNGKey(s), num_envs=n_envs)
             for s in run.seeds]  # fmt: skip
 
 
@@ -413,7 +433,7 @@ def _validate(
     if not todo:
         return
     pols = [
-        policy_from_layers(actor_layers(c.agent.actor), _policy_meta(c, cfg, core, part, seed))
+        policy_from_layers(shipped_layers(c.agent), _policy_meta(c, cfg, core, part, seed))
         for _, seed, c, _, _ in todo
     ]
     t0 = time.perf_counter()
@@ -443,7 +463,7 @@ def _warn_no_update(carry: Carry, cfg: RunConfig, part: int, total_steps: int, n
     """Warn (stderr) when the step budget ends before the buffer holds the transitions
     that updates wait for (``train.learning_starts``, at least a batch): no network
     update would run, and the losses in ``episodes.csv`` would stay NaN."""
-    if total_steps <= 0:
+    if total_steps <= 0 or carry.buffer is None:  # PPO keeps no buffer
         return
     start = max(cfg.train.learning_starts, cfg.agent.batch_size)
     size = int(np.max(np.asarray(jax.device_get(carry.buffer.size)).reshape(n)))
@@ -540,6 +560,7 @@ class _PartRoom:
         at: list[dict[str, Any] | None] = list(resume_metas) if resume_metas else [None] * n
         self.logs = [_episode_log(d, part, tcfg.tensorboard, m)
                      for d, m in zip(run.dirs, at, strict=True)]  # fmt: skip
+        make_chunk = _loop(run.agent).make_chunk
         self.chunk = make_chunk(run.agent, core, tcfg, self.episodes, self.total_steps,
                                 n_seeds=n if n > 1 else 0)  # fmt: skip
         carry = _stack(carries) if n > 1 else carries[0]
