@@ -16,8 +16,8 @@ from auvpf.agents.ppo import (
     clipped_surrogate,
     fold_normaliser,
     gae,
-    stats_merge,
     standardise,
+    stats_merge,
 )
 from auvpf.mlp import forward
 from auvpf.training.config import ConfigError, load_config
@@ -96,7 +96,7 @@ def test_folded_actor_equals_standardise_then_forward():
         np.testing.assert_array_equal(b, b0)
     # fold_normaliser is the same affine change of the first layer
     layers = [(np.eye(2), np.zeros(2))]
-    (w, b), = fold_normaliser(layers, np.array([1.0, -2.0]), np.array([4.0, 0.25]))
+    ((w, b),) = fold_normaliser(layers, np.array([1.0, -2.0]), np.array([4.0, 0.25]))
     np.testing.assert_allclose(np.array([3.0, -1.0]) @ w + b, [1.0, 2.0], rtol=1e-6)
 
 
@@ -122,7 +122,7 @@ def test_update_lowers_the_value_loss_on_a_fixed_rollout():
 def test_ppo_config_refuses_partial_minibatches_and_replay_options():
     with pytest.raises(ConfigError, match="n_minibatches = 3 must divide"):
         load_config("ppo", overrides={"agent": {"n_minibatches": 3, "rollout_steps": 64}})
-    with pytest.raises(ConfigError, match="agent.n_step = 3: PPO"):
+    with pytest.raises(ConfigError, match=r"agent\.n_step = 3: PPO"):
         load_config("ppo", overrides={"agent": {"n_step": 3}})
-    with pytest.raises(ConfigError, match=r"agent.gae_lambda = 1.5 is out of range"):
+    with pytest.raises(ConfigError, match=r"agent\.gae_lambda = 1\.5 is out of range"):
         load_config("ppo", overrides={"agent": {"gae_lambda": 1.5}})
