@@ -78,6 +78,8 @@ def make_sb3_model(cfg: RunConfig, env: Any, seed: int) -> Any:
 
     torch.set_num_threads(1)  # small networks: one thread is faster, and one core per run
     a = cfg.agent
+    if a.algo not in ("td3", "ddpg"):
+        raise ValueError(f"the sb3 backend trains td3 or ddpg, not agent.algo = {a.algo!r}")
     if a.actor_lr != a.critic_lr:
         raise ValueError("the sb3 backend uses one learning rate for actor and critic")
     return TD3("MlpPolicy", env, learning_rate=a.actor_lr, device="cpu",
