@@ -61,6 +61,42 @@ CANDIDATES: dict[str, tuple[str, list[str]]] = {
     ),
     # the shipped candidate (src/auvpf/data/configs/fast.toml), validated as it learns
     "fast": ("fast", ["train.validate_every=50000"]),
+    # SAC (agents/sac.py) with SAC's preset written out (the file gives no --algo), on the
+    # n16-u4 collection; untuned
+    "sac-n16-u4": (
+        "recipe",
+        [
+            "agent.algo=sac",
+            "agent.policy_delay=1",
+            "agent.actor_lr=3e-4",
+            "agent.critic_lr=3e-4",
+            "agent.alpha_lr=3e-4",
+            "agent.batch_size=256",
+            "train.num_envs=16",
+            "train.gradient_steps=4",
+            "train.validate_every=50000",
+        ],
+    ),
+    # PPO (agents/ppo.py) over 64 environments, 4,096 transitions a rollout; CAPS weights
+    # scaled to its standardised advantages (about a tenth of the recipe's); untuned
+    "ppo-n64": (
+        "recipe",
+        [
+            "agent.algo=ppo",
+            "agent.actor_lr=3e-4",
+            "agent.critic_lr=3e-4",
+            "agent.actor_hidden=[64, 64]",
+            "agent.critic_hidden=[64, 64]",
+            "agent.rollout_steps=64",
+            "agent.n_epochs=10",
+            "agent.n_minibatches=32",
+            "agent.caps_temporal=0.15",
+            "agent.caps_spatial=0.075",
+            "train.num_envs=64",
+            "train.chunk_steps=640",
+            "train.validate_every=50000",
+        ],
+    ),
 }
 COLUMNS = ("candidate", "seed", "global_step", "wall_s", "completed", "runs", "rms_m",
            "chattering", "meets_bar")  # fmt: skip
