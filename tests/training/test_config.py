@@ -107,7 +107,7 @@ def test_every_config_field_has_a_docstring():
         ("agent", "target_noise", -0.1, "agent.target_noise = -0.1 is out of range: must be >= 0"),
         ("agent", "exploration_noise", float("inf"), "agent.exploration_noise = inf"),
         ("agent", "caps_sigma", -1, "agent.caps_sigma = -1.0 is out of range: must be >= 0"),
-        ("agent", "algo", "sac", "agent.algo = 'sac': expected 'td3' or 'ddpg'"),
+        ("agent", "algo", "a2c", "agent.algo = 'a2c': expected 'td3' or 'ddpg' or 'sac' or 'ppo'"),
         ("agent", "weight_init", "xavier", "agent.weight_init = 'xavier': expected 'pytorch'"),
         ("train", "learning_starts", -1, "learning_starts = -1 is out of range: must be in [0, "),
         ("train", "train_freq", 0, "train.train_freq = 0 is out of range"),
@@ -151,7 +151,7 @@ def test_every_field_has_a_range():
     for section, cls in (("agent", AgentConfig), ("train", config_mod.TrainConfig),
                          ("part1", config_mod.PartConfig)):  # fmt: skip
         assert set(config_mod.FIELD_RANGES[section]) == {f.name for f in dataclasses.fields(cls)}
-    for algo in ("td3", "ddpg"):  # the defaults and presets are inside them
+    for algo in ("td3", "ddpg", "sac", "ppo"):  # the defaults and presets are inside them
         load_config(algo)
 
 
