@@ -19,7 +19,7 @@ import pytest
 from auvpf.control.policy import load_policy
 from auvpf.training.config import load_config
 from auvpf.training.quick_eval import episode_returns
-from auvpf.training.run import _loop, make_agent, make_part_core, shipped_layers, train_seeds
+from auvpf.training.run import make_agent, make_part_core, shipped_layers, train_seeds, trainer_of
 
 pytestmark = pytest.mark.slow  # real runs: compilations of the task core
 
@@ -105,7 +105,7 @@ def test_resume_after_a_kill_is_bit_for_bit(algo, tmp_path):
 
 def _untrained(cfg, core) -> list:
     agent = make_agent(cfg)
-    carry = _loop(agent).init_carry(agent, core, jax.random.PRNGKey(0),
+    carry = trainer_of(agent).init_carry(agent, core, jax.random.PRNGKey(0),
                                     num_envs=cfg.train.num_envs)  # fmt: skip
     return shipped_layers(carry.agent)
 

@@ -53,7 +53,14 @@ from auvpf.training.loop import (
 )
 from auvpf.training.validation import ValidationLog, summary_row, validation_scenario
 
-__all__ = ["TrainingError", "make_agent", "make_part_core", "train_seeds"]
+__all__ = [
+    "TrainingError",
+    "make_agent",
+    "make_part_core",
+    "shipped_layers",
+    "train_seeds",
+    "trainer_of",
+]
 
 
 class TrainingError(ValueError):
@@ -101,7 +108,7 @@ def _stack(trees: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
 
 
-def _loop(agent: Any) -> Any:
+def trainer_of(agent: Any) -> Any:
     """The trainer module of ``agent``: :mod:`auvpf.training.ppo_loop` for PPO, else the
     off-policy :mod:`auvpf.training.loop` (both give ``init_carry``, ``next_part_carry`` and
     ``make_chunk``)."""
@@ -123,7 +130,7 @@ def shipped_layers(agent_state: Any) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def _template(agent: TD3, core: Any, num_envs: int = 1) -> Carry:
-    init = _loop(agent).init_carry
+    init = trainer_of(agent).init_carry
     return jax.eval_shape(lambda k: init(agent, core, k, num_envs=num_envs),
                           jax.random.PRNGKey(0))  # fmt: skip
 
@@ -303,7 +310,7 @@ def _first_carries(
     """The carries a part starts from: the previous part's, ``init``'s Part I checkpoints,
     or new ones from the seeds."""
     keep, n_envs = run.cfg.train.keep_buffer, run.cfg.train.num_envs
-    lp = _loop(run.agent)
+    lp = trainer_of(run.agent)
     if carries is not None:
         return [lp.next_part_carry(c, core, keep) for c in carries]
     if init:
@@ -560,7 +567,7 @@ class _PartRoom:
         at: list[dict[str, Any] | None] = list(resume_metas) if resume_metas else [None] * n
         self.logs = [_episode_log(d, part, tcfg.tensorboard, m)
                      for d, m in zip(run.dirs, at, strict=True)]  # fmt: skip
-        make_chunk = _loop(run.agent).make_chunk
+        make_chunk = trainer_of(run.agent).make_chunk
         self.chunk = make_chunk(run.agent, core, tcfg, self.episodes, self.total_steps,
                                 n_seeds=n if n > 1 else 0)  # fmt: skip
         carry = _stack(carries) if n > 1 else carries[0]
