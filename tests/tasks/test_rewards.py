@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import shutil
 from pathlib import Path
 
@@ -37,17 +38,45 @@ def test_the_weights_the_info_and_the_packed_step_all_come_from_the_registry():
 
 
 def test_the_terms_by_hand():
-    """eqs. (14)-(15) at one state: θ_e, ψ_e, u_e and the applied torques by hand."""
+    """eqs. (14)-(15) at one state, with θ_e, ψ_e, u_e computed here from the state after
+    the step and the path's geometry (eqs. 4-5 on the first leg, along +x at 20 m depth),
+    and the applied torques by hand."""
     core = make_core("fixed", TaskConfig(filter_time_constant=0.0), waypoints=WP)
     s, _ = core.reset(jax.random.key(0))
     a = jnp.array([0.2, -0.3, 0.5])
-    _, _, _, _, _, info = core.step(s, a)
+    ns, _, reward, _, _, info = core.step(s, a)
+    x, y, z, theta, psi = (float(v) for v in ns.eta)
+    assert int(ns.segment) == 0  # still on the first leg (s = x, e = y, h = z - 20)
+    lk = TaskConfig().lookahead  # Δ = 4 m (Table 1)
+    # the LOS point is (x + Δ, 0, 20): psi_d = atan2(-y, Δ), theta_d = atan2(z - 20, |(Δ, y)|)
+    psi_d = math.atan2(-y, lk)
+    theta_d = math.atan2(z - 20.0, math.hypot(lk, y))
+    th = theta_d - theta
+    ps = math.remainder(psi_d - psi, 2.0 * math.pi)
+    ue = float(ns.u_d) - float(ns.nu[0])
+    assert (float(info["theta_e"]), float(info["psi_e"]), float(info["u_e"])) == pytest.approx(
+        (th, ps, ue), abs=1e-5
+    )
     t = info["reward_terms"]
-    th, ps, ue = (float(info[k]) for k in ("theta_e", "psi_e", "u_e"))
-    assert float(t["linear"]) == pytest.approx(-3.0 * (abs(th) + abs(ps) + abs(ue)), rel=1e-5)
-    assert float(t["psi_atan"]) == pytest.approx(-10.0 * np.arctan(ps**2), rel=1e-5)
-    # τ_r = 0.5 · 5 N m from τ = 0, over Δt = 0.1 s: |τ_n| + |τ_n'| = 0.5 + 5
-    assert float(t["tau_r"]) == pytest.approx(-0.1 * (0.5 + 0.5 / 0.1), rel=1e-5)
+    want = {
+        "linear": -3.0 * (abs(th) + abs(ps) + abs(ue)),
+        "theta_atan": -10.0 * math.atan(th**2),
+        "psi_atan": -10.0 * math.atan(ps**2),
+        "u_atan": -30.0 * math.atan(ue**2),
+        # τ_q = -0.3 · 5 N m and τ_r = 0.5 · 5 N m from τ = 0 over Δt = 0.1 s:
+        # |τ_n| + |τ_n'| = 0.3 + 3 and 0.5 + 5
+        "tau_q": -0.1 * (0.3 + 0.3 / 0.1),
+        "tau_r": -0.1 * (0.5 + 0.5 / 0.1),
+        "tau_rate": 0.0,  # c_rate = 0 (the paper's reward)
+        "correction": 0.0,
+        "path_distance": 0.0,
+    }
+    for name, value in want.items():
+        assert float(t[name]) == pytest.approx(value, rel=1e-5, abs=1e-7), name
+    pf = sum(want[k] for k in ("linear", "theta_atan", "psi_atan", "u_atan"))
+    assert float(t["path_following"]) == pytest.approx(pf, rel=1e-5)
+    assert float(t["smoothing"]) == pytest.approx(want["tau_q"] + want["tau_r"], rel=1e-5)
+    assert float(reward) == pytest.approx(pf + want["tau_q"] + want["tau_r"], rel=1e-5)
 
 
 @pytest.mark.slow
