@@ -81,7 +81,7 @@ _fault_hits: dict[str, int] = {}
 FAULT_POINTS = (
     *(f"{f}-{stage}" for f in ("checkpoint-npz", "checkpoint-json", "checkpoint-prev",
                                "policy-npz", "policy-json") for stage in ("write", "commit")),
-    "export", "log-row", "output-swap", "sweep-trial", "validation-row",
+    "chunk", "export", "log-row", "output-swap", "sweep-trial", "validation-row",
 )  # fmt: skip
 
 

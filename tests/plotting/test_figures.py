@@ -210,9 +210,12 @@ def test_path_figure_fits_the_path_and_cuts_a_lost_run_at_the_frame(tmp_path):
     marks = [c for c in ax.collections
              if c.get_offsets().size and np.allclose(c.get_facecolor()[0][:3], purple)]  # fmt: skip
     assert len(marks) == 1
-    x, y, _ = lines["pid"].get_data_3d()
-    assert np.all(y == 0.5) or y[0] == 0.0  # the follower is drawn whole
-    assert len(x) == len(trajs["pid"]) + 1
+    # the follower is drawn whole: P0, then every recorded position, point for point
+    x, y, z = lines["pid"].get_data_3d()
+    pid = trajs["pid"]
+    np.testing.assert_allclose(x, np.concatenate([[0.0], pid["x"]]))
+    np.testing.assert_allclose(y, np.concatenate([[0.0], np.full(len(pid), 0.5)]))
+    np.testing.assert_allclose(z, np.concatenate([[10.0], 10.0 + 0.1 * pid["time"]]))
     # the legend is the figure's, below the axes, not on the data
     assert ax.get_legend() is None and len(fig.legends) == 1
     texts = [t.get_text() for t in fig.legends[0].get_texts()]

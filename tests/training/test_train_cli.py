@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -201,24 +200,19 @@ def test_sigkill_then_resume_ends_bitwise_where_the_uninterrupted_run_ends(tmp_p
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
         "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
     }
+    env.pop("AUVPF_FAULT", None)
     full, cut = tmp_path / "full", tmp_path / "cut"
     ref = subprocess.Popen(_cmd(full), env=env)
-    victim = subprocess.Popen(_cmd(cut), env=env, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 240
-    meta = None
-    while time.time() < deadline:
-        f = cut / "checkpoint.json"
-        if f.is_file():
-            meta = json.loads(f.read_text())
-            if meta["global_step"] >= 2000 and not meta["part_done"]:
-                break
-        assert victim.poll() is None, "the run ended before it could be killed"
-        time.sleep(0.05)
-    victim.send_signal(signal.SIGKILL)
-    victim.wait()
-    assert victim.returncode == -signal.SIGKILL
+    # the kill is a named fault point (auvpf.storage), not a moment caught by polling: the
+    # 25th pass between two chunks of 100 steps, at step 2,500, half-way between the
+    # checkpoints of steps 2,000 and 3,000 and while no file is being written
+    victim = subprocess.run(_cmd(cut), env={**env, "AUVPF_FAULT": "chunk=25"},
+                            capture_output=True, text=True, timeout=300, check=False)  # fmt: skip
+    assert victim.returncode == -signal.SIGKILL, victim.stderr[-2000:]
     at = json.loads((cut / "checkpoint.json").read_text())["global_step"]
-    assert 2000 <= at < 6000 and not (cut / "policy.json").exists()
+    assert at == 2000 and not (cut / "policy.json").exists()
+    logged = [int(r["global_step"]) for r in rows(cut / "episodes.csv")]
+    assert max(logged) > at  # episodes after the checkpoint were logged, then lost to the kill
 
     resumed = subprocess.run(
         [sys.executable, "-m", "auvpf.cli", "train", "--resume", str(cut), "--quiet"],
@@ -290,4 +284,17 @@ def test_a_plugin_variant_reaches_the_spawned_seeds_and_a_fresh_evaluation(tmp_p
     ]
     done = subprocess.run(ev, env=env, capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert (tmp_path / "ev" / "metrics.json").is_file()
+    # the evaluation ran that policy (its plugin observation) on part2, and its numbers are
+    # the metrics of the trajectory it saved, recomputed here
+    from auvpf.evaluation.metrics import compute_metrics
+    from auvpf.trajectory import load_run
+
+    metrics = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    assert metrics["scenario"]["name"] == "part2" and len(metrics["scenario"]["runs"]) == 1
+    ((name, entry),) = metrics["controllers"].items()
+    (run,) = (tmp_path / "ev" / "runs" / name).iterdir()
+    tr = load_run(run)
+    assert entry["steps"] == len(tr) > 0
+    want = compute_metrics(tr.columns, tr.waypoints)
+    for k in ("path_error_rms_m", "path_error_max_m", "completed", "effort_tau_q"):
+        assert entry[k] == pytest.approx(want[k], rel=1e-6), k

@@ -500,6 +500,8 @@ def _run_part(
                 room.validate()
             if room.due("checkpoint", steps):
                 room.checkpoint(wall)
+            if fault_point("chunk"):  # tests: a kill between two chunks, no write under way
+                crash()
         host, wall = room.end()
     finally:
         room.close()
