@@ -47,6 +47,15 @@ def _skip_outside(session: Path, cfg: dict) -> int:
     return skipped
 
 
+def _forget_survivors(session: Path) -> int:
+    """Make the survivors of ``session`` pending again; their number."""
+    import sqlite3
+
+    with sqlite3.connect(session) as db:
+        return db.execute("DELETE FROM work_results WHERE test_outcome != 'KILLED'"
+                          " AND worker_outcome != 'SKIPPED'").rowcount  # fmt: skip
+
+
 def _report(session: Path) -> tuple[int, int, list[str]]:
     """(killed, run, diffs of the survivors) of a finished session."""
     from cosmic_ray.work_db import WorkDB, use_db
@@ -74,6 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("name", help="a configuration in tests/mutation/ (without .toml)")
     ap.add_argument("--session", type=Path, help="the result database (resumed when it exists)")
+    ap.add_argument(
+        "--retest",
+        action="store_true",
+        help="run the survivors of an earlier session again (after adding tests)",
+    )
     args = ap.parse_args(argv)
     cfg_file = HERE / f"{args.name}.toml"
     cfg = tomllib.loads(cfg_file.read_text())["cosmic-ray"]
@@ -94,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
             cr("cosmic_ray.cli", "init", str(cfg_file), str(session))
             cr("cosmic_ray.tools.filters.operators_filter", str(session), str(cfg_file))
             print(f"{_skip_outside(session, cfg)} mutants outside the included functions")
+        elif args.retest:
+            print(f"{_forget_survivors(session)} survivors to run again")
         cr("cosmic_ray.cli", "exec", str(cfg_file), str(session))
     killed, run, survivors = _report(session)
     print(f"{args.name}: {killed}/{run} mutants killed, {len(survivors)} survived")
