@@ -47,6 +47,20 @@ def _skip_outside(session: Path, cfg: dict) -> int:
     return skipped
 
 
+def _has_work(session: Path) -> bool:
+    """Whether ``session`` is a database with its mutants (an interrupted ``init`` leaves
+    an empty file)."""
+    import sqlite3
+
+    if not session.is_file():
+        return False
+    try:
+        with sqlite3.connect(session) as db:
+            return db.execute("SELECT count(*) FROM work_items").fetchone()[0] > 0
+    except sqlite3.DatabaseError:
+        return False
+
+
 def _forget_survivors(session: Path) -> int:
     """Make the survivors of ``session`` pending again; their number."""
     import sqlite3
@@ -104,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         def cr(*cmd: str) -> None:
             subprocess.run([sys.executable, "-m", *cmd], cwd=work, env=env, check=True)
 
-        if not session.exists():
+        if not _has_work(session):
             cr("cosmic_ray.cli", "init", str(cfg_file), str(session))
             cr("cosmic_ray.tools.filters.operators_filter", str(session), str(cfg_file))
             print(f"{_skip_outside(session, cfg)} mutants outside the included functions")

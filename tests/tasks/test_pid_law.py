@@ -4,6 +4,7 @@ the torque-to-action map and the three loops with their feed-forward."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -38,6 +39,8 @@ def test_the_parameter_vector_is_kp_ki_kd_ff_with_no_surge_kd():
 
 
 def test_gains_are_zero_or_positive_finite_numbers():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PidGains().pitch_kp = 1.0  # type: ignore[misc]
     assert PidGains(surge_ki=0.0, heading_ki=0.5).surge_ki == 0.0  # 0 (and under 1) allowed
     for bad in (-1e-9, float("nan"), float("inf"), True, "1"):
         with pytest.raises(ValueError, match="PID gain pitch_kd"):
@@ -85,6 +88,12 @@ def test_the_integrator_freezes_only_while_saturated_and_pushed_further_in():
     assert _loop(0.0, 1.0, 1.0, 1.0, 8.0, 0.0, -2.0, -5.0, 5.0, 1.0) == pytest.approx(
         (-5.0, -1.0)
     )  # raw = -8 - 2 = -10 <= lo but e > 0: I = -2 + 1 = -1, out = clip(-9) = -5
+    # exactly at the lower limit (raw = -4 - 1 = -5 = lo), e < 0: frozen
+    assert _loop(2.0, 1.0, 0.0, -2.0, 0.0, 0.0, -1.0, -5.0, 5.0, 1.0) == pytest.approx((-5.0, -1.0))
+    # errors under 1 in size decide by their sign: saturated high (raw = 6 + 1 = 7) with
+    # e = -0.5 integrates (I = 0.5); saturated low (raw = -7) with e = 0.5 too (I = -0.5)
+    assert _loop(0.0, 1.0, 0.0, -0.5, 0.0, 6.0, 1.0, -5.0, 5.0, 1.0) == pytest.approx((5.0, 0.5))
+    assert _loop(0.0, 1.0, 0.0, 0.5, 0.0, -6.0, -1.0, -5.0, 5.0, 1.0) == pytest.approx((-5.0, -0.5))
     # the decision reads base + ki I (not base alone): base = 4 < hi, raw = 4 + 1·2 >= 5
     assert _loop(4.0, 1.0, 0.0, 1.0, 0.0, 0.0, 2.0, -5.0, 5.0, 1.0)[1] == pytest.approx(2.0)
 
@@ -96,6 +105,9 @@ def test_the_integral_action_stays_within_the_output_range_and_ki_zero_keeps_no_
     # the bound is (hi - lo) / ki on both sides: lo = -2, hi = 6, ki = 4: |I| <= 2; raw =
     # 10 - 6 = 4 is inside: I = -1.5 - 3 = -4.5 is bounded to -2, out = 10 - 8 = 2
     assert _loop(0.0, 4.0, 0.0, -3.0, 0.0, 10.0, -1.5, -2.0, 6.0, 1.0) == pytest.approx((2.0, -2.0))
+    # a gain under 1: ki = 0.5, lo = -1, hi = 1: |I| <= 4; raw = -2 + 1.75 is inside and
+    # e > 0: I = 3.5 + 1 = 4.5 is bounded to 4, out = -2 + 0.5·4 = 0
+    assert _loop(0.0, 0.5, 0.0, 1.0, 0.0, -2.0, 3.5, -1.0, 1.0, 1.0) == pytest.approx((0.0, 4.0))
     # ki = 0: the integrator stays 0 whatever it was given and whatever the error
     assert _loop(2.0, 0.0, 0.0, 1.5, 0.0, 0.0, 3.0) == pytest.approx((3.0, 0.0))
 
