@@ -197,6 +197,7 @@ def test_plan_groups_merges_cheap_controllers_into_the_mlp_group_of_their_core()
     assert [g[1] for g in plan_groups([(a, mlp), (a, pid)], 1)] == [(mlp, pid)]
 
 
+@pytest.mark.slow  # 53 s on one core: four controllers and their eight Gymnasium runs
 def test_tasks_that_differ_in_switching_and_speed_schedule_share_one_group():
     """pid and pid-slow (switching by passing, the speed schedule), td3-residual and
     ddpg-residual (its schedule and passing): two groups of lane-guidance cores, not four,
