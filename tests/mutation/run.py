@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -111,9 +112,15 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="auvpf-mutation-") as tmp:
         work = Path(tmp)
         ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-        for part in ("src", "tests"):
+        for part in ("src", "tests", "docs"):  # tests read docs/ (documented values)
             shutil.copytree(ROOT / part, work / part, ignore=ignore)
-        shutil.copy2(ROOT / "pyproject.toml", work / "pyproject.toml")
+        for name in ("pyproject.toml", "README.md"):
+            shutil.copy2(ROOT / name, work / name)
+        # the tests must pass on the unchanged code there, or every mutant would be "killed"
+        clean = subprocess.run(shlex.split(cfg["test-command"]), cwd=work, env=env, check=False)
+        if clean.returncode != 0:
+            print(f"{args.name}: the tests fail on the unchanged code: no mutant is run")
+            return 2
 
         def cr(*cmd: str) -> None:
             subprocess.run([sys.executable, "-m", *cmd], cwd=work, env=env, check=True)

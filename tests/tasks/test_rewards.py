@@ -175,3 +175,60 @@ def test_the_path_distance_term_by_hand():
         assert float(info["reward_terms"]["path_distance"]) == pytest.approx(
             -0.7 * penalty, rel=1e-5
         )
+
+
+def test_the_default_weights_are_table_1_and_the_extras_are_off():
+    assert dataclasses.asdict(RewardWeights()) == {
+        "k_pf": 3.0, "k1": 10.0, "k2": 10.0, "k3": 30.0, "c1": 0.1, "c2": 0.1,
+        "c_rate": 0.0, "c_res": 0.0, "c_path": 0.0,
+    }  # fmt: skip
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        RewardWeights().k1 = 1.0  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        REWARD_TERMS[0].weight = "k2"  # type: ignore[misc]
+
+
+def test_the_terms_beyond_the_paper_by_hand():
+    """c_rate, c_res and c_path (off by default) on values worked by hand."""
+    from auvpf.tasks.rewards import PATH_DISTANCE_CAP, RewardInputs, reward_terms
+
+    w = RewardWeights(c_rate=2.0, c_res=3.0, c_path=0.5)
+    x = RewardInputs(theta_e=0.0, psi_e=0.0, u_e=0.0,
+                     tau_n=jnp.array([0.9, 0.2, -0.4]), dtau_n=jnp.array([7.0, -1.5, 2.5]),
+                     correction=jnp.array([5.0, -0.25, 0.75]), path_error=-3.0)  # fmt: skip
+    reward, t = reward_terms(w, x)
+    assert float(t["tau_rate"]) == pytest.approx(-2.0 * (1.5 + 2.5))  # q and r rates only
+    assert float(t["correction"]) == pytest.approx(-3.0 * (0.25 + 0.75))  # q and r only
+    assert float(t["path_distance"]) == pytest.approx(-0.5 * 3.0)
+    assert float(t["tau_q"]) == pytest.approx(-0.1 * (0.2 + 1.5))
+    assert float(t["tau_r"]) == pytest.approx(-0.1 * (0.4 + 2.5))
+    assert float(t["linear"]) == 0.0 and float(t["u_atan"]) == 0.0
+    assert float(t["path_following"]) == pytest.approx(-1.5)
+    assert float(t["smoothing"]) == pytest.approx(-8.0 - 3.0 - 0.17 - 0.29)
+    assert float(reward) == pytest.approx(-1.5 - 8.0 - 3.0 - 0.17 - 0.29, rel=1e-6)
+    # the path distance stops growing at the cap (10 m), on either side
+    assert PATH_DISTANCE_CAP == 10.0
+    far = x._replace(path_error=12.5)
+    assert float(reward_terms(w, far)[1]["path_distance"]) == pytest.approx(-0.5 * 10.0)
+    near = x._replace(path_error=9.5)
+    assert float(reward_terms(w, near)[1]["path_distance"]) == pytest.approx(-0.5 * 9.5)
+    # without a path error given (its default): no path-distance penalty
+    bare = RewardInputs(0.0, 0.0, 0.0, jnp.zeros(3), jnp.zeros(3), jnp.zeros(3))
+    assert float(reward_terms(w, bare)[1]["path_distance"]) == 0.0
+
+
+def test_the_registry_refuses_a_duplicate_an_unknown_group_and_a_group_name():
+    from auvpf.tasks.rewards import RewardTerm, _check
+
+    def term(name, group="smoothing", weight=None):
+        return RewardTerm(name, group, weight or f"w_{name}", 1.0, "doc", lambda x: 0.0)
+
+    _check((term("a"), term("b")))  # two distinct terms pass
+    with pytest.raises(ValueError, match="reward registry: term name 'a' is used twice"):
+        _check((term("a"), term("b"), term("a")))
+    with pytest.raises(ValueError, match="reward registry: weight 'k' is used twice"):
+        _check((term("a", weight="k"), term("b", weight="k")))
+    with pytest.raises(ValueError, match="reward registry: term 'b' has no known group"):
+        _check((term("a"), term("b", group="other")))
+    with pytest.raises(ValueError, match="term name 'smoothing' is a group's name"):
+        _check((term("a"), term("smoothing")))
