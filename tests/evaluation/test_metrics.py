@@ -234,3 +234,16 @@ def test_straight_leg_median_of_errors_that_differ_by_row():
     m = compute_metrics(table(pos), wp)
     assert m["straight_leg_rows"] == counted.sum()
     assert m["straight_leg_median_error_m"] == pytest.approx(0.2025)  # bin [0.200, 0.205)
+
+
+def test_high_frequency_share_counts_the_nyquist_bin_once_and_a_sine_twice():
+    # a Nyquist square wave of amplitude a (mean square a²) and a 0.5 Hz sine of amplitude b
+    # (mean square b² / 2): the share above 1 Hz is the square wave's mean square
+    n, a, b = 200, 0.5, 1.0
+    t = DT * np.arange(n)
+    x = a * np.where(np.arange(n) % 2 == 0, 1.0, -1.0) + b * np.sin(2 * np.pi * 0.5 * t)
+    assert high_frequency_share(x, DT) == pytest.approx(a**2 / (a**2 + b**2 / 2))  # 1/3
+    # an odd length has no Nyquist bin: a 2 Hz sine and a 0.5 Hz one, both counted twice
+    t = DT * np.arange(201)
+    y = a * np.sin(2 * np.pi * 2.0 * t) + b * np.sin(2 * np.pi * 0.5 * t)
+    assert high_frequency_share(y, DT) == pytest.approx(a**2 / (a**2 + b**2), abs=2e-3)
