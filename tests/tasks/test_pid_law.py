@@ -51,6 +51,8 @@ def test_gains_from_a_mapping_name_the_source_and_the_key():
     assert PidGains.from_dict({"pitch_kp": 2}).pitch_kp == 2.0
     with pytest.raises(ValueError, match=r"g\.json: unknown PID gain 'pitch_k'"):
         PidGains.from_dict({"pitch_k": 1.0}, "g.json")
+    with pytest.raises(ValueError, match=r"unknown PID gain 'a_gain'"):  # the first, sorted
+        PidGains.from_dict({"z_gain": 1.0, "a_gain": 1.0, "m_gain": 1.0}, "g.json")
     for value in ("fast", None):  # a ValueError and a TypeError of float(), both one line
         with pytest.raises(ValueError, match=r"^g\.json: "):
             PidGains.from_dict({"pitch_kp": value}, "g.json")
