@@ -232,3 +232,10 @@ def test_the_registry_refuses_a_duplicate_an_unknown_group_and_a_group_name():
         _check((term("a"), term("b", group="other")))
     with pytest.raises(ValueError, match="term name 'smoothing' is a group's name"):
         _check((term("a"), term("smoothing")))
+    # of several offenders, the first (sorted) is named
+    with pytest.raises(ValueError, match="term name 'a' is used twice"):
+        _check((term("b"), term("a"), term("b"), term("a")))
+    with pytest.raises(ValueError, match="term 'b' has no known group"):
+        _check((term("a"), term("b", group="x"), term("c", group="y")))
+    with pytest.raises(ValueError, match="term name 'path_following' is a group's name"):
+        _check((term("smoothing"), term("path_following")))
