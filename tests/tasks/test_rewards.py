@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import shutil
 from pathlib import Path
 
@@ -37,17 +38,45 @@ def test_the_weights_the_info_and_the_packed_step_all_come_from_the_registry():
 
 
 def test_the_terms_by_hand():
-    """eqs. (14)-(15) at one state: θ_e, ψ_e, u_e and the applied torques by hand."""
+    """eqs. (14)-(15) at one state, with θ_e, ψ_e, u_e computed here from the state after
+    the step and the path's geometry (eqs. 4-5 on the first leg, along +x at 20 m depth),
+    and the applied torques by hand."""
     core = make_core("fixed", TaskConfig(filter_time_constant=0.0), waypoints=WP)
     s, _ = core.reset(jax.random.key(0))
     a = jnp.array([0.2, -0.3, 0.5])
-    _, _, _, _, _, info = core.step(s, a)
+    ns, _, reward, _, _, info = core.step(s, a)
+    x, y, z, theta, psi = (float(v) for v in ns.eta)
+    assert int(ns.segment) == 0  # still on the first leg (s = x, e = y, h = z - 20)
+    lk = TaskConfig().lookahead  # Δ = 4 m (Table 1)
+    # the LOS point is (x + Δ, 0, 20): psi_d = atan2(-y, Δ), theta_d = atan2(z - 20, |(Δ, y)|)
+    psi_d = math.atan2(-y, lk)
+    theta_d = math.atan2(z - 20.0, math.hypot(lk, y))
+    th = theta_d - theta
+    ps = math.remainder(psi_d - psi, 2.0 * math.pi)
+    ue = float(ns.u_d) - float(ns.nu[0])
+    assert (float(info["theta_e"]), float(info["psi_e"]), float(info["u_e"])) == pytest.approx(
+        (th, ps, ue), abs=1e-5
+    )
     t = info["reward_terms"]
-    th, ps, ue = (float(info[k]) for k in ("theta_e", "psi_e", "u_e"))
-    assert float(t["linear"]) == pytest.approx(-3.0 * (abs(th) + abs(ps) + abs(ue)), rel=1e-5)
-    assert float(t["psi_atan"]) == pytest.approx(-10.0 * np.arctan(ps**2), rel=1e-5)
-    # τ_r = 0.5 · 5 N m from τ = 0, over Δt = 0.1 s: |τ_n| + |τ_n'| = 0.5 + 5
-    assert float(t["tau_r"]) == pytest.approx(-0.1 * (0.5 + 0.5 / 0.1), rel=1e-5)
+    want = {
+        "linear": -3.0 * (abs(th) + abs(ps) + abs(ue)),
+        "theta_atan": -10.0 * math.atan(th**2),
+        "psi_atan": -10.0 * math.atan(ps**2),
+        "u_atan": -30.0 * math.atan(ue**2),
+        # τ_q = -0.3 · 5 N m and τ_r = 0.5 · 5 N m from τ = 0 over Δt = 0.1 s:
+        # |τ_n| + |τ_n'| = 0.3 + 3 and 0.5 + 5
+        "tau_q": -0.1 * (0.3 + 0.3 / 0.1),
+        "tau_r": -0.1 * (0.5 + 0.5 / 0.1),
+        "tau_rate": 0.0,  # c_rate = 0 (the paper's reward)
+        "correction": 0.0,
+        "path_distance": 0.0,
+    }
+    for name, value in want.items():
+        assert float(t[name]) == pytest.approx(value, rel=1e-5, abs=1e-7), name
+    pf = sum(want[k] for k in ("linear", "theta_atan", "psi_atan", "u_atan"))
+    assert float(t["path_following"]) == pytest.approx(pf, rel=1e-5)
+    assert float(t["smoothing"]) == pytest.approx(want["tau_q"] + want["tau_r"], rel=1e-5)
+    assert float(reward) == pytest.approx(pf + want["tau_q"] + want["tau_r"], rel=1e-5)
 
 
 @pytest.mark.slow
@@ -146,3 +175,67 @@ def test_the_path_distance_term_by_hand():
         assert float(info["reward_terms"]["path_distance"]) == pytest.approx(
             -0.7 * penalty, rel=1e-5
         )
+
+
+def test_the_default_weights_are_table_1_and_the_extras_are_off():
+    assert dataclasses.asdict(RewardWeights()) == {
+        "k_pf": 3.0, "k1": 10.0, "k2": 10.0, "k3": 30.0, "c1": 0.1, "c2": 0.1,
+        "c_rate": 0.0, "c_res": 0.0, "c_path": 0.0,
+    }  # fmt: skip
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        RewardWeights().k1 = 1.0  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        REWARD_TERMS[0].weight = "k2"  # type: ignore[misc]
+
+
+def test_the_terms_beyond_the_paper_by_hand():
+    """c_rate, c_res and c_path (off by default) on values worked by hand."""
+    from auvpf.tasks.rewards import PATH_DISTANCE_CAP, RewardInputs, reward_terms
+
+    w = RewardWeights(c_rate=2.0, c_res=3.0, c_path=0.5)
+    x = RewardInputs(theta_e=0.0, psi_e=0.0, u_e=0.0,
+                     tau_n=jnp.array([0.9, 0.2, -0.4]), dtau_n=jnp.array([7.0, -1.5, 2.5]),
+                     correction=jnp.array([5.0, -0.25, 0.75]), path_error=-3.0)  # fmt: skip
+    reward, t = reward_terms(w, x)
+    assert float(t["tau_rate"]) == pytest.approx(-2.0 * (1.5 + 2.5))  # q and r rates only
+    assert float(t["correction"]) == pytest.approx(-3.0 * (0.25 + 0.75))  # q and r only
+    assert float(t["path_distance"]) == pytest.approx(-0.5 * 3.0)
+    assert float(t["tau_q"]) == pytest.approx(-0.1 * (0.2 + 1.5))
+    assert float(t["tau_r"]) == pytest.approx(-0.1 * (0.4 + 2.5))
+    assert float(t["linear"]) == 0.0 and float(t["u_atan"]) == 0.0
+    assert float(t["path_following"]) == pytest.approx(-1.5)
+    assert float(t["smoothing"]) == pytest.approx(-8.0 - 3.0 - 0.17 - 0.29)
+    assert float(reward) == pytest.approx(-1.5 - 8.0 - 3.0 - 0.17 - 0.29, rel=1e-6)
+    # the path distance stops growing at the cap (10 m), on either side
+    assert PATH_DISTANCE_CAP == 10.0
+    far = x._replace(path_error=12.5)
+    assert float(reward_terms(w, far)[1]["path_distance"]) == pytest.approx(-0.5 * 10.0)
+    near = x._replace(path_error=9.5)
+    assert float(reward_terms(w, near)[1]["path_distance"]) == pytest.approx(-0.5 * 9.5)
+    # without a path error given (its default): no path-distance penalty
+    bare = RewardInputs(0.0, 0.0, 0.0, jnp.zeros(3), jnp.zeros(3), jnp.zeros(3))
+    assert float(reward_terms(w, bare)[1]["path_distance"]) == 0.0
+
+
+def test_the_registry_refuses_a_duplicate_an_unknown_group_and_a_group_name():
+    from auvpf.tasks.rewards import RewardTerm, _check
+
+    def term(name, group="smoothing", weight=None):
+        return RewardTerm(name, group, weight or f"w_{name}", 1.0, "doc", lambda x: 0.0)
+
+    _check((term("a"), term("b")))  # two distinct terms pass
+    with pytest.raises(ValueError, match="reward registry: term name 'a' is used twice"):
+        _check((term("a"), term("b"), term("a")))
+    with pytest.raises(ValueError, match="reward registry: weight 'k' is used twice"):
+        _check((term("a", weight="k"), term("b", weight="k")))
+    with pytest.raises(ValueError, match="reward registry: term 'b' has no known group"):
+        _check((term("a"), term("b", group="other")))
+    with pytest.raises(ValueError, match="term name 'smoothing' is a group's name"):
+        _check((term("a"), term("smoothing")))
+    # of several offenders, the first (sorted) is named
+    with pytest.raises(ValueError, match="term name 'a' is used twice"):
+        _check((term("b"), term("a"), term("b"), term("a")))
+    with pytest.raises(ValueError, match="term 'b' has no known group"):
+        _check((term("a"), term("b", group="x"), term("c", group="y")))
+    with pytest.raises(ValueError, match="term name 'path_following' is a group's name"):
+        _check((term("smoothing"), term("path_following")))
