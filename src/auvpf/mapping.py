@@ -5,8 +5,14 @@ checking what the dataclass's annotations say and nothing more: unknown keys,
 missing required keys, the basic type of each value (bool, int, float, str, a
 tuple and its items, a nested dataclass as a nested table, ``X | None``). Lists
 become tuples for tuple fields, an integral float (``5.0``) becomes an int for an
-int field, an int becomes a float for a float field. The domain's own checks
-(ranges, fields that depend on each other) stay with the dataclass or its parser.
+int field, an int becomes a float for a float field.
+
+Ranges are declared once, on the fields (:func:`ranged`: ``dt: float = ranged(0.1,
+0.01, 0.5, unit="s")``), and checked here by :func:`check_ranges`: from a mapping
+before the dataclass is built (so the error names the file and the dotted key), and
+by the dataclass's ``__post_init__`` for an instance built in code. The rules that
+tie fields together (``lo <= hi`` pairs, ``knot_s <= horizon_s``) stay as small
+explicit checks in the dataclass after the ranges.
 
 Every error is one :class:`ConfigError` line naming where (a file, ``command
 line``, ...), the key as a dotted path from the top table (``agent.batch_size``)
@@ -14,6 +20,7 @@ and the value::
 
     c.toml: unknown key 'agent.batch' (known keys: algo, actor_lr, ...)
     c.toml: agent.batch_size must be an integer, got 'big'
+    c.toml: task.dt = 1000000.0 is out of range: must be in [0.01, 0.5] s
     v.toml: missing table 'limits'
 
 This module sits in the lowest layer (it imports nothing from auvpf), so that the
@@ -32,7 +39,15 @@ import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
-__all__ = ["ConfigError", "dataclass_from_mapping", "read_value"]
+__all__ = [
+    "ConfigError",
+    "Range",
+    "check_ranges",
+    "dataclass_from_mapping",
+    "field_range",
+    "ranged",
+    "read_value",
+]
 
 T = TypeVar("T")
 
@@ -49,6 +64,132 @@ def read_value(text: str) -> Any:
         return json.loads(text)
     except ValueError:
         return text
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """The allowed values of a number: ``lo <= v <= hi`` (``<`` at an open end), finite.
+
+    ``unit`` follows the range in an error (``"s"``, ``"m/s"``); ``why`` is a short
+    reason added in parentheses. An int field's range admits integers only (its
+    annotation says so, :func:`check_ranges`).
+    """
+
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    why: str = ""
+
+    def __contains__(self, v: float) -> bool:
+        if not math.isfinite(v):
+            return False
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+    def __str__(self) -> str:
+        def num(x: float) -> str:
+            return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+        if self.lo == -math.inf and self.hi == math.inf:
+            text = "finite"
+        elif self.hi == math.inf:
+            text = f"{'>' if self.lo_open else '>='} {num(self.lo)}"
+        elif self.lo == -math.inf:
+            text = f"{'<' if self.hi_open else '<='} {num(self.hi)}"
+        else:
+            left, right = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
+            text = f"in {left}{num(self.lo)}, {num(self.hi)}{right}"
+        unit = f" {self.unit}" if self.unit else ""
+        why = f" ({self.why})" if self.why else ""
+        return f"{text}{unit}{why}"
+
+
+def ranged(
+    default: Any = dataclasses.MISSING,
+    lo: float = -math.inf,
+    hi: float = math.inf,
+    *,
+    unit: str = "",
+    lo_open: bool = False,
+    hi_open: bool = False,
+    why: str = "",
+) -> Any:
+    """A dataclass field with its allowed range (:class:`Range`) in its metadata.
+
+    ``default`` may be left out (a required field). A tuple field's range holds for
+    each of its items; ``None`` passes an optional (``float | None``) field.
+    """
+    rng = Range(lo, hi, lo_open, hi_open, unit, why)
+    return dataclasses.field(default=default, metadata={"range": rng})
+
+
+def field_range(f: dataclasses.Field[Any]) -> Range | None:
+    """The :class:`Range` declared on a dataclass field (:func:`ranged`), or None."""
+    return f.metadata.get("range")
+
+
+def _wants_int(tp: Any) -> bool:
+    """Whether a ranged field of annotation ``tp`` holds integers (``int``, ``tuple[int, ...]``,
+    ``int | None``)."""
+    if tp is int:
+        return True
+    args = [a for a in typing.get_args(tp) if a is not type(None) and a is not Ellipsis]
+    return bool(args) and all(_wants_int(a) for a in args)
+
+
+def _check_values(cls: type, values: Mapping[str, Any], where: str, table: str) -> None:
+    """Every ranged field of ``cls`` among ``values`` is a finite number (an integer for an
+    int field) in its range; one ConfigError line naming where, the key, the value and the
+    range otherwise."""
+    hints = _hints(cls)
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        rng = field_range(f)
+        if rng is None or f.name not in values:
+            continue
+        value = values[f.name]
+        if value is None and type(None) in typing.get_args(hints.get(f.name)):
+            continue
+        items = list(enumerate(value)) if isinstance(value, list | tuple) else [(None, value)]
+        is_int = _wants_int(hints.get(f.name))
+        for i, v in items:
+            qual = _qual(table, f.name) + ("" if i is None else f"[{i}]")
+            at = f"{where}: " if where else ""
+            kind = "an integer" if is_int else "a number"
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                raise ConfigError(f"{at}{qual} = {v!r} must be {kind} {rng}")
+            if is_int and not isinstance(v, numbers.Integral):
+                raise ConfigError(f"{at}{qual} = {v!r} must be {kind} {rng}")
+            if v not in rng:
+                raise ConfigError(f"{at}{qual} = {v!r} is out of range: must be {rng}")
+
+
+def check_ranges(obj: Any, where: str, table: str = "", *, only: Any = None) -> None:
+    """Check every ranged field of the dataclass instance ``obj`` (:func:`ranged`).
+
+    Parameters
+    ----------
+    obj
+        A dataclass instance.
+    where
+        The start of the error (a file's path, ``"task config"``); empty for none.
+    table
+        The dotted name of ``obj`` inside its file (``"paths"``), so that an error
+        names ``paths.turn_max_deg``.
+    only
+        Field names to check (all when omitted).
+
+    Raises
+    ------
+    ConfigError
+        A value that is not a finite number (an integer for an int field; a boolean
+        is not a number) or lies outside its range, in one line:
+        ``task config: dt = 1000000.0 is out of range: must be in [0.01, 0.5] s``.
+    """
+    names = [f.name for f in dataclasses.fields(obj)] if only is None else list(only)
+    _check_values(type(obj), {n: getattr(obj, n) for n in names}, where, table)
 
 
 @functools.cache
@@ -80,8 +221,9 @@ def dataclass_from_mapping(cls: type[T], data: Any, where: str, *, table: str = 
     ------
     ConfigError
         An unknown key (the error lists the known ones), a missing required key, or
-        a value of the wrong type (the error names the key and the value). Errors of
-        the dataclass's own checks (``__post_init__``) pass through unchanged.
+        a value of the wrong type or outside its declared range (the error names the
+        key, the value and the range). Errors of the dataclass's own checks
+        (``__post_init__``) pass through unchanged.
     """
     if isinstance(data, cls):
         return data
@@ -104,6 +246,7 @@ def dataclass_from_mapping(cls: type[T], data: Any, where: str, *, table: str = 
                 raise ConfigError(f"{where}: missing {what} {_qual(table, f.name)!r}")
             continue
         kwargs[f.name] = _convert(hints.get(f.name, Any), data[f.name], where, _qual(table, f.name))
+    _check_values(cls, kwargs, where, table)
     return cls(**kwargs)
 
 

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from auvpf.mapping import ConfigError, dataclass_from_mapping
+from auvpf.mapping import ConfigError, check_ranges, dataclass_from_mapping, ranged
 from auvpf.tasks.disturbances import (  # noqa: F401  (the current limits, re-exported)
     MAX_CURRENT_HORIZONTAL,
     MAX_CURRENT_VERTICAL,
@@ -77,22 +77,27 @@ DT_RANGE = (0.01, 0.5)
 START_SPEED_RANGE = (-1.0, 3.0)
 #: physical range of a desired surge speed u_d [m/s]
 DESIRED_SPEED_RANGE = (0.0, 3.0)
+#: the largest step count of an episode (the core's step counter is an int32)
+MAX_EPISODE_STEPS = 2**31 - 1
+#: the deepest ocean [m] (Challenger Deep, about 10.9 km): a depth bound of a task
+MAX_DEPTH = 11_000.0
 
 
 @dataclass(frozen=True)
 class ObservationScale:
-    """Maxima that divide each observation (eq. 11); docs/model.md defaults."""
+    """Maxima that divide each observation (eq. 11); docs/model.md defaults. Each is
+    positive and at most 10 m/s (speeds), 10 rad/s (rates) or 2π rad (angles)."""
 
-    u: float = 2.5  # [m/s]
-    v: float = 0.5  # [m/s]
-    w: float = 0.5  # [m/s]
-    q: float = 0.5  # [rad/s]
-    r: float = 0.5  # [rad/s]
-    theta: float = math.pi / 2  # [rad]
-    psi: float = math.pi  # [rad]
-    theta_e: float = math.pi  # [rad]
-    psi_e: float = math.pi  # [rad]
-    u_e: float = 2.5  # [m/s]
+    u: float = ranged(2.5, 0.0, 10.0, unit="m/s", lo_open=True)
+    v: float = ranged(0.5, 0.0, 10.0, unit="m/s", lo_open=True)
+    w: float = ranged(0.5, 0.0, 10.0, unit="m/s", lo_open=True)
+    q: float = ranged(0.5, 0.0, 10.0, unit="rad/s", lo_open=True)
+    r: float = ranged(0.5, 0.0, 10.0, unit="rad/s", lo_open=True)
+    theta: float = ranged(math.pi / 2, 0.0, 2 * math.pi, unit="rad", lo_open=True)
+    psi: float = ranged(math.pi, 0.0, 2 * math.pi, unit="rad", lo_open=True)
+    theta_e: float = ranged(math.pi, 0.0, 2 * math.pi, unit="rad", lo_open=True)
+    psi_e: float = ranged(math.pi, 0.0, 2 * math.pi, unit="rad", lo_open=True)
+    u_e: float = ranged(2.5, 0.0, 10.0, unit="m/s", lo_open=True)
 
     def as_tuple(self) -> tuple[float, ...]:
         """The ten maxima in observation order."""
@@ -106,17 +111,17 @@ class PathConfig:
     generator: str = "part2"
     """A registered path generator: ``"part2"`` (Algorithm 1), ``"part2_rotated"``,
     ``"multileg"`` or a path family (:mod:`auvpf.tasks.families`)."""
-    legs: tuple[int, int] = (3, 8)
+    legs: tuple[int, int] = ranged((3, 8), 1, 1000)
     """multileg: range of the number of legs (waypoints after P0)."""
-    leg_length: tuple[float, float] = (50.0, 250.0)
+    leg_length: tuple[float, float] = ranged((50.0, 250.0), 0.0, 10_000.0, unit="m")
     """multileg: range of a leg's length [m]."""
-    turn_max_deg: float = 150.0
+    turn_max_deg: float = ranged(150.0, 0.0, 180.0, unit="deg")
     """multileg: largest course change between two legs [deg]."""
-    climb_max_deg: float = 25.0
+    climb_max_deg: float = ranged(25.0, 0.0, 90.0, unit="deg", hi_open=True)
     """multileg: largest climb or dive angle of a leg [deg]."""
-    depth: tuple[float, float] = (10.0, 100.0)
+    depth: tuple[float, float] = ranged((10.0, 100.0), 0.0, MAX_DEPTH, unit="m")
     """multileg: band of waypoint depths [m]."""
-    start_offset: tuple[float, float] = (0.0, 0.0)
+    start_offset: tuple[float, float] = ranged((0.0, 0.0), 0.0, 1000.0, unit="m")
     """Largest horizontal (in a random direction) and vertical (up or down) displacement
     of the start from P0 [m], so that recovery onto the path is learned; 0 = start at P0."""
     start_heading: str = "drawn"
@@ -124,35 +129,17 @@ class PathConfig:
     ``"path"``: the vehicle points along the first leg with θ = 0 (a path file's start)."""
 
     def __post_init__(self) -> None:
-        lo, hi = self.legs
-        if int(lo) != lo or int(hi) != hi or not 1 <= lo <= hi:
-            raise ConfigError(
-                f"task config: paths.legs = {self.legs!r} must be integers 1 <= min <= max"
-            )
-        for name in ("leg_length", "depth"):
-            a, b = getattr(self, name)
-            if not (math.isfinite(a) and math.isfinite(b) and 0 <= a <= b):
-                raise ConfigError(f"task config: paths.{name} = {(a, b)!r} must be 0 <= min <= max")
+        check_ranges(self, "task config", "paths")
+        for name in ("legs", "leg_length", "depth"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ConfigError(f"task config: paths.{name} = {(lo, hi)!r} must be min <= max")
         if self.leg_length[1] <= 0:
             raise ConfigError(f"task config: paths.leg_length = {self.leg_length!r} must be > 0")
-        if not (0 <= self.turn_max_deg <= 180):
-            raise ConfigError(
-                f"task config: paths.turn_max_deg = {self.turn_max_deg!r} must be in [0, 180]"
-            )
-        if not (0 <= self.climb_max_deg < 90):
-            raise ConfigError(
-                f"task config: paths.climb_max_deg = {self.climb_max_deg!r} must be in [0, 90)"
-            )
         if self.start_heading not in START_HEADINGS:
             raise ConfigError(
                 f"task config: paths.start_heading = {self.start_heading!r} "
                 f"(known: {', '.join(START_HEADINGS)})"
-            )
-        if len(self.start_offset) != 2 or not all(
-            math.isfinite(v) and v >= 0 for v in self.start_offset
-        ):
-            raise ConfigError(
-                f"task config: paths.start_offset = {self.start_offset!r} must be two numbers >= 0"
             )
 
 
@@ -160,15 +147,17 @@ class PathConfig:
 class TaskConfig:
     """Everything that defines an episode apart from the vehicle."""
 
-    dt: float = 0.1
+    dt: float = ranged(
+        0.1, *DT_RANGE, unit="s", why="a control step; the paper's is 0.1 s, Table 1"
+    )
     """Control and integration step Δt [s] (Table 1)."""
-    substeps: int = 1
+    substeps: int = ranged(1, 1, 100)
     """RK4 sub-steps per control step."""
-    max_steps: int = 3500
+    max_steps: int = ranged(3500, 1, MAX_EPISODE_STEPS)
     """Step limit of an episode, T_end / Δt (truncation, eq. 17); 3,500 = 350 s."""
-    lookahead: float = 4.0
+    lookahead: float = ranged(4.0, 0.0, 1000.0, unit="m", lo_open=True)
     """LOS lookahead distance Δ [m] (Table 1)."""
-    switch_radius: float = 5.0
+    switch_radius: float = ranged(5.0, 0.0, 1000.0, unit="m", lo_open=True)
     """Waypoint switching radius R_T [m] (Table 1)."""
     along_track_switching: bool = False
     """Also switch when the along-track position passes the segment's end (docs/model.md)."""
@@ -179,7 +168,7 @@ class TaskConfig:
     unchanged), and on the last leg the LOS point is held at it, so that a vehicle that
     passes it outside the sphere turns back (docs/model.md, *Switching*). A controller
     field."""
-    filter_time_constant: float = 0.2
+    filter_time_constant: float = ranged(0.2, 0.0, 100.0, unit="s")
     """First-order action filter time constant T_f [s] (eq. 13); 0 disables it."""
     filter_surge: bool = False
     """Filter τ_u as well as τ_q and τ_r."""
@@ -187,61 +176,67 @@ class TaskConfig:
     """Reward weights (eqs. 14-15)."""
     obs_max: ObservationScale = field(default_factory=ObservationScale)
     """Observation maxima (eq. 11)."""
-    current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    current: tuple[float, float, float] = ranged(
+        (0.0, 0.0, 0.0), -MAX_CURRENT_HORIZONTAL, MAX_CURRENT_HORIZONTAL, unit="m/s"
+    )
     """Constant ocean current in the earth frame [V_x, V_y, V_z] [m/s]."""
-    pitch_range: float = math.pi / 12
+    pitch_range: float = ranged(math.pi / 12, 0.0, math.pi / 2, unit="rad", hi_open=True)
     """Half-width of the random initial and target pitch, Table 2 [rad] (15°)."""
-    speed_range: tuple[float, float] = (0.0, 1.0)
+    speed_range: tuple[float, float] = ranged((0.0, 1.0), *START_SPEED_RANGE, unit="m/s")
     """Range of the random initial surge speed, Table 2 [m/s]."""
-    desired_speed_range: tuple[float, float] = (1.0, 1.5)
+    desired_speed_range: tuple[float, float] = ranged((1.0, 1.5), *DESIRED_SPEED_RANGE, unit="m/s")
     """Range of the random desired surge speed, Table 2 [m/s]."""
     observation: str = "paper"
     """Observation variant (:mod:`auvpf.tasks.observations`): ``"paper"`` (eq. 8),
     ``"invariant"`` or ``"invariant_tau"``."""
-    theta_d_max: float = math.pi / 2
+    theta_d_max: float = ranged(math.pi / 2, 0.0, math.pi / 2, unit="rad", lo_open=True)
     """Saturation of the LOS desired pitch |θ_d| [rad]; π/2 (the default) never binds."""
     guidance: str = "los"
     """Guidance law: ``"los"`` (eqs. 4-5, the paper), ``"ilos"`` (integral LOS: the
     heading and pitch are aimed at the cross- and vertical-track errors plus σ times
     their integrals) or ``"alos"`` (adaptive LOS: estimated crab angles β̂, α̂ are
     added); docs/model.md, *Integral and adaptive LOS*."""
-    guidance_gain: float = 0.0
+    guidance_gain: float = ranged(0.0, 0.0, 10.0)
     """ILOS integral gain σ [1] or ALOS adaptation gain γ [1/(m s)]; unused by ``los``."""
-    residual: float = 0.0
+    residual: float = ranged(0.0, 0.0, 2.0, unit="action units", why="0 = off")
     """Residual control: 0 (the default) = the action is the torques (eq. 12); r > 0 = the
     action is a correction of at most ±r (action units, so the torque range's fraction
     r/2) added to the action of the LOS + PID with its tuned gains under this config's
     guidance, the sum clipped to [-1, 1]; docs/model.md, *Residual control*."""
-    residual_surge: float | None = None
+    residual_surge: float | None = ranged(None, 0.0, 2.0, unit="action units")
     """Residual control's bound on the surge channel (τ_u) alone [action units]: ``None``
     (the default) = ``residual``, the bound of all three channels. Only with ``residual``
     > 0. A wider surge bound lets the correction change the speed, which sets the error
     of a turn at the torque limits (docs/model.md, *Residual control*)."""
-    turn_speed: float | None = None
+    turn_speed: float | None = ranged(
+        None, 0.0, 1.0, lo_open=True, why="a fraction of u_d, or unset"
+    )
     """Slowing for turns: ``None`` (the default) = the controller is given the episode's
     desired speed u_d throughout; f in (0, 1] = it is given u_d (1 - (1 - f) ρ), where the
     turn demand ρ in [0, 1] grows with the guidance errors and, within ``turn_preview``
     of a waypoint, with the turn there (docs/model.md, *Slowing for turns*). The speed
     error u_e of the observation, the reward and the base PID is then relative to it."""
-    turn_angle: float = 1.0
+    turn_angle: float = ranged(1.0, 0.0, math.pi, unit="rad", lo_open=True)
     """χ_0 [rad]: the heading or pitch error (or the turn angle at the next waypoint) at
     which the turn demand ρ is full (1); only with ``turn_speed``."""
-    turn_preview: float = 0.0
+    turn_preview: float = ranged(0.0, 0.0, 1000.0, unit="m")
     """D [m]: how far before the active leg's end the next turn's demand ramps in (0 =
     the demand reads the guidance errors alone); only with ``turn_speed``."""
     paths: PathConfig = field(default_factory=PathConfig)
     """Random paths of the ``path`` task and the start displacement."""
-    max_pitch: float = math.radians(85.0)
+    max_pitch: float = ranged(
+        math.radians(85.0), 0.0, math.pi / 2, unit="rad", lo_open=True, hi_open=True
+    )
     """A pitch |θ| beyond this ends the episode as a failure [rad] (the Euler-angle
     kinematics are singular at ±90°); so does any non-finite state."""
-    failure_penalty: float = 10_000.0
+    failure_penalty: float = ranged(10_000.0, 0.0, 1e9)
     """Subtracted from the reward of the step that fails, so that ending an episode by
     failing is never better for a learner than going on (≈ the worst reward for ever,
     105 / (1 − γ) at γ = 0.99)."""
     terminate_at_surface: bool = False
     """End the episode as a failure ("surfaced") when the vehicle reaches z < 0. Off in
     the paper's configuration (its simulator has no sea surface); docs/model.md."""
-    floor_depth: float = 0.0
+    floor_depth: float = ranged(0.0, 0.0, MAX_DEPTH, unit="m", why="0 = no floor")
     """End the episode as a failure ("floor") when z exceeds this depth [m]; 0 = no floor."""
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     """Disturbance models (:mod:`auvpf.tasks.disturbances`); all off by default."""
@@ -254,21 +249,10 @@ class TaskConfig:
 
     def __post_init__(self) -> None:
         import_plugins(self.plugins, "task config")
-        for name in ("dt", "lookahead", "switch_radius"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                raise ConfigError(f"task config: {name} = {v!r} must be a number")
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"task config: {name} = {v!r} must be a positive number")
-        if not DT_RANGE[0] <= self.dt <= DT_RANGE[1]:
-            raise ConfigError(
-                f"task config: dt = {self.dt!r} s is outside the range [{DT_RANGE[0]:g}, "
-                f"{DT_RANGE[1]:g}] s of a control step (the paper's is 0.1 s, Table 1)"
-            )
-        if not (math.isfinite(self.filter_time_constant) and self.filter_time_constant >= 0):
-            raise ConfigError(
-                f"task config: filter_time_constant = {self.filter_time_constant!r} must be >= 0"
-            )
+        check_ranges(self, "task config")
+        check_ranges(self.reward, "task config", "reward")
+        check_ranges(self.obs_max, "task config", "obs_max")
+        # the rules that tie fields together, after every field's own range
         if self.waypoint_switching not in SWITCHING_RULES:
             raise ConfigError(
                 f"task config: waypoint_switching = {self.waypoint_switching!r} must be one of "
@@ -279,94 +263,40 @@ class TaskConfig:
                 "task config: waypoint_switching = 'passing' and along_track_switching = True "
                 "contradict each other on the last waypoint (use one)"
             )
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ConfigError(f"task config: substeps = {self.substeps!r} must be an integer >= 1")
-        if int(self.max_steps) != self.max_steps or self.max_steps < 1:
-            raise ConfigError(
-                f"task config: max_steps = {self.max_steps!r} must be an integer >= 1"
-            )
-        if len(self.current) != 3 or not all(math.isfinite(c) for c in self.current):
-            raise ConfigError(f"task config: current = {self.current!r} must be 3 finite numbers")
         check_current(self.current)
-        for name, (lo_ok, hi_ok) in (
-            ("speed_range", START_SPEED_RANGE),
-            ("desired_speed_range", DESIRED_SPEED_RANGE),
-        ):
+        for name in ("speed_range", "desired_speed_range"):
             lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            if not lo <= hi:
                 raise ConfigError(f"task config: {name} = {(lo, hi)!r} must have min <= max")
-            if lo < lo_ok or hi > hi_ok:
-                raise ConfigError(
-                    f"task config: {name} = {(lo, hi)!r} m/s is outside the physical range "
-                    f"[{lo_ok:g}, {hi_ok:g}] m/s"
-                )
-        for sub in (self.reward, self.obs_max):  # every weight and divisor is a plain number
-            for f in fields(sub):
-                v = getattr(sub, f.name)
-                if not (math.isfinite(v) and v >= 0):
-                    raise ConfigError(f"task config: {f.name} = {v!r} must be finite and >= 0")
-        for f in fields(self.obs_max):
-            if getattr(self.obs_max, f.name) <= 0:
-                raise ConfigError(f"task config: obs_max.{f.name} must be positive")
-        if not (math.isfinite(self.max_pitch) and 0 < self.max_pitch < math.pi / 2):
-            raise ConfigError(
-                f"task config: max_pitch = {self.max_pitch!r} must be in (0, pi/2) rad"
-            )
-        if not (math.isfinite(self.pitch_range) and 0 <= self.pitch_range < self.max_pitch):
+        if not self.pitch_range < self.max_pitch:
             raise ConfigError(
                 f"task config: pitch_range = {self.pitch_range!r} rad must be in "
                 f"[0, max_pitch = {self.max_pitch:.4g}) rad"
-            )
-        if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0):
-            raise ConfigError(
-                f"task config: failure_penalty = {self.failure_penalty!r} must be >= 0"
-            )
-        if not (math.isfinite(self.theta_d_max) and 0 < self.theta_d_max <= math.pi / 2):
-            raise ConfigError(
-                f"task config: theta_d_max = {self.theta_d_max!r} must be in (0, pi/2] rad"
             )
         if self.guidance not in GUIDANCE_LAWS:
             raise ConfigError(
                 f"task config: guidance = {self.guidance!r} (known: {', '.join(GUIDANCE_LAWS)})"
             )
-        g = self.guidance_gain
-        if isinstance(g, bool) or not (math.isfinite(g) and 0 <= g <= 10):
-            raise ConfigError(f"task config: guidance_gain = {g!r} must be in [0, 10]")
-        if self.guidance != "los" and g == 0:
+        if self.guidance != "los" and self.guidance_gain == 0:
             raise ConfigError(
                 f"task config: guidance = {self.guidance!r} needs guidance_gain > 0 "
                 "(0 would be plain LOS)"
             )
-        r = self.residual
-        if isinstance(r, bool) or not isinstance(r, int | float) or not (0 <= r <= 2):
+        if self.residual_surge is not None and self.residual == 0:
             raise ConfigError(
-                f"task config: residual = {r!r} must be in [0, 2] action units (0 = off)"
+                f"task config: residual_surge = {self.residual_surge!r} needs residual > 0 "
+                "(it bounds a residual correction)"
             )
-        rs = self.residual_surge
-        if rs is not None:
-            if isinstance(rs, bool) or not isinstance(rs, int | float) or not (0 <= rs <= 2):
-                raise ConfigError(
-                    f"task config: residual_surge = {rs!r} must be in [0, 2] action units"
-                )
-            if r == 0:
-                raise ConfigError(
-                    f"task config: residual_surge = {rs!r} needs residual > 0 "
-                    "(it bounds a residual correction)"
-                )
-        self._check_turn()
+        a, d = self.turn_angle, self.turn_preview
+        if self.turn_speed is None and (a != 1.0 or d != 0.0):
+            name, v = ("turn_angle", a) if a != 1.0 else ("turn_preview", d)
+            raise ConfigError(
+                f"task config: {name} = {v!r} needs turn_speed (it shapes the speed schedule)"
+            )
         if not isinstance(self.terminate_at_surface, bool):
             raise ConfigError(
                 f"task config: terminate_at_surface = {self.terminate_at_surface!r} "
                 "must be true or false"
-            )
-        fd = self.floor_depth
-        if (
-            isinstance(fd, bool)
-            or not isinstance(fd, int | float)
-            or not (math.isfinite(fd) and fd >= 0)
-        ):
-            raise ConfigError(
-                f"task config: floor_depth = {fd!r} must be a depth >= 0 m (0 = none)"
             )
         if not isinstance(self.disturbance, DisturbanceConfig):
             raise ConfigError(
@@ -391,25 +321,6 @@ class TaskConfig:
     def filter_alpha(self) -> float:
         """α = Δt / (T_f + Δt) of eq. (13)."""
         return self.dt / (self.filter_time_constant + self.dt)
-
-    def _check_turn(self) -> None:
-        """The speed schedule's three fields (``turn_speed``, ``turn_angle``, ``turn_preview``)."""
-        f, a, d = self.turn_speed, self.turn_angle, self.turn_preview
-        if f is not None and (
-            isinstance(f, bool) or not isinstance(f, int | float) or not (0 < f <= 1)
-        ):
-            raise ConfigError(
-                f"task config: turn_speed = {f!r} must be a fraction of u_d in (0, 1] (or unset)"
-            )
-        if isinstance(a, bool) or not isinstance(a, int | float) or not (0 < a <= math.pi):
-            raise ConfigError(f"task config: turn_angle = {a!r} must be in (0, pi] rad")
-        if isinstance(d, bool) or not isinstance(d, int | float) or not (0 <= d <= 1000):
-            raise ConfigError(f"task config: turn_preview = {d!r} must be in [0, 1000] m")
-        if f is None and (a != 1.0 or d != 0.0):
-            name, v = ("turn_angle", a) if a != 1.0 else ("turn_preview", d)
-            raise ConfigError(
-                f"task config: {name} = {v!r} needs turn_speed (it shapes the speed schedule)"
-            )
 
     def replace(self, **changes: Any) -> TaskConfig:
         """A copy with some fields changed; a nested table (``obs_max``, ``reward``,

@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from auvpf.mapping import ConfigError, dataclass_from_mapping
+from auvpf.mapping import ConfigError, check_ranges, dataclass_from_mapping, ranged
 
 #: largest horizontal current speed [m/s] (the fastest ocean currents, about the vehicle's
 #: top speed) and largest |vertical current| [m/s] (vertical ocean currents are below a
@@ -72,19 +72,14 @@ def _err(where: str, name: str, value: Any, why: str) -> ValueError:
     return ConfigError(f"{where}: {name} = {value!r} {why}")
 
 
-def _check_range(where: str, name: str, value: Any, lo: float, hi: float, unit: str) -> None:
+def _check_pair(where: str, name: str, value: Any, lo: float, hi: float, unit: str) -> None:
+    """A ``(min, max)`` pair in order and inside ``[lo, hi]`` (its items' own ranges are
+    checked before, :func:`auvpf.mapping.check_ranges`)."""
     a, b = value
-    if not (math.isfinite(a) and math.isfinite(b) and lo <= a <= b <= hi):
+    if not lo <= a <= b <= hi:
         raise _err(
             where, name, tuple(value), f"must be a range {lo:g} <= min <= max <= {hi:g} {unit}"
         )
-
-
-def _check_number(where: str, name: str, value: Any, lo: float, hi: float, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise _err(where, name, value, "must be a number")
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise _err(where, name, value, f"must be in [{lo:g}, {hi:g}] {unit}")
 
 
 # ---------------------------------------------------------------------------- configs
@@ -92,35 +87,31 @@ def _check_number(where: str, name: str, value: Any, lo: float, hi: float, unit:
 class GaussMarkovCurrent:
     """A horizontal current of slowly varying speed and direction (Fossen 2021, ch. 8)."""
 
-    speed: tuple[float, float] = (0.0, 0.0)
+    speed: tuple[float, float] = ranged((0.0, 0.0), 0.0, MAX_CURRENT_HORIZONTAL, unit="m/s")
     """Range of the episode's mean speed, drawn uniformly per episode [m/s]."""
-    direction_deg: tuple[float, float] = (-180.0, 180.0)
+    direction_deg: tuple[float, float] = ranged((-180.0, 180.0), -360.0, 360.0, unit="deg")
     """Range of the episode's mean direction (towards which the water flows, from the
     x axis towards y, NED) drawn uniformly per episode [deg]."""
-    speed_std: float = 0.2
+    speed_std: float = ranged(0.2, 0.0, 1.0, why="a fraction of the mean")
     """Stationary standard deviation of the speed as a fraction of the mean speed."""
-    speed_time: float = 300.0
+    speed_time: float = ranged(300.0, 1e-3, 1e7, unit="s")
     """Time constant T of the speed's Gauss–Markov process [s]."""
-    direction_std_deg: float = 10.0
+    direction_std_deg: float = ranged(10.0, 0.0, 180.0, unit="deg")
     """Stationary standard deviation of the direction [deg]."""
-    direction_time: float = 300.0
+    direction_time: float = ranged(300.0, 1e-3, 1e7, unit="s")
     """Time constant of the direction's Gauss–Markov process [s]."""
-    speed_limits: tuple[float, float] = (0.0, 3.0)
+    speed_limits: tuple[float, float] = ranged((0.0, 3.0), 0.0, MAX_CURRENT_HORIZONTAL, unit="m/s")
     """``[V_min, V_max]``: the speed is kept inside (Fossen's saturation) [m/s]."""
-    profile_depth: float = 0.0
+    profile_depth: float = ranged(0.0, 0.0, 1e4, unit="m")
     """Depth d of a 1/7-power profile ``V(z) = V ((d - z) / d)^(1/7)`` (zero below d)
     [m]; 0 = the same current at every depth."""
 
-    def check(self, where: str) -> None:
-        vmax = MAX_CURRENT_HORIZONTAL
-        _check_range(where, "speed_limits", self.speed_limits, 0.0, vmax, "m/s")
-        _check_range(where, "speed", self.speed, *self.speed_limits, "m/s")
-        _check_range(where, "direction_deg", self.direction_deg, -360.0, 360.0, "deg")
-        _check_number(where, "speed_std", self.speed_std, 0.0, 1.0, "(a fraction of the mean)")
-        _check_number(where, "direction_std_deg", self.direction_std_deg, 0.0, 180.0, "deg")
-        for name in ("speed_time", "direction_time"):
-            _check_number(where, name, getattr(self, name), 1e-3, 1e7, "s")
-        _check_number(where, "profile_depth", self.profile_depth, 0.0, 1e4, "m")
+    def check(self, where: str, table: str) -> None:
+        check_ranges(self, where, table)
+        at = f"{where}: {table}"
+        _check_pair(at, "speed_limits", self.speed_limits, 0.0, MAX_CURRENT_HORIZONTAL, "m/s")
+        _check_pair(at, "speed", self.speed, *self.speed_limits, "m/s")
+        _check_pair(at, "direction_deg", self.direction_deg, -360.0, 360.0, "deg")
 
 
 #: nominal sensor errors (1 sigma) of a REMUS 100-class vehicle, docs/model.md gives the
@@ -138,26 +129,26 @@ NOMINAL_NOISE: dict[str, tuple[float, ...]] = {
 class SensorNoise:
     """Noise and drifting bias on what the controller sees (never on the physics)."""
 
-    scale: tuple[float, float] = (1.0, 1.0)
+    scale: tuple[float, float] = ranged((1.0, 1.0), 0.0, 100.0, why="a multiplier")
     """Range of the episode's multiplier of every sigma below, drawn per episode."""
-    eta_noise: tuple[float, ...] = NOMINAL_NOISE["eta_noise"]
+    eta_noise: tuple[float, ...] = ranged(NOMINAL_NOISE["eta_noise"], 0.0, 100.0)
     """White-noise sigma of [x, y, z, theta, psi] [m, m, m, rad, rad]."""
-    eta_bias: tuple[float, ...] = NOMINAL_NOISE["eta_bias"]
+    eta_bias: tuple[float, ...] = ranged(NOMINAL_NOISE["eta_bias"], 0.0, 100.0)
     """Stationary bias sigma of [x, y, z, theta, psi]."""
-    nu_noise: tuple[float, ...] = NOMINAL_NOISE["nu_noise"]
+    nu_noise: tuple[float, ...] = ranged(NOMINAL_NOISE["nu_noise"], 0.0, 100.0)
     """White-noise sigma of [u, v, w, q, r] [m/s, m/s, m/s, rad/s, rad/s]."""
-    nu_bias: tuple[float, ...] = NOMINAL_NOISE["nu_bias"]
+    nu_bias: tuple[float, ...] = ranged(NOMINAL_NOISE["nu_bias"], 0.0, 100.0)
     """Stationary bias sigma of [u, v, w, q, r]."""
-    bias_time: float = 600.0
+    bias_time: float = ranged(600.0, 1e-3, 1e7, unit="s")
     """Time constant of the biases' Gauss–Markov processes [s]."""
 
-    def check(self, where: str) -> None:
-        _check_range(where, "scale", self.scale, 0.0, 100.0, "(a multiplier)")
+    def check(self, where: str, table: str) -> None:
+        check_ranges(self, where, table)
+        _check_pair(f"{where}: {table}", "scale", self.scale, 0.0, 100.0, "(a multiplier)")
         for name in ("eta_noise", "eta_bias", "nu_noise", "nu_bias"):
             v = getattr(self, name)
-            if len(v) != 5 or not all(math.isfinite(x) and x >= 0 for x in v):
-                raise _err(where, name, tuple(v), "must be 5 numbers >= 0")
-        _check_number(where, "bias_time", self.bias_time, 1e-3, 1e7, "s")
+            if len(v) != 5:
+                raise _err(f"{where}: {table}", name, tuple(v), "must be 5 numbers >= 0")
 
     def sigmas(self) -> tuple[np.ndarray, np.ndarray]:
         """(white-noise sigma, bias sigma) of the ten measured entries [eta, nu]."""
@@ -170,28 +161,27 @@ class SensorNoise:
 class ModelMismatch:
     """Per-episode scaling of the hydrodynamic coefficients and a buoyancy offset."""
 
-    scale: float = 0.0
+    scale: float = ranged(0.0, 0.0, 0.9, why="a fraction")
     """Half-width s: each section's factor is drawn from U(1 - s, 1 + s)."""
-    buoyancy_offset: float = 0.0
+    buoyancy_offset: float = ranged(0.0, 0.0, 100.0, unit="N")
     """Half-width b [N]: the buoyancy is B + U(-b, b)."""
 
-    def check(self, where: str) -> None:
-        _check_number(where, "scale", self.scale, 0.0, 0.9, "(a fraction)")
-        _check_number(where, "buoyancy_offset", self.buoyancy_offset, 0.0, 100.0, "N")
+    def check(self, where: str, table: str) -> None:
+        check_ranges(self, where, table)
 
 
 @dataclass(frozen=True)
 class ActuatorModel:
     """Dead time and first-order lag of the applied torques, after the filter of eq. (13)."""
 
-    lag: tuple[float, float] = (0.0, 0.0)
+    lag: tuple[float, float] = ranged((0.0, 0.0), 0.0, 60.0, unit="s")
     """Range of the lag's time constant T_a, drawn per episode [s]; 0 = no lag."""
-    dead_time: float = 0.0
+    dead_time: float = ranged(0.0, 0.0, 10.0, unit="s")
     """Dead time [s], rounded to whole control steps (static: it sizes a buffer)."""
 
-    def check(self, where: str) -> None:
-        _check_range(where, "lag", self.lag, 0.0, 60.0, "s")
-        _check_number(where, "dead_time", self.dead_time, 0.0, 10.0, "s")
+    def check(self, where: str, table: str) -> None:
+        check_ranges(self, where, table)
+        _check_pair(f"{where}: {table}", "lag", self.lag, 0.0, 60.0, "s")
 
     def delay_steps(self, dt: float) -> int:
         """The dead time in control steps."""
@@ -220,14 +210,15 @@ class DisturbanceConfig:
         """Whether any model is on (else the core runs the nominal code)."""
         return any(getattr(self, f.name) is not None for f in fields(self))
 
-    def check(self, where: str = "task config: disturbance") -> None:
+    def check(self, where: str = "task config", table: str = "disturbance") -> None:
         for f in fields(self):
             model = getattr(self, f.name)
             if model is None:
                 continue
             if not isinstance(model, _MODELS[f.name]):
-                raise _err(where, f.name, model, f"must be a {_MODELS[f.name].__name__}")
-            model.check(f"{where}.{f.name}")
+                raise _err(f"{where}: {table}", f.name, model,
+                           f"must be a {_MODELS[f.name].__name__}")  # fmt: skip
+            model.check(where, f"{table}.{f.name}")
 
 
 def disturbance_from_mapping(

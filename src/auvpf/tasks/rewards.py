@@ -21,6 +21,8 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from auvpf.mapping import ranged
+
 __all__ = [
     "PATH_DISTANCE_CAP",
     "REWARD_GROUPS",
@@ -137,9 +139,13 @@ _check(REWARD_TERMS)
 #: ``info["reward_terms"]`` keys in order: the groups, then every term
 TERM_NAMES: tuple[str, ...] = (*REWARD_GROUPS, *(t.name for t in REWARD_TERMS))
 
+#: the largest reward weight [1]: one step's penalty is at most a few units, so a larger
+#: weight would outweigh the failure penalty (``TaskConfig.failure_penalty``) in one step
+MAX_WEIGHT = 1e4
+
 RewardWeights = dataclasses.make_dataclass(
     "RewardWeights",
-    [(t.weight, float, dataclasses.field(default=t.default)) for t in REWARD_TERMS],
+    [(t.weight, float, ranged(t.default, 0.0, MAX_WEIGHT)) for t in REWARD_TERMS],
     frozen=True,
 )
 RewardWeights.__module__ = __name__
