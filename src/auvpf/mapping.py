@@ -90,8 +90,11 @@ class Range:
         return above and below
 
     def __str__(self) -> str:
-        def num(x: float) -> str:
-            return str(int(x)) if float(x).is_integer() else f"{x:g}"
+        def num(x: float) -> str:  # exact, and short where that is exact too (1e+08)
+            short = f"{x:g}"
+            if float(x).is_integer() and (abs(x) < 1e7 or float(short) != x):
+                return str(int(x))
+            return short
 
         if self.lo == -math.inf and self.hi == math.inf:
             text = "finite"

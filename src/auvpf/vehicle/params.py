@@ -11,14 +11,13 @@ field and the value.
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from auvpf.mapping import ConfigError, dataclass_from_mapping
+from auvpf.mapping import ConfigError, check_ranges, dataclass_from_mapping, ranged
 
 __all__ = ["VehicleParams", "VehicleParamsError", "available_vehicles", "load_vehicle"]
 
@@ -55,14 +54,6 @@ _VehicleFile = dataclasses.make_dataclass(
 )
 
 
-#: (field, low, high, why) of the body's values
-BODY_RANGES: tuple[tuple[str, float, float, str], ...] = (
-    ("gravity", 9.7, 9.9, "m/s^2, on Earth"),
-    ("weight", 1e-3, 1e6, "N, up to a 100 t vehicle"),
-    ("z_g", -5.0, 5.0, "m between the centres of gravity and buoyancy"),
-    ("I_y", 1e-6, 1e8, "kg m^2"),
-    ("I_z", 1e-6, 1e8, "kg m^2"),
-)
 #: the largest magnitude of a hydrodynamic coefficient (added mass, damping, lift)
 MAX_COEFFICIENT = 1e8
 #: the largest magnitude of an actuator limit [N, N m]
@@ -73,10 +64,28 @@ MAX_LIMIT = 1e6
 #: tau_u_max of 1e6 N moved it 2.2 km in one 0.1 s step
 MAX_THRUST_PER_WEIGHT = 1.0
 
-#: added-mass derivatives of each axis on itself: <= 0 (the fluid adds mass)
-DIAGONAL_ADDED_MASS = ("X_udot", "Y_vdot", "Z_wdot", "M_qdot", "N_rdot")
-#: quadratic damping of each axis on itself and the cross-flow lift on sway and heave: < 0
-DISSIPATIVE = ("X_uu", "Y_vv", "Z_ww", "M_qq", "N_rr", "Y_uv", "Z_uw")
+# the fields' ranges: an underwater vehicle on Earth, from a REMUS (300 N) to a large AUV;
+# the physical signs (Fossen 2021; Prestero 2001): the added mass of each axis is positive
+# (its derivative X_udot, ... is <= 0), and the quadratic damping of each axis on itself and
+# the cross-flow lift on sway and heave oppose the motion (< 0); a wrong sign feeds energy
+# in and the state diverges
+_C = MAX_COEFFICIENT
+
+
+def _coefficient() -> Any:
+    return ranged(lo=-_C, hi=_C)
+
+
+def _added_mass() -> Any:
+    return ranged(lo=-_C, hi=0.0, why="an added-mass derivative: the fluid adds mass")
+
+
+def _dissipative() -> Any:
+    return ranged(lo=-_C, hi=0.0, hi_open=True, why="damping opposes the motion")
+
+
+def _limit(unit: str) -> Any:
+    return ranged(lo=-MAX_LIMIT, hi=MAX_LIMIT, unit=unit)
 
 
 @dataclass(frozen=True)
@@ -91,52 +100,52 @@ class VehicleParams:
 
     name: str
     # body
-    weight: float  # W [N]
-    buoyancy: float  # B [N]
-    gravity: float  # g [m/s^2]
-    z_g: float  # CG below CB [m]
-    I_y: float  # [kg m^2]
-    I_z: float  # [kg m^2]
+    weight: float = ranged(lo=1e-3, hi=1e6, unit="N", why="up to a 100 t vehicle")  # W
+    buoyancy: float = ranged(lo=0.0, hi=1.5e6, unit="N", lo_open=True)  # B
+    gravity: float = ranged(lo=9.7, hi=9.9, unit="m/s^2", why="on Earth")  # g
+    z_g: float = ranged(lo=-5.0, hi=5.0, unit="m", why="CG below CB")
+    I_y: float = ranged(lo=1e-6, hi=1e8, unit="kg m^2")
+    I_z: float = ranged(lo=1e-6, hi=1e8, unit="kg m^2")
     # added mass
-    X_udot: float
-    Y_vdot: float
-    Z_wdot: float
-    M_qdot: float
-    N_rdot: float
-    Y_rdot: float
-    Z_qdot: float
-    M_wdot: float
-    N_vdot: float
+    X_udot: float = _added_mass()
+    Y_vdot: float = _added_mass()
+    Z_wdot: float = _added_mass()
+    M_qdot: float = _added_mass()
+    N_rdot: float = _added_mass()
+    Y_rdot: float = _coefficient()
+    Z_qdot: float = _coefficient()
+    M_wdot: float = _coefficient()
+    N_vdot: float = _coefficient()
     # quadratic damping
-    X_uu: float
-    Y_vv: float
-    Z_ww: float
-    Y_rr: float
-    Z_qq: float
-    M_ww: float
-    N_vv: float
-    M_qq: float
-    N_rr: float
+    X_uu: float = _dissipative()
+    Y_vv: float = _dissipative()
+    Z_ww: float = _dissipative()
+    Y_rr: float = _coefficient()
+    Z_qq: float = _coefficient()
+    M_ww: float = _coefficient()
+    N_vv: float = _coefficient()
+    M_qq: float = _dissipative()
+    N_rr: float = _dissipative()
     # lift and added-mass cross terms
-    Y_uv: float
-    Z_uw: float
-    M_uw: float
-    N_uv: float
-    Y_ur: float
-    Z_uq: float
-    M_uq: float
-    N_ur: float
-    X_wq: float
-    X_vr: float
-    X_qq: float
-    X_rr: float
+    Y_uv: float = _dissipative()
+    Z_uw: float = _dissipative()
+    M_uw: float = _coefficient()
+    N_uv: float = _coefficient()
+    Y_ur: float = _coefficient()
+    Z_uq: float = _coefficient()
+    M_uq: float = _coefficient()
+    N_ur: float = _coefficient()
+    X_wq: float = _coefficient()
+    X_vr: float = _coefficient()
+    X_qq: float = _coefficient()
+    X_rr: float = _coefficient()
     # actuator limits
-    tau_u_min: float  # [N]
-    tau_u_max: float  # [N]
-    tau_q_min: float  # [N m]
-    tau_q_max: float  # [N m]
-    tau_r_min: float  # [N m]
-    tau_r_max: float  # [N m]
+    tau_u_min: float = _limit("N")
+    tau_u_max: float = _limit("N")
+    tau_q_min: float = _limit("N m")
+    tau_q_max: float = _limit("N m")
+    tau_r_min: float = _limit("N m")
+    tau_r_max: float = _limit("N m")
 
     def __post_init__(self) -> None:
         _validate(self, source="<VehicleParams>")
@@ -205,29 +214,15 @@ def _validate(p: VehicleParams, source: str) -> None:
             f"{source}: field {_section_of(name)}.{name} = {getattr(p, name)!r} {why}"
         )
 
-    for f in fields(p):
-        if f.name == "name":
-            continue
-        v = getattr(p, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise bad(f.name, "is not a number")
-        if not math.isfinite(v):
-            raise bad(f.name, "is not finite")
-    for n in ("weight", "buoyancy", "gravity", "I_y", "I_z"):
-        if getattr(p, n) <= 0:
-            raise bad(n, "must be positive")
-    # physical ranges: an underwater vehicle on Earth, from a REMUS (300 N) to a large AUV
-    for n, lo, hi, why in BODY_RANGES:
-        if not lo <= getattr(p, n) <= hi:
-            raise bad(n, f"is outside the physical range [{lo:g}, {hi:g}] ({why})")
+    for section, names in SECTIONS.items():
+        try:
+            check_ranges(p, source, section, only=names)
+        except ConfigError as exc:
+            raise VehicleParamsError(str(exc)) from None
+    # the rules that tie fields together
     if not 0.5 * p.weight <= p.buoyancy <= 1.5 * p.weight:
         raise bad("buoyancy", f"is outside [0.5, 1.5] x the weight {p.weight:g} N (a vehicle "
                               "that dives and surfaces is nearly neutrally buoyant)")  # fmt: skip
-    for f in fields(p):
-        if f.name not in ("name", *(r[0] for r in BODY_RANGES), "buoyancy"):
-            limit = MAX_LIMIT if f.name.startswith("tau_") else MAX_COEFFICIENT
-            if abs(getattr(p, f.name)) > limit:
-                raise bad(f.name, f"is beyond the physical range ±{limit:g}")
     for n in ("tau_u_min", "tau_u_max", "tau_q_min", "tau_q_max", "tau_r_min", "tau_r_max"):
         cap = MAX_THRUST_PER_WEIGHT * p.weight
         if abs(getattr(p, n)) > cap:
@@ -245,15 +240,6 @@ def _validate(p: VehicleParams, source: str) -> None:
                 f"{source}: limits.{lo} = {getattr(p, lo)!r} must be below "
                 f"limits.{hi} = {getattr(p, hi)!r}"
             )
-    # physical signs (Fossen 2021; Prestero 2001): the added mass of each axis is positive
-    # (its derivative X_udot, ... is <= 0) and quadratic damping and cross-flow lift
-    # oppose the motion (< 0); a wrong sign feeds energy in and the state diverges
-    for n in DIAGONAL_ADDED_MASS:
-        if getattr(p, n) > 0:
-            raise bad(n, "must be <= 0 (an added-mass derivative: the fluid adds mass)")
-    for n in DISSIPATIVE:
-        if getattr(p, n) >= 0:
-            raise bad(n, "must be negative (damping opposes the motion)")
     m = p.weight / p.gravity
     # the mass matrix M = M_RB + M_A must be positive definite (block by block)
     if m - p.X_udot <= 0:
