@@ -138,7 +138,7 @@ def test_task_and_disturbance_keys_in_a_training_file_name_the_file(tmp_path):
     assert str(f) in msg and "unknown key 'disturbance.current.speedd'" in msg
     assert "known keys: speed, direction_deg" in msg
     f.write_text("[task.reward]\nk1 = 'ten'\n")
-    with pytest.raises(ConfigError, match=re.escape(f"{f}: [task]: reward.k1 must be a number")):
+    with pytest.raises(ConfigError, match=re.escape(f"{f}: task.reward.k1 must be a number")):
         load_config("td3", f)
     f.write_text("[train]\nprogress = 1\n")
     with pytest.raises(ConfigError, match=re.escape(f"{f}: train.progress must be true or false")):

@@ -358,10 +358,11 @@ def import_plugins(modules: Any, where: str) -> None:
             ) from None
 
 
-def from_mapping(data: Any, where: str = "task config") -> TaskConfig:
+def from_mapping(data: Any, where: str = "task config", table: str = "") -> TaskConfig:
     """Build a :class:`TaskConfig` from a (possibly nested) mapping, refusing unknown keys.
 
     The nested tables ``reward``, ``obs_max``, ``paths`` and ``disturbance.<model>`` are
     parsed by :func:`auvpf.mapping.dataclass_from_mapping` like the top level; an
-    error names ``where`` and the dotted key (``reward.k4``)."""
-    return dataclass_from_mapping(TaskConfig, data, where)
+    error names ``where`` and the dotted key (``reward.k4``, or ``task.reward.k4`` with
+    ``table="task"``), and a value outside its field's range names the range."""
+    return dataclass_from_mapping(TaskConfig, data, where, table=table)

@@ -21,8 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from auvpf.agents.config import AGENT_RANGES, ALGO_PRESETS, INT_MAX, AgentConfig, Range
-from auvpf.mapping import ConfigError, dataclass_from_mapping  # one error class for every config
+from auvpf.agents.config import AGENT_RANGES, ALGO_PRESETS, INT_MAX, AgentConfig
+from auvpf.mapping import (  # one error class for every config
+    ConfigError,
+    check_ranges,
+    dataclass_from_mapping,
+    ranged,
+)
 
 __all__ = [
     "ConfigError",
@@ -41,22 +46,22 @@ __all__ = [
 class TrainConfig:
     """How the trainer collects, updates, logs and checkpoints."""
 
-    learning_starts: int = 10_000
+    learning_starts: int = ranged(10_000, 0, INT_MAX)
     """Warm-up: uniformly random actions and no updates while the buffer holds fewer transitions."""
-    num_envs: int = 1
+    num_envs: int = ranged(1, 1, 65_536)
     """Environments of one seed stepping together (a vector step) and sharing its replay
     buffer; each vector step stores ``num_envs`` transitions. 1 = the paper's single
     environment. Step counts (``total_steps``, ``learning_starts``, the periods below and
     ``global_step``) count transitions, ``num_envs`` per vector step."""
-    train_freq: int = 1
+    train_freq: int = ranged(1, 1, INT_MAX)
     """Gradient updates happen every ``train_freq`` vector steps (environment steps with
     ``num_envs = 1``)."""
-    gradient_steps: int = 1
+    gradient_steps: int = ranged(1, 0, 10_000)
     """Gradient updates each time they happen: ``gradient_steps / train_freq`` updates per
     vector step (1 with train_freq 1 and one environment = the paper's one per step)."""
-    chunk_steps: int = 1_000
+    chunk_steps: int = ranged(1_000, 1, INT_MAX)
     """Vector steps per jitted chunk (``lax.scan``); logging happens between chunks."""
-    checkpoint_every: int = 50_000
+    checkpoint_every: int = ranged(50_000, 1, INT_MAX)
     """A checkpoint is written after the chunk that crosses each multiple of this many steps."""
     keep_buffer: bool = True
     """Part II starts with Part I's replay buffer (True) or an empty one that warms up again."""
@@ -64,11 +69,11 @@ class TrainConfig:
     """Write TensorBoard events when ``tensorboardX`` is installed."""
     progress: bool = True
     """Show a tqdm progress bar (steps/s, episode, average reward, time left)."""
-    snapshot_every: int = 0
+    snapshot_every: int = ranged(0, 0, INT_MAX)
     """Every this many environment steps (at the chunk that crosses each multiple) the
     actor is also exported to ``part<N>/snapshots/step_<global step>.{npz,json}``, for
     choosing a checkpoint on validation paths afterwards; 0 = no snapshots."""
-    validate_every: int = 0
+    validate_every: int = ranged(0, 0, INT_MAX)
     """Every this many environment steps (at the chunk that crosses each multiple) and at
     the end of a path-following part, the actor is scored on ``validate_scenario`` with
     the rollout engine: ``part<N>/validation.csv``, TensorBoard ``part<N>/val_*`` and the
@@ -77,19 +82,22 @@ class TrainConfig:
     validate_scenario: str = "suite:val"
     """Where the periodic validation scores the actor: a scenario name or file
     (:func:`auvpf.evaluation.make_scenario`); never a test suite."""
-    validate_seeds: int = 0
+    validate_seeds: int = ranged(0, 0, 100_000)
     """Runs of a named validation scenario that takes a count (0 = its default)."""
-    validate_max_time_s: float = 3000.0
+    validate_max_time_s: float = ranged(3000.0, 0.0, 1e6, unit="s", lo_open=True)
     """Time limit of each validation run [s] (the test protocol's 3,000 s by default)."""
     vehicle: str = "remus100"
     """The vehicle both parts and the validation run: a shipped name or a parameter TOML
     (``auvpf train --vehicle``; a file is recorded by its absolute path)."""
-    mirror: float = 0.0
+    mirror: float = ranged(0.0, 0.0, 1.0, why="a probability")
     """Probability that each sampled transition of an update is replaced by its mirror
     image about the path's vertical plane (v, r, ψ_e, τ_r and the lateral action change
     sign; :mod:`auvpf.tasks.observations`), so that the learner sees the task's
     port-starboard symmetry in every batch; 0 = off. Needs a mirror-symmetric
     observation (not ``paper``, which holds the absolute heading)."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "", "train")
 
 
 @dataclass(frozen=True)
@@ -98,16 +106,19 @@ class PartConfig:
 
     task: str = "attitude"
     """Task core (:func:`auvpf.tasks.make_core`): ``"attitude"`` (Part I) or ``"path"``."""
-    episodes: int = 300
+    episodes: int = ranged(300, 1, INT_MAX)
     """Episodes in this part (Part I 300, Part II 700)."""
-    total_steps: int = 0
+    total_steps: int = ranged(0, 0, INT_MAX)
     """Optional budget of environment steps for this part; 0 = no limit beyond ``episodes``."""
-    max_steps: int = 0
+    max_steps: int = ranged(0, 0, INT_MAX)
     """Episode step limit (truncation); 0 = the core's default (3500 = T_end 350 s at 0.1 s)."""
     overrides: dict[str, Any] = field(default_factory=dict)
     """Task fields for this part only, on top of ``[task]`` (top-level keys replace whole
     values), e.g. ``terminate_at_surface = true`` for Part II alone. The controller's
     fields (observation, guidance) are the same in both parts and cannot be set here."""
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "", "part")
 
 
 def _part2() -> PartConfig:
@@ -154,56 +165,35 @@ class _Table:
         return "a table of task fields"
 
 
-_INT_MAX = INT_MAX
-_PART_RANGES = {
-    "episodes": Range(1, _INT_MAX),
-    "total_steps": Range(0, _INT_MAX),
-    "max_steps": Range(0, _INT_MAX),
-    "overrides": _Table(),
-}
-#: section -> field -> allowed values (a Range, or a tuple of choices); every field has one
+_PART_RANGES = {"task": ("attitude", "path", "paper"), "overrides": _Table()}
+#: section -> field -> allowed values of the fields that are not numbers (a tuple of
+#: choices, or a rule); every number's range is declared on its field
+#: (:func:`auvpf.mapping.ranged`), so that every field has one
 FIELD_RANGES: dict[str, dict[str, Any]] = {
     "agent": AGENT_RANGES,
     "train": {
-        "learning_starts": Range(0, _INT_MAX),
-        "num_envs": Range(1, 65_536),
-        "train_freq": Range(1, _INT_MAX),
-        "gradient_steps": Range(0, 10_000),
-        "chunk_steps": Range(1, _INT_MAX),
-        "checkpoint_every": Range(1, _INT_MAX),
         "keep_buffer": (True, False),
         "tensorboard": (True, False),
         "progress": (True, False),
-        "snapshot_every": Range(0, _INT_MAX),
-        "validate_every": Range(0, _INT_MAX),
         "validate_scenario": _Text(),
-        "validate_seeds": Range(0, 100_000),
-        "validate_max_time_s": Range(0, 1e6, lo_open=True),
         "vehicle": _Text(),
-        "mirror": Range(0, 1),
     },
-    "part1": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
-    "part2": {"task": ("attitude", "path", "paper"), **_PART_RANGES},
+    "part1": _PART_RANGES,
+    "part2": _PART_RANGES,
 }
 
 
 def _check_field(section: str, name: str, value: Any, where: str | None = None) -> None:
-    """Raise ConfigError naming ``section.name``, its value and its range if it is out."""
-    allowed = FIELD_RANGES[section][name]
+    """Raise ConfigError naming ``section.name`` and its value if it is not one of its
+    allowed values (:data:`FIELD_RANGES`; a number's range is checked with its dataclass)."""
+    allowed = FIELD_RANGES[section].get(name)
     at = f"{where}: " if where else ""
+    if allowed is None:
+        return
     if isinstance(allowed, tuple):
         if value not in allowed or (isinstance(value, bool) != isinstance(allowed[0], bool)):
             choices = " or ".join(repr(c) for c in allowed)
             raise ConfigError(f"{at}{section}.{name} = {value!r}: expected {choices}")
-        return
-    if isinstance(value, tuple):  # layer widths
-        if not value:
-            raise ConfigError(f"{at}{section}.{name} = []: needs at least one hidden layer")
-        for v in value:
-            if v not in allowed:
-                raise ConfigError(
-                    f"{at}{section}.{name} = {list(value)!r}: every width must be {allowed}"
-                )
         return
     if value not in allowed:
         raise ConfigError(f"{at}{section}.{name} = {value!r} is out of range: must be {allowed}")
@@ -222,7 +212,7 @@ def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
 
             merged = {**cfg.task, **values}
             try:
-                from_mapping(merged, where=f"{where}: [task]")
+                from_mapping(merged, where=where, table="task")
             except (TypeError, ValueError) as exc:
                 raise ConfigError(str(exc)) from exc
             cfg = dataclasses.replace(cfg, task=json.loads(json.dumps(merged)))
