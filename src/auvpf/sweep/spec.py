@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from auvpf.mapping import dataclass_from_mapping
+from auvpf.mapping import dataclass_from_mapping, ranged
 from auvpf.training.config import ConfigError, load_config, shipped_config
 
 __all__ = ["COMPLETION_WEIGHT", "Param", "SweepSpec", "objective_value", "read_sweep"]
@@ -52,6 +52,8 @@ __all__ = ["COMPLETION_WEIGHT", "Param", "SweepSpec", "objective_value", "read_s
 COMPLETION_WEIGHT = 1e6
 #: the most grid combinations a sweep file may describe (each is a training run)
 MAX_GRID = 10_000
+#: the largest seed (a 32-bit signed integer, as ``auvpf train --seed``)
+MAX_SEED = 2**31 - 1
 
 _TOP = {"sweep", "set", "grid", "search", "objective"}
 _DIST_KEYS = {
@@ -63,14 +65,14 @@ _DIST_KEYS = {
 
 @dataclass(frozen=True)
 class _SweepTable:
-    """The ``[sweep]`` table as written (types only; the values are checked in read_sweep)."""
+    """The ``[sweep]`` table as written (the numbers' ranges here; the rest in read_sweep)."""
 
     algo: str = "td3"
     config: str | None = None
-    seeds: tuple[int, ...] = (0,)
-    part: int = 0
-    n_trials: int | None = None
-    sampler_seed: int = 0
+    seeds: tuple[int, ...] = ranged((0,), 0, MAX_SEED)
+    part: int = ranged(0, 0, 2, why="0 = both parts, 1 or 2 = that part")
+    n_trials: int | None = ranged(None, 1, MAX_GRID, why="each is a training run")
+    sampler_seed: int = ranged(0, 0, MAX_SEED)
     name: str | None = None
 
 
@@ -79,8 +81,8 @@ class _ObjectiveTable:
     """The ``[objective]`` table as written."""
 
     scenario: str = "suite:val"
-    paths: int = 0
-    max_time_s: float = 3000.0
+    paths: int = ranged(0, 0, 100_000, why="0 = the scenario's default")
+    max_time_s: float = ranged(3000.0, 0.0, 1e6, unit="s", lo_open=True)
 
 
 def objective_value(completion_rate: float, mean_rms: float) -> float:
@@ -320,19 +322,15 @@ def read_sweep(path: str | Path) -> SweepSpec:
         raise err(f"sweep.algo = {algo!r}: expected 'td3' or 'ddpg'")
     config = _config_path(head.config, path.parent, err)
     seeds = list(head.seeds)
-    if not seeds or not all(s >= 0 for s in seeds):
+    if not seeds:
         raise err(f"sweep.seeds = {seeds!r}: expected a non-empty list of integers >= 0")
     if len(set(seeds)) != len(seeds):
         raise err(f"sweep.seeds = {seeds!r}: a seed appears twice")
     part = head.part
-    if part not in (0, 1, 2):
-        raise err(f"sweep.part = {part!r}: expected 0 (both parts), 1 or 2")
     name = head.name if head.name is not None else path.stem
     if not name.strip():
         raise err(f"sweep.name = {name!r}: expected a non-empty string")
     sampler_seed = head.sampler_seed
-    if sampler_seed < 0:
-        raise err(f"sweep.sampler_seed = {sampler_seed!r}: expected an integer >= 0")
 
     fixed_flat = _flat(data.get("set", {}), "set", err)
     fixed: dict[str, dict[str, Any]] = {}
@@ -374,14 +372,10 @@ def read_sweep(path: str | Path) -> SweepSpec:
                       "once (leave n_trials out)")  # fmt: skip
     else:
         n_trials = head.n_trials
-        if n_trials is None or n_trials < 1:
+        if n_trials is None:
             raise err(f"sweep.n_trials = {n_trials!r}: a search needs n_trials, an integer >= 1")
 
     scenario, paths, max_time = obj.scenario, obj.paths, obj.max_time_s
-    if paths < 0:
-        raise err(f"objective.paths = {paths!r}: expected an integer >= 0 (0 = the default)")
-    if not (0 < max_time <= 1e6):
-        raise err(f"objective.max_time_s = {max_time!r}: expected a number in (0, 1e6]")
     from auvpf.training.ship import ship_scenario
 
     try:
