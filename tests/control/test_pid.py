@@ -102,7 +102,8 @@ def test_gains_file_round_trip_and_errors(tmp_path):
         load_pid(bad)
     with pytest.raises(FileNotFoundError):
         load_pid(tmp_path / "missing.json")
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match=r"^PID gains: pitch_kp = nan is out of range: must be in "
+                       r"\[0, 10000\] N m/rad$"):  # fmt: skip
         PidGains(pitch_kp=math.nan)
     with pytest.raises(ValueError, match="length 10"):
         PidPolicy().predict(np.zeros(9))

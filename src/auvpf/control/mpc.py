@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,71 +59,46 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["MPC_RANGES", "MpcConfig", "MpcFn", "MpcPolicy", "load_mpc", "model_step"]
+from auvpf.mapping import check_ranges, ranged
 
-#: field -> (min, max) of :class:`MpcConfig` (inclusive)
-MPC_RANGES: dict[str, tuple[float, float]] = {
-    "horizon_s": (0.5, 60.0),
-    "knot_s": (0.1, 20.0),
-    "samples": (2, 4096),
-    "temperature": (1e-4, 100.0),
-    "step_size": (0.01, 1.0),
-    "noise_surge": (0.0, 2.0),
-    "noise_pitch": (0.0, 2.0),
-    "noise_yaw": (0.0, 2.0),
-    "w_path": (0.0, 1e4),
-    "w_speed": (0.0, 1e4),
-    "w_smooth": (0.0, 1e4),
-    "w_progress": (0.0, 1e4),
-    "w_fail": (0.0, 1e9),
-    "seed": (0, 2**31 - 1),
-}
-_INTS = ("samples", "seed")
-
+__all__ = ["MpcConfig", "MpcFn", "MpcPolicy", "load_mpc", "model_step"]
 
 @dataclass(frozen=True)
 class MpcConfig:
-    """Options of the MPC (ranges: :data:`MPC_RANGES`); defaults chosen on ``suite:val``."""
+    """Options of the MPC (each with its range); defaults chosen on ``suite:val``."""
 
-    horizon_s: float = 12.0
+    horizon_s: float = ranged(12.0, 0.5, 60.0, unit="s")
     """Planning horizon [s] (a whole number of control steps)."""
-    knot_s: float = 1.0
+    knot_s: float = ranged(1.0, 0.1, 20.0, unit="s")
     """How long one random offset is held in a candidate [s] (a whole number of steps)."""
-    samples: int = 48
+    samples: int = ranged(48, 2, 4096)
     """Candidates per control step (two of them are the mean plan and the plain PID)."""
-    temperature: float = 0.1
+    temperature: float = ranged(0.1, 1e-4, 100.0)
     """MPPI temperature relative to the candidates' cost spread (small: near the best)."""
-    step_size: float = 1.0
+    step_size: float = ranged(1.0, 0.01, 1.0)
     """How far the mean plan moves towards the candidates' weighted mean each step (1:
     plain MPPI; smaller: less step-to-step jitter in the applied action)."""
-    noise_surge: float = 0.1
+    noise_surge: float = ranged(0.1, 0.0, 2.0, unit="action units")
     """Standard deviation of the surge offset [action units, 1 = half the range]."""
-    noise_pitch: float = 0.15
+    noise_pitch: float = ranged(0.15, 0.0, 2.0, unit="action units")
     """Standard deviation of the pitch offset [action units]."""
-    noise_yaw: float = 0.15
+    noise_yaw: float = ranged(0.15, 0.0, 2.0, unit="action units")
     """Standard deviation of the yaw offset [action units]."""
-    w_path: float = 1.0
+    w_path: float = ranged(1.0, 0.0, 1e4, unit="1/m²")
     """Weight of the squared 3D path error [1/m²] per step."""
-    w_speed: float = 1.0
+    w_speed: float = ranged(1.0, 0.0, 1e4, unit="s²/m²")
     """Weight of the squared surge speed error [s²/m²] per step."""
-    w_smooth: float = 20.0
+    w_smooth: float = ranged(20.0, 0.0, 1e4)
     """Weight of the squared normalised torque change of τ_q, τ_r per step."""
-    w_progress: float = 1.0
+    w_progress: float = ranged(1.0, 0.0, 1e4, unit="1/m")
     """Weight of the path length left at the horizon's end [1/m]."""
-    w_fail: float = 1e6
+    w_fail: float = ranged(1e6, 0.0, 1e9)
     """Cost of a candidate that leaves the pitch limit or crosses the surface/floor."""
-    seed: int = 0
+    seed: int = ranged(0, 0, 2**31 - 1)
     """Seed of the candidates' noise."""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            lo, hi = MPC_RANGES[f.name]
-            is_int = f.name in _INTS
-            ok_type = isinstance(v, int) if is_int else isinstance(v, int | float)
-            if isinstance(v, bool) or not ok_type or not math.isfinite(v) or not lo <= v <= hi:
-                kind = "an integer" if is_int else "a number"
-                raise ValueError(f"mpc option {f.name} = {v!r} must be {kind} in [{lo:g}, {hi:g}]")
+        check_ranges(self, "", "mpc")
         if self.knot_s > self.horizon_s:
             raise ValueError(f"mpc option knot_s = {self.knot_s!r} must be at most "
                              f"horizon_s = {self.horizon_s!r}")  # fmt: skip

@@ -23,9 +23,10 @@ module's :func:`pid_step` are the same lines, written once.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
+
+from auvpf.mapping import check_ranges, ranged
 
 __all__ = [
     "PID_PARAM_LAYOUT",
@@ -37,36 +38,38 @@ __all__ = [
 ]
 
 
+#: the largest PID gain (any unit of :class:`PidGains`)
+MAX_GAIN = 1e4
+
+
 @dataclass(frozen=True)
 class PidGains:
-    """Gains of the three loops; defaults are the tuned values (docs/evaluation.md)."""
+    """Gains of the three loops; defaults are the tuned values (docs/evaluation.md).
 
-    surge_ff: float = 1.513
+    Each gain is in [0, MAX_GAIN]: beyond it a millimetre or a thousandth of a radian of
+    error would already ask for the actuators' full range (10 N, 5 N m)."""
+
+    surge_ff: float = ranged(1.513, 0.0, MAX_GAIN, unit="N s²/m²")
     """Feed-forward k_ff on u_d |u_d| [N s²/m²] (drag compensation)."""
-    surge_kp: float = 32.75
+    surge_kp: float = ranged(32.75, 0.0, MAX_GAIN, unit="N s/m")
     """Proportional gain on u_e [N s/m]."""
-    surge_ki: float = 0.09485
+    surge_ki: float = ranged(0.09485, 0.0, MAX_GAIN, unit="N/m")
     """Integral gain on u_e [N/m]."""
-    pitch_kp: float = 13.41
+    pitch_kp: float = ranged(13.41, 0.0, MAX_GAIN, unit="N m/rad")
     """Proportional gain on θ_e [N m/rad]."""
-    pitch_ki: float = 2.054
+    pitch_ki: float = ranged(2.054, 0.0, MAX_GAIN, unit="N m/(rad s)")
     """Integral gain on θ_e [N m/(rad s)]."""
-    pitch_kd: float = 26.12
+    pitch_kd: float = ranged(26.12, 0.0, MAX_GAIN, unit="N m s/rad")
     """Derivative gain on the measured pitch rate q [N m s/rad]."""
-    heading_kp: float = 44.96
+    heading_kp: float = ranged(44.96, 0.0, MAX_GAIN, unit="N m/rad")
     """Proportional gain on ψ_e [N m/rad]."""
-    heading_ki: float = 0.01872
+    heading_ki: float = ranged(0.01872, 0.0, MAX_GAIN, unit="N m/(rad s)")
     """Integral gain on ψ_e [N m/(rad s)]."""
-    heading_kd: float = 51.75
+    heading_kd: float = ranged(51.75, 0.0, MAX_GAIN, unit="N m s/rad")
     """Derivative gain on the measured yaw rate r [N m s/rad]."""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"PID gain {f.name} = {v!r} must be a finite number")
-            if v < 0:
-                raise ValueError(f"PID gain {f.name} = {v!r} must be >= 0")
+        check_ranges(self, "PID gains")
 
     def to_dict(self) -> dict[str, float]:
         """The gains as a plain mapping."""
