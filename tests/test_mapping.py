@@ -135,7 +135,7 @@ def test_task_and_disturbance_keys_in_a_training_file_name_the_file(tmp_path):
     with pytest.raises(ConfigError) as exc:
         load_config("td3", f)
     msg = str(exc.value)
-    assert str(f) in msg and "unknown key 'disturbance.current.speedd'" in msg
+    assert str(f) in msg and "unknown key 'task.disturbance.current.speedd'" in msg
     assert "known keys: speed, direction_deg" in msg
     f.write_text("[task.reward]\nk1 = 'ten'\n")
     with pytest.raises(ConfigError, match=re.escape(f"{f}: task.reward.k1 must be a number")):

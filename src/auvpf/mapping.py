@@ -155,18 +155,25 @@ def _check_values(cls: type, values: Mapping[str, Any], where: str, table: str) 
         value = values[f.name]
         if value is None and type(None) in typing.get_args(hints.get(f.name)):
             continue
-        items = list(enumerate(value)) if isinstance(value, list | tuple) else [(None, value)]
+        many = isinstance(value, list | tuple)
         is_int = _wants_int(hints.get(f.name))
-        for i, v in items:
-            qual = _qual(table, f.name) + ("" if i is None else f"[{i}]")
-            at = f"{where}: " if where else ""
-            kind = "an integer" if is_int else "a number"
-            if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                raise ConfigError(f"{at}{qual} = {v!r} must be {kind} {rng}")
-            if is_int and not isinstance(v, numbers.Integral):
-                raise ConfigError(f"{at}{qual} = {v!r} must be {kind} {rng}")
+        start = f"{where}: " if where else ""
+        start += f"{_qual(table, f.name)} = {list(value) if many else value!r}"
+        kind = (
+            ("integers" if is_int else "numbers")
+            if many
+            else ("an integer" if is_int else "a number")
+        )
+        for v in value if many else [value]:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, numbers.Real)
+                or (is_int and not isinstance(v, numbers.Integral))
+            ):
+                raise ConfigError(f"{start} must be {kind} {rng}")
             if v not in rng:
-                raise ConfigError(f"{at}{qual} = {v!r} is out of range: must be {rng}")
+                each = "each item " if many else ""
+                raise ConfigError(f"{start} is out of range: {each}must be {rng}")
 
 
 def check_ranges(obj: Any, where: str, table: str = "", *, only: Any = None) -> None:

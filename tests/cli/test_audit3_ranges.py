@@ -13,7 +13,9 @@ from auvpf.vehicle.params import VehicleParamsError, load_vehicle
 
 @pytest.mark.parametrize("dt", [1e9, 1e-9, 0.6, 0.009])
 def test_a_time_step_outside_its_range_is_refused(dt):
-    with pytest.raises(ConfigError, match=rf"dt = {dt!r} s is outside the range \[0\.01, 0\.5\]"):
+    with pytest.raises(
+        ConfigError, match=rf"dt = {dt!r} is out of range: must be in \[0\.01, 0\.5\] s"
+    ):
         TaskConfig(dt=dt)
 
 
@@ -29,7 +31,10 @@ def test_train_refuses_a_time_step_of_1e9_before_writing(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "Traceback" not in err
     (line,) = [ln for ln in err.splitlines() if ln.startswith("auvpf train: error:")]
-    assert "dt = 1000000000.0 s is outside the range" in line
+    assert line.endswith(
+        "command line: task.dt = 1000000000.0 is out of range: must be in "
+        "[0.01, 0.5] s (a control step; the paper's is 0.1 s, Table 1)"
+    )
     assert not out.exists()
 
 

@@ -119,7 +119,10 @@ def test_with_the_defaults_it_is_at_least_as_accurate_as_the_pid_on_a_turn(short
      ("samples", 4.5), ("seed", True)],
 )  # fmt: skip
 def test_a_wrong_option_is_refused_with_a_one_line_message(field, value):
-    with pytest.raises(ValueError, match=rf"^mpc\.{field} = .* (is out of range: )?must be (an integer |a number )?in \[") as err:
+    with pytest.raises(
+        ValueError,
+        match=rf"^mpc\.{field} = .* (is out of range: )?must be (an integer |a number )?in \[",
+    ) as err:
         MpcConfig(**{field: value})
     assert "\n" not in str(err.value)
 
@@ -142,7 +145,9 @@ def test_an_options_file_is_read_and_a_wrong_one_names_the_file_and_field(tmp_pa
     with pytest.raises(ValueError, match=re.escape(f"{bad}: unknown mpc option 'sample'")):
         load_mpc(bad)
     bad.write_text(json.dumps({"samples": 0}))
-    with pytest.raises(ValueError, match=re.escape(f"{bad}: mpc.samples = 0 is out of range: must be in [2, 4096]")):
+    with pytest.raises(
+        ValueError, match=re.escape(f"{bad}: mpc.samples = 0 is out of range: must be in [2, 4096]")
+    ):
         load_mpc(bad)
     with pytest.raises(FileNotFoundError, match="no such file"):
         load_mpc(tmp_path / "none.json")

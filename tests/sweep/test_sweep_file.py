@@ -42,7 +42,7 @@ def one_error(capsys):
     "body, words",
     [
         ("[grid]\nagent.caps_temporal = [0.0, -1.0]\n",
-         ["agent.caps_temporal = -1.0", "out of range", ">= 0"]),
+         ["agent.caps_temporal = -1.0", "out of range", "in [0, 10000]"]),
         ("[grid]\nagent.nope = [1]\n", ["agent.nope"]),
         ("[grid]\nagent.batch_size = [16, 4000]\n",
          ["agent.buffer_size = 1000 must be >= agent.batch_size = 4000"]),

@@ -310,11 +310,19 @@ def test_config_from_a_mapping_and_one_line_errors():
     assert cfg.disturbance.current.speed == (0.0, 0.5)
     assert cfg.disturbance.mismatch.scale == 0.2 and cfg.disturbance.noise is None
     assert from_mapping(cfg.to_dict()) == cfg  # JSON round trip (config.json)
-    with pytest.raises(ConfigError, match=r"disturbance\.current: speed = \(0\.0, 5\.0\)"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^task config: disturbance\.current\.speed = \[0\.0, 5\.0\] is out of "
+        r"range: each item must be in \[0, 3\] m/s$",
+    ):
         from_mapping({"disturbance": {"current": {"speed": [0.0, 5.0]}}})
     with pytest.raises(ConfigError, match=r"unknown key 'disturbance\.wind' \(known keys: current"):
         from_mapping({"disturbance": {"wind": {}}})
-    with pytest.raises(ConfigError, match=r"disturbance\.mismatch: scale = 1\.5"):
+    with pytest.raises(
+        ConfigError,
+        match=r"disturbance\.mismatch\.scale = 1\.5 is out of range: "
+        r"must be in \[0, 0\.9\] \(a fraction\)",
+    ):
         from_mapping({"disturbance": {"mismatch": {"scale": 1.5}}})
     with pytest.raises(ConfigError, match=r"floor_depth = -1"):
         TaskConfig(floor_depth=-1.0)

@@ -100,7 +100,9 @@ def test_residual_control_is_mirror_symmetric():
 
 @pytest.mark.parametrize("value", [-0.1, 2.5, True, float("nan")])
 def test_a_residual_bound_outside_0_2_is_refused(value):
-    with pytest.raises(ConfigError, match=r"task config: residual = .* must be in \[0, 2\]"):
+    with pytest.raises(
+        ConfigError, match=r"task config: residual = .* must be (a number )?in \[0, 2\]"
+    ):
         TaskConfig(residual=value)
 
 
@@ -172,8 +174,14 @@ def test_a_surge_bound_of_its_own_scales_only_the_surge_correction():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"residual": 0.3, "residual_surge": 2.5}, r"residual_surge = 2\.5 must be in \[0, 2\]"),
-        ({"residual": 0.3, "residual_surge": True}, r"residual_surge = True must be in \[0, 2\]"),
+        (
+            {"residual": 0.3, "residual_surge": 2.5},
+            r"residual_surge = 2\.5 is out of range: must be in \[0, 2\]",
+        ),
+        (
+            {"residual": 0.3, "residual_surge": True},
+            r"residual_surge = True must be a number in \[0, 2\]",
+        ),
         ({"residual_surge": 1.0}, r"residual_surge = 1\.0 needs residual > 0"),
     ],
 )

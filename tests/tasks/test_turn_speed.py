@@ -98,12 +98,21 @@ def test_no_schedule_and_a_full_fraction_give_the_episodes_speed():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"turn_speed": 0.0}, r"turn_speed = 0\.0 must be a fraction of u_d in \(0, 1\]"),
-        ({"turn_speed": 1.5}, r"turn_speed = 1\.5 must be a fraction"),
-        ({"turn_speed": True}, r"turn_speed = True must be a fraction"),
-        ({"turn_speed": 0.6, "turn_angle": 0.0}, r"turn_angle = 0\.0 must be in \(0, pi\]"),
-        ({"turn_speed": 0.6, "turn_angle": float("nan")}, r"turn_angle = nan must be"),
-        ({"turn_speed": 0.6, "turn_preview": -1.0}, r"turn_preview = -1\.0 must be in"),
+        (
+            {"turn_speed": 0.0},
+            r"turn_speed = 0\.0 is out of range: must be in \(0, 1\] \(a fraction of u_d",
+        ),
+        ({"turn_speed": 1.5}, r"turn_speed = 1\.5 is out of range: must be in \(0, 1\]"),
+        ({"turn_speed": True}, r"turn_speed = True must be a number in \(0, 1\]"),
+        (
+            {"turn_speed": 0.6, "turn_angle": 0.0},
+            r"turn_angle = 0\.0 is out of range: must be in \(0, 3\.14159\] rad",
+        ),
+        ({"turn_speed": 0.6, "turn_angle": float("nan")}, r"turn_angle = nan is out of range"),
+        (
+            {"turn_speed": 0.6, "turn_preview": -1.0},
+            r"turn_preview = -1\.0 is out of range: must be in \[0, 1000\] m",
+        ),
         ({"turn_angle": 0.5}, r"turn_angle = 0\.5 needs turn_speed"),
         ({"turn_preview": 20.0}, r"turn_preview = 20\.0 needs turn_speed"),
     ],

@@ -7,6 +7,7 @@ import inspect
 
 import pytest
 
+from auvpf.mapping import field_range
 from auvpf.training import config as config_mod
 from auvpf.training.config import (
     AgentConfig,
@@ -61,7 +62,7 @@ def test_file_overrides_and_command_line_overrides_it(tmp_path):
         ("[agent]\nbatch = 64\n", r"c\.toml: unknown key 'agent\.batch'"),
         ("[agnet]\nbatch_size = 64\n", r"c\.toml: unknown section 'agnet'"),
         ("[agent]\nbatch_size = 'big'\n", r"c\.toml: agent\.batch_size must be an integer, got 'b"),
-        ("[task]\nmax_step = 3\n", r"c\.toml.*unknown key 'max_step'"),
+        ("[task]\nmax_step = 3\n", r"c\.toml: unknown key 'task\.max_step'"),
     ],
 )
 def test_bad_files_name_the_key_and_the_file(tmp_path, text, match):
@@ -99,14 +100,14 @@ def test_every_config_field_has_a_docstring():
         ("agent", "gamma", 5, "agent.gamma = 5.0 is out of range: must be in [0, 1]"),
         ("agent", "tau", 2, "agent.tau = 2.0 is out of range: must be in (0, 1]"),
         ("agent", "actor_hidden", [], "agent.actor_hidden = []: needs at least one hidden layer"),
-        ("agent", "actor_hidden", [0], "actor_hidden = [0]: every width must be in [1, 65536]"),
-        ("agent", "critic_hidden", [64, -1], "agent.critic_hidden = [64, -1]: every width"),
+        ("agent", "actor_hidden", [0], "actor_hidden = [0] is out of range: each item must be in"),
+        ("agent", "critic_hidden", [64, -1], "critic_hidden = [64, -1] is out of range: each item"),
         ("agent", "n_critics", 0, "agent.n_critics = 0 is out of range: must be in [1, 16]"),
         ("agent", "policy_delay", 0, "agent.policy_delay = 0 is out of range"),
         ("agent", "batch_size", 0, "agent.batch_size = 0 is out of range"),
-        ("agent", "target_noise", -0.1, "agent.target_noise = -0.1 is out of range: must be >= 0"),
+        ("agent", "target_noise", -0.1, "target_noise = -0.1 is out of range: must be in [0, 10]"),
         ("agent", "exploration_noise", float("inf"), "agent.exploration_noise = inf"),
-        ("agent", "caps_sigma", -1, "agent.caps_sigma = -1.0 is out of range: must be >= 0"),
+        ("agent", "caps_sigma", -1, "agent.caps_sigma = -1.0 is out of range: must be in [0, 10]"),
         ("agent", "algo", "sac", "agent.algo = 'sac': expected 'td3' or 'ddpg'"),
         ("agent", "weight_init", "xavier", "agent.weight_init = 'xavier': expected 'pytorch'"),
         ("train", "learning_starts", -1, "learning_starts = -1 is out of range: must be in [0, "),
@@ -150,7 +151,10 @@ def test_dependent_fields_and_non_integers_are_refused():
 def test_every_field_has_a_range():
     for section, cls in (("agent", AgentConfig), ("train", config_mod.TrainConfig),
                          ("part1", config_mod.PartConfig)):  # fmt: skip
-        assert set(config_mod.FIELD_RANGES[section]) == {f.name for f in dataclasses.fields(cls)}
+        ranged = {f.name for f in dataclasses.fields(cls) if field_range(f) is not None}
+        rules = set(config_mod.FIELD_RANGES[section])
+        assert ranged | rules == {f.name for f in dataclasses.fields(cls)}
+        assert not ranged & rules  # one home for each field's allowed values
     for algo in ("td3", "ddpg"):  # the defaults and presets are inside them
         load_config(algo)
 

@@ -47,9 +47,14 @@ def test_params_are_hashable_and_frozen():
 @pytest.mark.parametrize(
     ("section", "field", "value", "message"),
     [
-        ("body", "weight", -1.0, "body.weight = -1.0 must be positive"),
-        ("body", "I_y", 0.0, "body.I_y = 0.0 must be positive"),
-        ("body", "z_g", "nan", "body.z_g = nan is not finite"),
+        (
+            "body",
+            "weight",
+            -1.0,
+            "body.weight = -1.0 is out of range: must be in [0.001, 1000000] N",
+        ),
+        ("body", "I_y", 0.0, "body.I_y = 0.0 is out of range: must be in [1e-06, 1e+08] kg m^2"),
+        ("body", "z_g", "nan", "body.z_g = nan is out of range: must be in [-5, 5] m"),
         ("limits", "tau_q_min", 6.0, "limits.tau_q_min = 6.0 must be below limits.tau_q_max"),
         ("added_mass", "X_udot", 100.0, "added_mass.X_udot"),
         # physical ranges: a 1e9 N buoyancy on a 299 N vehicle, gravity off Earth, ...
@@ -57,12 +62,33 @@ def test_params_are_hashable_and_frozen():
             "body",
             "buoyancy",
             1e9,
-            "body.buoyancy = 1000000000.0 is outside [0.5, 1.5] x the weight 299 N",
+            "body.buoyancy = 1000000000.0 is out of range: must be in (0, 1500000] N",
         ),
-        ("body", "gravity", 98.1, "body.gravity = 98.1 is outside the physical range [9.7, 9.9]"),
-        ("body", "z_g", 40.0, "body.z_g = 40.0 is outside the physical range [-5, 5]"),
-        ("damping", "Y_rr", 1e12, "damping.Y_rr = 1000000000000.0 is beyond the physical range"),
-        ("limits", "tau_u_max", 1e9, "limits.tau_u_max = 1000000000.0 is beyond the physical"),
+        (
+            "body",
+            "buoyancy",
+            1000.0,
+            "body.buoyancy = 1000.0 is outside [0.5, 1.5] x the weight 299 N",
+        ),
+        (
+            "body",
+            "gravity",
+            98.1,
+            "body.gravity = 98.1 is out of range: must be in [9.7, 9.9] m/s^2 (on Earth)",
+        ),
+        ("body", "z_g", 40.0, "body.z_g = 40.0 is out of range: must be in [-5, 5] m"),
+        (
+            "damping",
+            "Y_rr",
+            1e12,
+            "damping.Y_rr = 1000000000000.0 is out of range: must be in [-1e+08, 1e+08]",
+        ),
+        (
+            "limits",
+            "tau_u_max",
+            1e9,
+            "limits.tau_u_max = 1000000000.0 is out of range: must be in [-1000000, 1000000] N",
+        ),
     ],
 )
 def test_impossible_values_are_rejected_naming_file_field_value(tmp_path, section, field, value,
@@ -120,12 +146,27 @@ def test_direct_construction_is_validated():
 @pytest.mark.parametrize(
     ("section", "field", "value", "message"),
     [
-        ("damping", "X_uu", 1.62, "damping.X_uu = 1.62 must be negative (damping opposes"),
-        ("damping", "Z_ww", 0.0, "damping.Z_ww = 0.0 must be negative"),
-        ("damping", "N_rr", 94.0, "damping.N_rr = 94.0 must be negative"),
-        ("lift", "Y_uv", 28.6, "lift.Y_uv = 28.6 must be negative"),
-        ("added_mass", "N_rdot", 4.88, "added_mass.N_rdot = 4.88 must be <= 0"),
-        ("added_mass", "Z_wdot", 1.0, "added_mass.Z_wdot = 1.0 must be <= 0"),
+        (
+            "damping",
+            "X_uu",
+            1.62,
+            "damping.X_uu = 1.62 is out of range: must be in [-1e+08, 0) (damping opposes",
+        ),
+        ("damping", "Z_ww", 0.0, "damping.Z_ww = 0.0 is out of range: must be in [-1e+08, 0)"),
+        ("damping", "N_rr", 94.0, "damping.N_rr = 94.0 is out of range: must be in [-1e+08, 0)"),
+        ("lift", "Y_uv", 28.6, "lift.Y_uv = 28.6 is out of range: must be in [-1e+08, 0)"),
+        (
+            "added_mass",
+            "N_rdot",
+            4.88,
+            "added_mass.N_rdot = 4.88 is out of range: must be in [-1e+08, 0] (an added-mass",
+        ),
+        (
+            "added_mass",
+            "Z_wdot",
+            1.0,
+            "added_mass.Z_wdot = 1.0 is out of range: must be in [-1e+08, 0]",
+        ),
     ],
 )
 def test_wrong_sign_coefficients_are_refused(tmp_path, section, field, value, message):

@@ -63,6 +63,7 @@ from auvpf.mapping import check_ranges, ranged
 
 __all__ = ["MpcConfig", "MpcFn", "MpcPolicy", "load_mpc", "model_step"]
 
+
 @dataclass(frozen=True)
 class MpcConfig:
     """Options of the MPC (each with its range); defaults chosen on ``suite:val``."""

@@ -220,7 +220,11 @@ def _apply(cfg: RunConfig, overrides: dict[str, Any], where: str) -> RunConfig:
         current = getattr(cfg, section)
         merged = {f.name: getattr(current, f.name) for f in dataclasses.fields(current)}
         merged.update(values)  # an unknown key stays in, and the parser refuses it
-        parsed = dataclass_from_mapping(_SECTIONS[section], merged, where, table=section)
+        try:
+            parsed = dataclass_from_mapping(_SECTIONS[section], merged, where, table=section)
+        except ConfigError as exc:  # a rule of the dataclass's own: name the source too
+            text = str(exc)
+            raise ConfigError(text if text.startswith(where) else f"{where}: {text}") from None
         for k in values:
             _check_field(section, k, getattr(parsed, k), where)
         cfg = dataclasses.replace(cfg, **{section: parsed})
