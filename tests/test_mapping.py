@@ -3,12 +3,20 @@ parsers that use it (task, disturbance, training sections, sweep tables, vehicle
 
 from __future__ import annotations
 
+import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import pytest
 
-from auvpf.mapping import ConfigError, dataclass_from_mapping
+from auvpf.mapping import (
+    ConfigError,
+    Range,
+    check_ranges,
+    dataclass_from_mapping,
+    field_range,
+    ranged,
+)
 
 
 @dataclass(frozen=True)
@@ -196,3 +204,69 @@ def test_a_bad_vehicle_file_names_the_file_and_the_key(tmp_path):
     f.write_text("\n".join(lines[:1] + lines[3:]).replace("tau_q_max = 5.0", "tau_q_max = '5'"))
     with pytest.raises(VehicleParamsError, match=re.escape(f"{f}: limits.tau_q_max must be a")):
         load_vehicle(f)
+
+
+# ------------------------------------------------------------ ranges declared on the fields
+@dataclass(frozen=True)
+class Ranged:
+    step: float = ranged(0.1, 0.0, 1.0, unit="s", lo_open=True)
+    count: int = ranged(3, 1, 10)
+    pair: tuple[float, float] = ranged((0.0, 1.0), -2.0, 2.0, unit="m", hi_open=True)
+    maybe: float | None = ranged(None, 0.0, 1.0, why="or unset")
+    free: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_ranges(self, "ranged config", "r")
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"step": 0.0}, "f.toml: step = 0.0 is out of range: must be in (0, 1] s"),
+        ({"step": 1.5}, "f.toml: step = 1.5 is out of range: must be in (0, 1] s"),
+        ({"step": float("nan")}, "f.toml: step = nan is out of range: must be in (0, 1] s"),
+        ({"step": float("inf")}, "f.toml: step = inf is out of range: must be in (0, 1] s"),
+        ({"count": 11}, "f.toml: count = 11 is out of range: must be in [1, 10]"),
+        ({"pair": [0.0, 2.0]}, "f.toml: pair = [0.0, 2.0] is out of range: each item must be in "
+                               "[-2, 2) m"),
+        ({"maybe": -0.5}, "f.toml: maybe = -0.5 is out of range: must be in [0, 1] (or unset)"),
+    ],
+)  # fmt: skip
+def test_a_value_outside_its_declared_range_is_one_line_naming_file_field_value_and_range(
+    data, message
+):
+    with pytest.raises(ConfigError) as exc:
+        dataclass_from_mapping(Ranged, data, "f.toml")
+    assert str(exc.value) == message
+
+
+def test_the_ends_of_a_range_are_open_or_closed_as_declared_and_none_passes_an_optional():
+    got = dataclass_from_mapping(Ranged, {"step": 1.0, "count": 1, "pair": [-2.0, 1.99]}, "f")
+    assert (got.step, got.count, got.pair, got.maybe) == (1.0, 1, (-2.0, 1.99), None)
+    assert dataclass_from_mapping(Ranged, {"count": 10.0}, "f").count == 10  # integral float
+    assert Ranged(maybe=1.0).maybe == 1.0 and Ranged(free=-1e9).free == -1e9  # no range
+
+
+def test_an_instance_built_in_code_is_checked_with_its_table_name_and_types():
+    with pytest.raises(ConfigError, match=r"^ranged config: r\.step = 2\.0 is out of range"):
+        Ranged(step=2.0)
+    # a boolean is not a number; an int field takes integers only; a string is refused
+    with pytest.raises(ConfigError, match=r"^ranged config: r\.step = True must be a number in "):
+        Ranged(step=True)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"^ranged config: r\.count = 2\.5 must be an integer in"):
+        Ranged(count=2.5)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"^ranged config: r\.pair = \[0\.0, 'x'\] must be numb"):
+        Ranged(pair=(0.0, "x"))  # type: ignore[arg-type]
+
+
+def test_a_range_reads_as_written_and_its_membership_refuses_non_finite_numbers():
+    assert str(Range(0, 1, lo_open=True)) == "in (0, 1]"
+    assert str(Range(0)) == ">= 0" and str(Range(0, lo_open=True)) == "> 0"
+    assert str(Range(hi=5, hi_open=True, unit="m")) == "< 5 m"
+    assert str(Range(-1e8, 1e8)) == "in [-1e+08, 1e+08]"  # short where exact ...
+    assert str(Range(0, 2**31 - 1)) == "in [0, 2147483647]"  # ... and exact where not
+    assert str(Range()) == "finite"
+    assert 0.5 in Range(0, 1) and 1 not in Range(0, 1, hi_open=True)
+    assert math.nan not in Range() and math.inf not in Range() and -math.inf not in Range()
+    assert field_range(next(f for f in fields(Ranged) if f.name == "count")) == Range(1, 10)
+    assert field_range(next(f for f in fields(Ranged) if f.name == "free")) is None
