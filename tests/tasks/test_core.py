@@ -147,7 +147,9 @@ def test_config_rejects_unknown_keys_and_bad_values():
         ConfigError, match=r"task config: unknown key 'reward\.k4' \(known keys: k_pf"
     ):
         from_mapping({"reward": {"k4": 1.0}})
-    with pytest.raises(ConfigError, match=r"lookahead = -1\.0 must be a positive"):
+    with pytest.raises(
+        ConfigError, match=r"lookahead = -1\.0 is out of range: must be in \(0, 1000\] m"
+    ):
         TaskConfig(lookahead=-1.0)
     cfg = from_mapping({"lookahead": 6.0, "reward": {"k3": 20.0}, "current": [0.1, 0, 0]})
     assert cfg.lookahead == 6.0 and cfg.reward.k3 == 20.0 and cfg.current == (0.1, 0, 0)

@@ -235,7 +235,10 @@ def test_training_stops_at_the_first_non_finite_loss_and_keeps_the_last_checkpoi
         (["agent.actor_hidden=[0]"], "agent.actor_hidden = [0]"),
         (["train.learning_starts=-1"], "train.learning_starts = -1 is out of range"),
         (["task.current=[0,0,2]"], "vertical current of 2 m/s is outside the physical range"),
-        (["task.speed_range=[-100,-100]"], "speed_range = (-100.0, -100.0) m/s is outside"),
+        (
+            ["task.speed_range=[-100,-100]"],
+            "task.speed_range = [-100.0, -100.0] is out of range: each item must be in [-1, 3] m/s",
+        ),
     ],
 )
 def test_bad_hyperparameters_and_tasks_are_refused_before_any_folder_exists(
