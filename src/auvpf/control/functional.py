@@ -149,13 +149,9 @@ _U, _Q, _R, _THETA_E, _PSI_E, _U_E = (PID_OBS_NAMES.index(k) for k in
                                       ("u", "q", "r", "theta_e", "psi_e", "u_e"))  # fmt: skip
 
 
-def pid_fn(
-    tau_min: Any = (0.0, -5.0, -5.0),
-    tau_max: Any = (10.0, 5.0, 5.0),
-    obs_max: Any = None,
-    dt: float = 0.1,
-) -> ControllerFn:
-    """The :class:`ControllerFn` of the LOS + PID baseline (``PidPolicy``)."""
+def pid_fn(tau_min: Any, tau_max: Any, obs_max: Any = None, dt: float = 0.1) -> ControllerFn:
+    """The :class:`ControllerFn` of the LOS + PID baseline (``PidPolicy``), with its actuator
+    limits (``PidPolicy.tau_min``, ``tau_max``: the vehicle's)."""
     from auvpf.control.pid import DEFAULT_OBS_MAX
 
     om = DEFAULT_OBS_MAX if obs_max is None else obs_max

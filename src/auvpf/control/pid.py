@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from auvpf.tasks.pid_law import PidGains, loop_step, torque_action
+from auvpf.vehicle.params import default_vehicle
 
 __all__ = ["DEFAULT_OBS_MAX", "PID_OBS_NAMES", "Pid", "PidGains", "PidPolicy", "load_pid"]
 
@@ -120,8 +121,9 @@ class PidPolicy:
         Loop gains; the tuned defaults when omitted. A sequence of B gain sets
         runs B controllers at once on a batch of observations of shape (B, 10)
         (used by the tuning procedure).
-    tau_min, tau_max : sequence of 3 floats
-        Actuator limits of [τ_u, τ_q, τ_r] [N, N m, N m] (docs/model.md defaults).
+    tau_min, tau_max : sequence of 3 floats, optional
+        Actuator limits of [τ_u, τ_q, τ_r] [N, N m, N m]; the shipped REMUS 100's
+        (:func:`auvpf.vehicle.params.default_vehicle`) when omitted.
     obs_max : sequence of 10 floats
         The maxima that divide the observation (eq. 11).
     dt : float
@@ -140,8 +142,8 @@ class PidPolicy:
     def __init__(
         self,
         gains: PidGains | Sequence[PidGains] | None = None,
-        tau_min: tuple[float, float, float] = (0.0, -5.0, -5.0),
-        tau_max: tuple[float, float, float] = (10.0, 5.0, 5.0),
+        tau_min: tuple[float, float, float] | None = None,
+        tau_max: tuple[float, float, float] | None = None,
         obs_max: tuple[float, ...] = DEFAULT_OBS_MAX,
         dt: float = 0.1,
     ) -> None:
@@ -149,8 +151,9 @@ class PidPolicy:
         self.task_overrides: dict[str, Any] = {}
         """The PID's own guidance (``guidance``, ``guidance_gain``; empty = the scenario's
         LOS): the PID under ILOS / ALOS is :func:`load_pid` of ``pid-ilos`` / ``pid-alos``."""
-        self.tau_min = np.asarray(tau_min, dtype=float)
-        self.tau_max = np.asarray(tau_max, dtype=float)
+        vehicle = default_vehicle()
+        self.tau_min = np.asarray(vehicle.tau_min if tau_min is None else tau_min, dtype=float)
+        self.tau_max = np.asarray(vehicle.tau_max if tau_max is None else tau_max, dtype=float)
         self.obs_max = np.asarray(obs_max, dtype=float)
         if self.tau_min.shape != (3,) or self.tau_max.shape != (3,):
             raise ValueError("tau_min and tau_max must each hold 3 values (τ_u, τ_q, τ_r)")

@@ -866,8 +866,8 @@ def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> lis
             tr = rollout(policy, env, seed=seed, options=options)
             m = compute_metrics(
                 tr.columns, tr.waypoints,
-                switch_radius=tr.meta.get("switch_radius", 5.0),
-                tau_scale=tuple(tr.meta.get("tau_scale", (10.0, 5.0, 5.0))),
+                switch_radius=tr.meta.get("switch_radius"),
+                tau_scale=tuple(tr.meta["tau_scale"]) if "tau_scale" in tr.meta else None,
             )  # fmt: skip
             if not spectral:
                 m["high_freq_power_share"] = m["caps_smoothness"] = None

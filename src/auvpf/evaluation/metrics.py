@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 
 from auvpf.evaluation.geometry import distance_to_polyline, replay_switching, segment_track_errors
+from auvpf.tasks.config import TaskConfig
+from auvpf.vehicle.params import default_vehicle
 
 __all__ = [
     "METRIC_KEYS",
@@ -208,8 +210,8 @@ def compute_metrics(
     columns: Mapping[str, np.ndarray],
     waypoints: np.ndarray,
     *,
-    switch_radius: float = 5.0,
-    tau_scale: tuple[float, float, float] = (10.0, 5.0, 5.0),
+    switch_radius: float | None = None,
+    tau_scale: tuple[float, float, float] | None = None,
     converge_radius: float = 2.0,
     cutoff_hz: float = 1.0,
 ) -> dict[str, Any]:
@@ -223,10 +225,12 @@ def compute_metrics(
         the state after the step).
     waypoints : ndarray, shape (N, 3)
         The path, P0 first.
-    switch_radius : float
-        R_T [m], for completion (eq. 17) and the active segment.
-    tau_scale : 3 floats
-        Limits that normalise τ_u, τ_q, τ_r (docs/model.md: 10 N, 5 N m, 5 N m).
+    switch_radius : float, optional
+        R_T [m], for completion (eq. 17) and the active segment; the task's default
+        (``TaskConfig.switch_radius``) when omitted.
+    tau_scale : 3 floats, optional
+        Limits that normalise τ_u, τ_q, τ_r; the shipped vehicle's
+        (``VehicleParams.tau_scale``: 10 N, 5 N m, 5 N m) when omitted.
     converge_radius : float
         The "converged" metrics start at the first row within this distance of the path [m].
     cutoff_hz : float
@@ -246,6 +250,8 @@ def compute_metrics(
         raise ValueError("a trajectory needs at least two rows to be evaluated")
     dt = float(np.median(np.diff(time)))
     pos = np.stack([np.asarray(columns[k], dtype=float) for k in ("x", "y", "z")], axis=1)
+    if switch_radius is None:
+        switch_radius = TaskConfig.switch_radius  # the field's default (R_T, Table 1)
     err = path_errors(pos, waypoints, switch_radius)
     dist = err["distance"]
     reached = err["reached_step"]
@@ -255,6 +261,8 @@ def compute_metrics(
     counts = np.bincount(straight_leg_bins(dist[straight]), minlength=STRAIGHT_BINS)
 
     tau = np.stack([np.asarray(columns[k], dtype=float) for k in ("tau_u", "tau_q", "tau_r")], 1)
+    if tau_scale is None:
+        tau_scale = default_vehicle().tau_scale
     tau_n = tau / np.asarray(tau_scale, dtype=float)
     names = ("tau_u", "tau_q", "tau_r")
     effort = {k: float(np.mean(np.abs(tau_n[:, j]))) for j, k in enumerate(names)}

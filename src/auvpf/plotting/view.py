@@ -156,11 +156,13 @@ def build_view(
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
+    from auvpf.tasks.config import TaskConfig
+
     if not trajs:
         raise ValueError("view.html: no trajectories to show")
     first = next(iter(trajs.values()))
     wp = np.asarray(first.waypoints, dtype=float)
-    radius = float(first.meta.get("switch_radius", 5.0))
+    radius = float(first.meta.get("switch_radius", TaskConfig.switch_radius))
     n_panels = len(PANELS)
     fig = make_subplots(
         rows=n_panels, cols=2, column_widths=[0.56, 0.44], horizontal_spacing=0.06,

@@ -11,6 +11,7 @@ field and the value.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -19,7 +20,13 @@ from typing import Any
 
 from auvpf.mapping import ConfigError, check_ranges, dataclass_from_mapping, ranged
 
-__all__ = ["VehicleParams", "VehicleParamsError", "available_vehicles", "load_vehicle"]
+__all__ = [
+    "VehicleParams",
+    "VehicleParamsError",
+    "available_vehicles",
+    "default_vehicle",
+    "load_vehicle",
+]
 
 
 class VehicleParamsError(ConfigError):
@@ -269,6 +276,13 @@ def available_vehicles() -> list[str]:
     """Names of the parameter files shipped with auvpf."""
     root = resources.files("auvpf.vehicle").joinpath("data")
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+@functools.cache
+def default_vehicle() -> VehicleParams:
+    """The shipped REMUS 100 (``load_vehicle()``), parsed once: the home of the default
+    actuator limits (``tau_min``, ``tau_max``, ``tau_scale``) wherever a caller gives none."""
+    return load_vehicle()
 
 
 def load_vehicle(spec: str | Path | VehicleParams = "remus100") -> VehicleParams:
