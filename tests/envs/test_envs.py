@@ -196,6 +196,8 @@ def test_a_current_outside_physical_ranges_is_refused():
 
     with pytest.raises(ConfigError, match=r"vertical current of 1\.5 m/s is outside"):
         gym.make("auvpf/PaperPath-v0", current=(0.0, 0.0, 1.5))
-    with pytest.raises(ConfigError, match=r"horizontal current of 10 m/s is outside"):
+    with pytest.raises(ConfigError, match=r"current = \[10\.0, 0\.0, 0\.0\] is out of range"):
         gym.make("auvpf/PathFollowing-v0", current=(10.0, 0.0, 0.0))
+    with pytest.raises(ConfigError, match=r"horizontal current of 4\.2\d* m/s is outside"):
+        gym.make("auvpf/PathFollowing-v0", current=(3.0, 3.0, 0.0))  # each in range, |V| not
     gym.make("auvpf/PathFollowing-v0", current=(1.0, -1.0, 0.05))  # fine
