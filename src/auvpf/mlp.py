@@ -6,9 +6,9 @@ activation and an output activation (the paper's Fig. 5: ReLU hidden, tanh out):
     x_{k+1} = act_k(x_k W_k + b_k),    act_k = hidden for k < n - 1, output for the last
 
 :func:`forward` computes it with NumPy (``xp=numpy``: ``Policy.predict``) or
-``jax.numpy`` (the evaluation engine's MLP controller and the trainer's quick
-evaluation); :func:`layer_activations` is the per-layer plan that the trainer's
-flax actor and the ONNX graph are built from. Activations are named, and
+``jax.numpy`` (the trainer's networks in :mod:`auvpf.agents.networks`, the evaluation
+engine's MLP controller and the trainer's quick evaluation); :func:`layer_activations`
+is the per-layer plan that the ONNX graph is built from. Activations are named, and
 :data:`ACTIVATIONS` lists the known names (a policy file's ``network`` entry
 records them).
 """

@@ -1,4 +1,4 @@
-"""TD3 and DDPG agents in JAX (flax + optax) and their hyperparameters (``[agent]``).
+"""TD3 and DDPG agents in JAX (plain JAX networks + optax) and their hyperparameters (``[agent]``).
 
 The run's whole config and the SB3 reference backend are :mod:`auvpf.training`'s.
 """

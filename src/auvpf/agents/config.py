@@ -56,7 +56,8 @@ class AgentConfig:
     """Replay buffer capacity in transitions (Table 1)."""
     weight_init: str = "pytorch"
     """``"pytorch"``: U(+-1/sqrt(fan_in)) kernels and biases (torch.nn.Linear, as SB3);
-    ``"flax"``: LeCun-normal kernels, zero biases."""
+    ``"flax"``: LeCun-normal kernels, zero biases (the flax library's defaults, with which
+    ``td3-paper``/``ddpg-paper`` were trained; see :mod:`auvpf.agents.networks`)."""
     caps_temporal: float = 0.0
     """CAPS temporal weight λ_T (Mysore et al., ICRA 2021): the actor loss gains
     λ_T mean ||μ(s) − μ(s')||; 0 = the paper's objective."""

@@ -252,10 +252,11 @@ class EpisodeLog:
 
 
 def actor_layers(actor_params: Any) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(kernel, bias) of each Dense layer of a flax :class:`~auvpf.agents.networks.Actor`."""
-    p = actor_params["params"]
-    names = sorted(p, key=lambda n: int(n.split("_")[-1]))
-    return [(np.asarray(p[n]["kernel"]), np.asarray(p[n]["bias"])) for n in names]
+    """(kernel, bias) of each layer of :class:`~auvpf.agents.networks.Actor` parameters
+    (:func:`auvpf.agents.networks.actor_layers`)."""
+    from auvpf.agents.networks import actor_layers as layers
+
+    return layers(actor_params)
 
 
 def policy_metadata(
