@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from typing import Any
 
@@ -23,6 +24,7 @@ __all__ = [
     "log",
     "parse_max_time",
     "parse_seed_list",
+    "plain_text",
     "print_summary",
     "scenario_from_args",
 ]
@@ -39,6 +41,33 @@ def cli_value(text: str) -> Any:
     from auvpf.mapping import read_value
 
     return None if text.strip().lower() == "none" else read_value(text)
+
+
+#: ``:role:`text```, ``:role:`~a.b.c```, ``:role:`title <target>```
+_ROLE = re.compile(r":[\w:.-]+:`(~?)([^`<]*?)\s*(?:<[^`>]*>)?`")
+
+
+def _role_text(m: re.Match[str]) -> str:
+    text = m.group(2)
+    return text.rsplit(".", 1)[-1] if m.group(1) else text
+
+
+def plain_text(doc: str | None) -> str | None:
+    """A reST docstring as the plain text of a ``--help`` page.
+
+    Roles become their text (``:mod:`auvpf.x``` -> ``auvpf.x``; ``:func:`~a.b``` -> ``b``;
+    ``:class:`T <a.T>``` -> ``T``), double and single backquotes are dropped, a line of
+    ``::`` alone is dropped and a paragraph's closing ``::`` becomes ``:``; the layout
+    (indented examples, line breaks) is kept for ``RawTextHelpFormatter``.
+    """
+    if doc is None:
+        return None
+    text = _ROLE.sub(_role_text, doc)
+    text = re.sub(r"``([^`]+)``", r"\1", text)
+    text = re.sub(r"(?<![\w`])`([^`\n]+)`(?![\w`])", r"\1", text)
+    text = re.sub(r"(?m)^[ \t]*::[ \t]*\n", "", text)
+    text = re.sub(r"(?m)(\S)::[ \t]*$", r"\1:", text)
+    return re.sub(r"\n{3,}", "\n\n", text).strip("\n") + "\n"
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:

@@ -70,12 +70,12 @@ def _check_out_dir(out_dir: Path) -> None:
 
 def register(subparsers: Any) -> None:
     """Add the ``ship`` sub-command."""
-    from auvpf.cli.common import MAX_RUNS, int_range, parse_max_time
+    from auvpf.cli.common import MAX_RUNS, int_range, parse_max_time, plain_text
 
     default_dir = Path(__file__).resolve().parent.parent / "data" / "policies"
     p = subparsers.add_parser(
         "ship", help="choose the median seed on Part II validation paths and ship its policy",
-        description=ship.__doc__.split("\n\n")[1] if ship.__doc__ else None,
+        description=plain_text(ship.__doc__.split("\n\n")[1]) if ship.__doc__ else None,
     )  # fmt: skip
     p.add_argument(
         "name", help="shipped name, e.g. td3-paper (a plain name: letters, digits, '.', '_', '-')"

@@ -39,14 +39,14 @@ MARKER = "sweep.json"
 
 def register(subparsers: Any) -> None:
     """Add the ``sweep`` sub-command."""
+    from auvpf.cli.common import int_range, plain_text
+
     p = subparsers.add_parser(
         "sweep", help="a grid or search over training configs × seeds (Optuna)",
-        description=__doc__, formatter_class=argparse.RawTextHelpFormatter,
+        description=plain_text(__doc__), formatter_class=argparse.RawTextHelpFormatter,
     )  # fmt: skip
     p.add_argument("file", type=Path, help="the sweep file (TOML; docs/sweeps.md)")
     p.add_argument("--out", type=Path, required=True, help="sweep folder (created, or continued)")
-    from auvpf.cli.common import int_range
-
     p.add_argument("--workers", type=int_range(1, 256, "processes"), default=1,
                    help="worker processes on this machine (default 1)")  # fmt: skip
     p.add_argument(

@@ -29,11 +29,12 @@ __all__ = ["register", "run"]
 
 def register(subparsers: Any) -> None:
     """Add the ``train`` sub-command."""
-    from auvpf.cli.common import MAX_SEED, int_range
+    from auvpf.cli.common import MAX_SEED, int_range, plain_text
 
     # fmt: off
     p = subparsers.add_parser("train", help="train TD3/DDPG: Part I (attitude) then Part II (path)",
-                              description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+                              description=plain_text(__doc__),
+                              formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--algo", choices=["td3", "ddpg"], help="algorithm (preset; default td3)")
     p.add_argument("--config", type=Path, help="TOML/YAML/JSON file of overrides")
     p.add_argument("--seed", type=int_range(0, MAX_SEED), help="random seed (default 0)")

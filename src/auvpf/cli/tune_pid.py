@@ -41,14 +41,14 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``tune-pid`` sub-command."""
-    from auvpf.cli.common import MAX_SEED, int_range, parse_max_time
+    from auvpf.cli.common import MAX_SEED, int_range, parse_max_time, plain_text
     from auvpf.control import tuning
     from auvpf.seeds import TUNING
 
     p = subparsers.add_parser(
         "tune-pid",
         help="tune the PID baseline's gains on Part II random paths (seeded, reproducible)",
-        description=tuning.__doc__,
+        description=plain_text(tuning.__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--seed", type=int_range(0, MAX_SEED), default=0,
