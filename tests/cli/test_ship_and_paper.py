@@ -230,7 +230,7 @@ def test_paper_command_evaluates_the_shipped_policies_and_the_pid(paper_run):
 # marker is strict, so a shipped policy that completes the path fails this test
 # until the marker is removed.
 @pytest.mark.xfail(
-    strict=True, reason="known miss: the shipped TD3 and DDPG lose the test path (README Results)"
+    strict=True, reason="known miss: the shipped td3-paper and ddpg-paper lose the paper test path"
 )
 @pytest.mark.parametrize("name", ["td3-paper", "ddpg-paper"])
 def test_shipped_learned_policies_complete_the_paper_test_path(paper_run, name):

@@ -25,7 +25,9 @@ __all__ = [
     "parse_max_time",
     "parse_seed_list",
     "plain_text",
+    "print_paper_table",
     "print_summary",
+    "print_written",
     "scenario_from_args",
 ]
 
@@ -245,8 +247,6 @@ def compare_and_report(controllers: dict[str, Any], scenario: Any,
 def print_summary(metrics: dict[str, Any], out: str) -> None:
     """One aligned line per controller of ``metrics.json`` (its completions as a count, the
     mean RMS and completion time over its runs), then every output it wrote."""
-    from pathlib import Path
-
     ctrl = metrics["controllers"]
     width = max((len(n) for n in ctrl), default=0)
     for name, m in ctrl.items():
@@ -260,7 +260,34 @@ def print_summary(metrics: dict[str, Any], out: str) -> None:
         print(f"{name:<{width}}  completed {done}/{n}  {mean}path error RMS "
               f"{'n/a' if rms is None else f'{rms:.3f} m'}  {mean}completion time "
               f"{'n/a' if t is None else f'{t:.1f} s'}")  # fmt: skip
+    print_written(out)
+
+
+def print_written(out: str) -> None:
+    """The last line of ``evaluate``, ``compare`` and ``paper``: every output they wrote
+    (``metrics.json``, ``report.md`` and, where written, ``figures/``, ``runs/``,
+    ``view.html``)."""
+    from pathlib import Path
+
     written = [f"{out}/metrics.json", f"{out}/report.md"]
     kept = ("figures/", "runs/", "view.html")
     written += [f"{out}/{p}" for p in kept if (Path(out) / p).exists()]
     print("wrote " + ", ".join(written))
+
+
+def print_paper_table(metrics: dict[str, Any]) -> None:
+    """One line per controller of a single-run ``metrics.json`` (``auvpf paper``), the
+    names padded to the longest and the numbers right-aligned in their columns."""
+    ctrl = metrics["controllers"]
+
+    def num(value: Any, digits: int) -> str:
+        return "n/a" if value is None else f"{value:.{digits}f}"
+
+    rms = {n: num(m.get("path_error_rms_m"), 3) for n, m in ctrl.items()}
+    chat = {n: num(m.get("chattering_index"), 4) for n, m in ctrl.items()}
+    w = max((len(n) for n in ctrl), default=0)
+    wr = max((len(v) for v in rms.values()), default=0)
+    wc = max((len(v) for v in chat.values()), default=0)
+    for name, m in ctrl.items():
+        print(f"{name:<{w}}  completed {int(bool(m.get('completed')))}/1  path error RMS "
+              f"{rms[name]:>{wr}} m  chattering {chat[name]:>{wc}} 1/s")  # fmt: skip

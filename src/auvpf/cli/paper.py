@@ -90,7 +90,12 @@ def own_earlier_output(out: str | Path) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf paper``."""
-    from auvpf.cli.common import COMPARISON_FILES, figure_formats
+    from auvpf.cli.common import (
+        COMPARISON_FILES,
+        figure_formats,
+        print_paper_table,
+        print_written,
+    )
     from auvpf.control.pid import PID_VARIANTS
     from auvpf.control.policy import available_policies
     from auvpf.evaluation.comparison import resolve_policy, run_comparison
@@ -115,13 +120,8 @@ def run(args: argparse.Namespace) -> int:
                    if spec in PID_VARIANTS or spec in shipped}  # fmt: skip
     metrics = run_comparison(controllers, make_scenario("paper"), args.out,
                              overwrite=args.overwrite, command=invoked_command(),
-                             log=lambda m: print(m, file=sys.stderr),
+                             log=lambda m: print(m, file=sys.stderr), log_runs=False,
                              figure_formats=figure_formats(args))  # fmt: skip
-    for name, m in metrics["controllers"].items():
-        print(
-            f"{name:15s} completed={m['completed']} path error RMS "
-            f"{m['path_error_rms_m']:.3f} m, chattering {m['chattering_index']:.4f} 1/s"
-        )
-    view = f", {args.out}/view.html" if (Path(args.out) / "view.html").is_file() else ""
-    print(f"wrote {args.out}/metrics.json, {args.out}/report.md, {args.out}/figures/{view}")
+    print_paper_table(metrics)
+    print_written(args.out)
     return 0

@@ -130,6 +130,7 @@ def run_comparison(
     save_trajectories: bool = False,
     precision: str = "float64",
     figure_formats: Sequence[str] = ("png",),
+    log_runs: bool = True,
 ) -> dict[str, Any]:
     """Run every controller on every run of ``scenario``; write results into ``out``.
 
@@ -154,7 +155,7 @@ def run_comparison(
     command : str, optional
         The command line, recorded in metrics.json and the report.
     log : callable, optional
-        Called with a progress line per run.
+        Called with each progress line (the engine's, and one per run with ``log_runs``).
     save_trajectories : bool
         Write every run's ``trajectory.csv``; otherwise only those of the runs
         the figures draw (each controller's first run, with ``figures``).
@@ -163,6 +164,9 @@ def run_comparison(
         recorded in metrics.json.
     figure_formats : sequence of str
         The formats of Figs. 7-10 (PNG alone by default; ``("png", "pdf")`` adds PDFs).
+    log_runs : bool
+        Log a line per run (``auvpf paper`` prints its one run per controller as its
+        results table on stdout instead, so that no result is on stderr too).
 
     Returns
     -------
@@ -203,8 +207,9 @@ def run_comparison(
             if lane.trajectory is not None:
                 lane.trajectory.meta.update(controller=name, scenario=scenario.name, run=run_id)
                 trajs[name][run_id] = lane.trajectory
-            say(f"{name} {run_id}: completed={m['completed']} "
-                f"RMS={m['path_error_rms_m']:.3f} m, t={m['duration_s']:.0f} s")  # fmt: skip
+            if log_runs:
+                say(f"{name} {run_id}: completed={m['completed']} "
+                    f"RMS={m['path_error_rms_m']:.3f} m, t={m['duration_s']:.0f} s")  # fmt: skip
     per_ctrl: dict[str, Any] = {}
     for name, policy in controllers.items():
         per_ctrl[name] = _summary(by_ctrl[name])
