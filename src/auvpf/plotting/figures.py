@@ -29,6 +29,7 @@ __all__ = [
     "plot_kinematic_errors",
     "plot_path_3d",
     "save_figure",
+    "spaced",
 ]
 
 #: rcParams for every auvpf figure
@@ -151,6 +152,27 @@ def _label(name: str, t: float | None) -> str:
     return name if t is None else f"{name} ({_lost_text(t)})"
 
 
+#: labels closer than this share of the drawing's extent are left out (the line or point
+#: is still drawn): waypoint numbers in Figs. 7-8 and view.html
+LABEL_GAP = 0.03
+
+
+def spaced(points: Any, min_gap: float) -> list[bool]:
+    """Which of ``points`` ((n,) or (n, d)) to label: each in turn, if it lies at least
+    ``min_gap`` from every point labelled before it (the first always is)."""
+    if len(points) == 0:
+        return []
+    pts = np.asarray(points, dtype=float).reshape(len(points), -1)
+    keep: list[bool] = []
+    kept: list[np.ndarray] = []
+    for p in pts:
+        ok = all(float(np.linalg.norm(p - q)) >= min_gap for q in kept)
+        keep.append(ok)
+        if ok:
+            kept.append(p)
+    return keep
+
+
 def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None = None) -> Any:
     """Fig. 7: waypoints, the desired path and each controller's 3D trajectory.
 
@@ -184,8 +206,10 @@ def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None =
         ax.plot(wp[:, 0], wp[:, 1], wp[:, 2], "k--", lw=0.8, label="desired path")
         ax.scatter(wp[1:, 0], wp[1:, 1], wp[1:, 2], c="k", s=14, marker="o", label="waypoints")
         ax.scatter(*wp[0], c=START_COLOR, s=40, marker="^", label="start P0", depthshade=False)
-        for j, p in enumerate(wp[1:], start=1):
-            ax.text(p[0], p[1], p[2], f" {j}", fontsize=7)
+        gap = LABEL_GAP * float((hi - lo).max())
+        for j, (p, show) in enumerate(zip(wp[1:], spaced(wp[1:], gap), strict=True), start=1):
+            if show:
+                ax.text(p[0], p[1], p[2], f" {j}", fontsize=7)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_zlim(lo[2], hi[2])
@@ -231,6 +255,7 @@ def _panels(
         fig = _figure(height)
         axes = fig.subplots(len(rows), len(groups), sharex="col", squeeze=False)
         handles = _legend_handles(list(trajs), colors, lost)
+        refs: list[str] = []  # the run whose switches each column marks
         for c, (head, names) in enumerate(groups):
             for r, (col, label, scale) in enumerate(rows):
                 ax = axes[r, c]
@@ -242,18 +267,25 @@ def _panels(
                     ax.set_ylabel(label)
             if switches:
                 ref = names[0]
-                for t, k in _switches(trajs[ref]):
+                refs.append(ref)
+                marks = _switches(trajs[ref])
+                span = max(float(trajs[n]["time"][-1]) for n in names)
+                shown = spaced([t for t, _ in marks], LABEL_GAP * span)
+                for (t, k), show in zip(marks, shown, strict=True):
                     for ax in axes[:, c]:
                         ax.axvline(t, color="0.5", lw=0.6, ls=":")
-                    top = axes[0, c]
-                    top.text(t, 1.01, str(k), transform=top.get_xaxis_transform(),
-                             ha="center", va="bottom", fontsize=6, color="0.35")  # fmt: skip
-                if c == 0 or len(groups) > 1:
-                    handles.append(Line2D([], [], color="0.5", lw=0.6, ls=":",
-                                          label=f"switch to waypoint k ({ref})"))  # fmt: skip
+                    if show:  # a number too close to the last one would overlap it
+                        top = axes[0, c]
+                        top.text(t, 1.01, str(k), transform=top.get_xaxis_transform(),
+                                 ha="center", va="bottom", fontsize=6, color="0.35")  # fmt: skip
             if len(groups) > 1:
                 axes[0, c].set_title(head, pad=12 if switches else 4)
             axes[-1, c].set_xlabel("time [s]")
+        if refs:  # one entry: the columns' lines look alike
+            which = refs[0] if len(refs) == 1 else ", ".join(
+                f"{r} ({'left' if i == 0 else 'right'})" for i, r in enumerate(refs))  # fmt: skip
+            handles.append(Line2D([], [], color="0.5", lw=0.6, ls=":",
+                                  label=f"switch to waypoint k ({which})"))  # fmt: skip
         fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 3))
         fig.suptitle(title)
     return fig

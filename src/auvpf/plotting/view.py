@@ -39,10 +39,20 @@ from typing import Any
 import numpy as np
 
 from auvpf.plotting.colors import START_COLOR, controller_colors
-from auvpf.plotting.figures import lost_times, path_frame
+from auvpf.plotting.figures import LABEL_GAP, lost_times, path_frame, spaced
 from auvpf.trajectory import Trajectory
 
-__all__ = ["SKIPPED", "build_view", "decimate", "plotly_available", "read_view", "write_view"]
+__all__ = [
+    "SKIPPED",
+    "bang_bang",
+    "build_view",
+    "decimate",
+    "plotly_available",
+    "read_view",
+    "scale_runs",
+    "view_title",
+    "write_view",
+]
 
 #: printed by evaluate / compare / paper when plotly is missing
 SKIPPED = 'view.html skipped: plotly is not installed (pip install "auvpf[viewer]")'
@@ -70,6 +80,45 @@ TABLE = (
     ("path_error_max_m", "path error max [m]", "{:.3f}"),
     ("chattering_index", "chattering index [1/s]", "{:.4f}"),
 )
+
+
+#: a torque series that jumps across half its range on this share of its steps or more is
+#: bang-bang (saturated, switching between its limits: td3-paper, ddpg-paper)
+BANG_BANG_SHARE = 0.02
+
+
+def bang_bang(values: Any) -> bool:
+    """Whether a torque series switches between the ends of its range (a jump of more
+    than half its range) on at least :data:`BANG_BANG_SHARE` of its steps. A smooth
+    controller's torque, even one held at a limit, does so at a few waypoint switches."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if len(v) < 2 or float(np.ptp(v)) == 0.0:
+        return False
+    jumps = np.abs(np.diff(v)) > 0.5 * float(np.ptp(v))
+    return float(jumps.mean()) >= BANG_BANG_SHARE
+
+
+def scale_runs(trajs: Mapping[str, Trajectory], columns: Any,
+               lost: Mapping[str, float | None]) -> list[str]:  # fmt: skip
+    """The runs whose values set a time-series panel's scale: those that did not lose the
+    path and, on a torque panel, whose torques are not bang-bang (:func:`bang_bang`); all
+    runs when that leaves none."""
+    torque = any(str(c).startswith("tau_") for c in columns)
+    keep = [n for n, tr in trajs.items() if lost.get(n) is None
+            and not (torque and any(bang_bang(tr[c]) for c in columns))]  # fmt: skip
+    return keep or list(trajs)
+
+
+def view_title(names: Any, scenario: str | None, runs: set[Any]) -> str:
+    """The page's title: the controllers and the scenario, and the run when there is one
+    run and it is not named as the scenario (``paper`` runs ``paper``)."""
+    title = f"auvpf: {', '.join(names)} on {scenario or 'a path'}"
+    if len(runs) == 1:
+        (run,) = runs
+        if str(run) != str(scenario):
+            title += f" (run {run})"
+    return title
 
 
 def plotly_available() -> bool:
@@ -117,6 +166,12 @@ def _sphere(center: np.ndarray, radius: float, n_lat: int = 7, n_lon: int = 12) 
     a0 = 1 + (n_lat - 3) * n_lon
     tri += [(a0 + j, last, a0 + (j + 1) % n_lon) for j in range(n_lon)]
     return v, np.asarray(tri)
+
+
+def _extent(wp: np.ndarray) -> float:
+    """The largest side of the path frame (:func:`~auvpf.plotting.figures.path_frame`) [m]."""
+    lo, hi = path_frame(wp)
+    return float((hi - lo).max())
 
 
 def _f32(a: Any) -> np.ndarray:
@@ -175,9 +230,12 @@ def build_view(
                                name="desired path", hoverinfo="skip"), row=1, col=1)  # fmt: skip
     fig.add_trace(go.Scatter3d(
         x=wp[1:, 0], y=wp[1:, 1], z=wp[1:, 2], mode="markers+text",
-        text=[f"WP{j}" for j in range(1, len(wp))], textposition="top center",
+        text=[f"WP{j}" if show else "" for j, show in
+              enumerate(spaced(wp[1:], LABEL_GAP * _extent(wp)), start=1)],
+        textposition="top center", customdata=np.arange(1, len(wp)),
         marker={"size": 4, "color": "black"}, name="waypoints",
-        hovertemplate="%{text}<br>x %{x:.1f} m, y %{y:.1f} m, z %{z:.1f} m<extra></extra>",
+        hovertemplate="WP%{customdata}<br>x %{x:.1f} m, y %{y:.1f} m, z %{z:.1f} m"
+                      "<extra></extra>",
     ), row=1, col=1)  # fmt: skip
     fig.add_trace(go.Scatter3d(x=wp[:1, 0], y=wp[:1, 1], z=wp[:1, 2], mode="markers",
                                marker={"size": 6, "color": START_COLOR, "symbol": "diamond"},
@@ -251,9 +309,9 @@ def build_view(
         fig.add_trace(go.Scatter(x=[0.0, 0.0], y=list(lims[-1]), mode="lines",
                                  line={"color": "gray", "width": 1}, showlegend=False,
                                  hoverinfo="skip", name="time"), row=p + 1, col=2)  # fmt: skip
-        followers = [tr for n, tr in trajs.items() if lost[n] is None]
-        if followers and len(followers) < len(trajs):  # the lost runs' metres go off the panel
-            kept = np.concatenate([np.asarray(tr[col], float) for tr in followers
+        setters = scale_runs(trajs, [col for col, _ in series], lost)
+        if len(setters) < len(trajs):  # the lost runs' metres, the bang-bang torques go off it
+            kept = np.concatenate([np.asarray(trajs[n][col], float) for n in setters
                                    for col, _ in series])  # fmt: skip
             a, b = float(np.nanmin(kept)), float(np.nanmax(kept))
             pad = 0.08 * (b - a) if b > a else 1.0
@@ -399,9 +457,7 @@ def render_view(
     fig, data = build_view(trajs, metrics, max_points=max_points, slider_steps=slider_steps)
     sc = (metrics or {}).get("scenario") or {}
     runs = {d["run"] for d in data["controllers"].values() if d["run"]}
-    title = f"auvpf: {', '.join(trajs)} on {sc.get('name', 'a path')}"
-    if len(runs) == 1:
-        title += f" (run {next(iter(runs))})"
+    title = view_title(trajs, sc.get("name"), runs)
     dec = ", ".join(f"{n} {len(d['shown_rows'])} of {d['rows']} steps"
                     for n, d in data["controllers"].items())  # fmt: skip
     return _PAGE.format(
