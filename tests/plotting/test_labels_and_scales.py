@@ -1,6 +1,7 @@
-"""Figs. 7-8 and view.html stay readable: waypoint numbers that would overlap are left
-out, Fig. 8 has one legend entry for the switch lines, lost and bang-bang runs do not set
-the view's panel scales, and the view's title names a run only where it says more."""
+"""Figs. 7-8 and view.html stay readable: Fig. 7 zooms where the followers overlap,
+waypoint numbers that would overlap are left out, Fig. 8 has one legend entry for the
+switch lines, lost and bang-bang runs do not set the view's panel scales, and the view's
+title names a run only where it says more."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from auvpf.plotting import plot_errors, plot_path_3d
-from auvpf.plotting.figures import spaced
+from auvpf.plotting.figures import MIN_ZOOM_M, spaced, zoom_window
 from auvpf.plotting.view import bang_bang, scale_runs, view_title
 from auvpf.trajectory import BASE_COLUMNS, Trajectory
 
@@ -90,3 +91,24 @@ def test_the_title_names_the_run_only_where_it_is_not_the_scenario():
     assert view_title(["pid", "td3"], "paper", {"paper"}) == "auvpf: pid, td3 on paper"
     assert view_title(["pid"], "part2", {"seed_1000"}) == "auvpf: pid on part2 (run seed_1000)"
     assert view_title(["pid"], None, {"a", "b"}) == "auvpf: pid on a path"
+
+
+def test_fig7_zooms_where_a_follower_strays_farthest():
+    a, b = run(0.5), run(-1.0)
+    b.columns["path_error"][120] = 2.0  # b strays 2 m at t = 12.1 s
+    centre, half = zoom_window({"a": a, "b": b})
+    np.testing.assert_allclose(centre, b.positions[120, :2])
+    assert half == max(MIN_ZOOM_M, 4.0)
+    fig = plot_path_3d({"a": a, "b": b, "lost": run(0.0, drift=400.0)})
+    inset = fig.axes[1]
+    assert inset.get_xlim() == pytest.approx((-1.0 - half, -1.0 + half))  # east, around b
+    assert inset.get_ylim() == pytest.approx((b["x"][120] - half, b["x"][120] + half))
+    assert len(inset.get_lines()) == 3  # a, b and the desired path; not the lost run
+
+
+def test_fig7_has_no_zoom_for_one_follower_or_a_wide_stray():
+    assert zoom_window({"a": run(0.5), "lost": run(0.0, drift=400.0)}) is None
+    wide = run(-1.0)
+    wide.columns["path_error"][100] = 30.0  # a 120 m window on a 30 m path
+    assert zoom_window({"a": run(0.5), "b": wide}) is None
+    assert len(plot_path_3d({"a": run(0.5)}).axes) == 1

@@ -30,6 +30,7 @@ __all__ = [
     "plot_path_3d",
     "save_figure",
     "spaced",
+    "zoom_window",
 ]
 
 #: rcParams for every auvpf figure
@@ -173,11 +174,64 @@ def spaced(points: Any, min_gap: float) -> list[bool]:
     return keep
 
 
+#: the zoom of Fig. 7 is at least this wide on each side of its centre [m], and is drawn
+#: only while it shows at most this share of the frame's largest side
+MIN_ZOOM_M = 5.0
+MAX_ZOOM_SHARE = 0.5
+
+
+def zoom_window(trajs: Mapping[str, Trajectory]) -> tuple[np.ndarray, float] | None:
+    """``(centre (x, y), half-width)`` [m] of Fig. 7's top-view zoom, or None for none.
+
+    Where the runs that follow the path lie on top of one another at the figure's scale,
+    the zoom separates them: it is centred where one of them strays farthest from the
+    path (its largest path error) and is twice that error wide on each side (at least
+    :data:`MIN_ZOOM_M`). None with fewer than two such runs, or where the window would
+    show more than :data:`MAX_ZOOM_SHARE` of the frame (nothing to zoom).
+    """
+    lost = lost_times(trajs)
+    followers = [n for n in trajs if lost[n] is None]
+    if len(followers) < 2:
+        return None
+    worst = max(followers, key=lambda n: float(np.nanmax(trajs[n]["path_error"])))
+    err = np.asarray(trajs[worst]["path_error"], dtype=float)
+    i = int(np.nanargmax(err))
+    half = max(MIN_ZOOM_M, 2.0 * float(err[i]))
+    lo, hi = path_frame(trajs[worst].waypoints)
+    if 2.0 * half > MAX_ZOOM_SHARE * float((hi - lo)[:2].max()):
+        return None
+    return trajs[worst].positions[i, :2].astype(float), half
+
+
+def _draw_zoom(fig: Any, trajs: Mapping[str, Trajectory], wp: np.ndarray,
+               colors: Mapping[str, str]) -> None:  # fmt: skip
+    """The top-view zoom of :func:`zoom_window` in the figure's upper right corner."""
+    window = zoom_window(trajs)
+    if window is None:
+        return
+    (cx, cy), half = window
+    lost = lost_times(trajs)
+    ax = fig.add_axes((0.74, 0.62, 0.24, 0.3))
+    for name, tr in trajs.items():
+        if lost[name] is None:
+            pos = _thin(tr.positions)
+            ax.plot(pos[:, 1], pos[:, 0], color=colors[name], lw=1.2)
+    ax.plot(wp[:, 1], wp[:, 0], "k--", lw=0.8)
+    ax.set_xlim(cy - half, cy + half)
+    ax.set_ylim(cx - half, cx + half)
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=6)
+    ax.set_title(f"top view, {2 * half:.0f} m wide", fontsize=7)
+    ax.set_xlabel("y (east) [m]", fontsize=6)
+    ax.set_ylabel("x (north) [m]", fontsize=6)
+
+
 def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None = None) -> Any:
     """Fig. 7: waypoints, the desired path and each controller's 3D trajectory.
 
     The axes hold the path's frame (:func:`path_frame`): the path and the
-    controllers that follow it fill the picture. A run that leaves the frame
+    controllers that follow it fill the picture; a top-view zoom (:func:`zoom_window`)
+    separates the followers where they lie on top of one another. A run that leaves the frame
     is drawn to where it leaves, marked with an x there, and its legend entry
     says when ("lost at t = ... s"). The depth axis points down (NED z), so
     the picture shows the vehicle going deeper as it goes lower.
@@ -222,6 +276,7 @@ def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None =
         ax.invert_zaxis()
         fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3)
         fig.suptitle("Path following in 3D")
+        _draw_zoom(fig, trajs, wp, colors)
     return fig
 
 
