@@ -33,6 +33,7 @@ REPO_PATH = re.compile(r"^(?:src|docs|tests|benchmarks)/[\w./-]*[\w]$")
 LONG: list[tuple[str, str]] = [
     (r"^auvpf train ", "a training run (minutes to hours)"),
     (r"^auvpf sweep ", "a sweep of trainings (hours)"),
+    (r"^auvpf distill ", "a distillation of the MPC (DAgger iterations: hours)"),
     (r"^auvpf ship ", "needs the run folders of trainings"),
     (r"^auvpf plot-training ", "needs the run folders of trainings"),
     (r"^auvpf robustness ", "a sweep of disturbance levels (tens of minutes)"),
