@@ -72,7 +72,7 @@ def layer_key(key: Array, *path: str | int) -> Array:
     derivation of flax's ``Module.init``, kept so that a seed's parameters are those
     that its earlier runs were trained from.
     """
-    digest = hashlib.sha1()
+    digest = hashlib.sha1(usedforsecurity=False)  # a key derivation, not a security hash
     for part in path:
         if isinstance(part, str):
             digest.update(part.encode("utf-8"))
