@@ -87,7 +87,8 @@ def test_simulate_refuses_an_impossible_current_and_writes_nothing(tmp_path, cap
     out = tmp_path / "sim"
     for current, what in (("0,0,2", "vertical current of 2 m/s"),
                           ("0,0,1.5", "vertical current of 1.5 m/s"),
-                          ("10,0,0", "horizontal current of 10 m/s")):  # fmt: skip
+                          ("10,0,0", "current = [10.0, 0.0, 0.0] is out of range: each item "
+                                     "must be in [-3, 3] m/s")):  # fmt: skip
         rc = main(["simulate", "--scenario", "paper", "--current", current, "--steps", "100",
                    "--out", str(out)])  # fmt: skip
         assert rc == 2

@@ -143,7 +143,7 @@ class PPOState(NamedTuple):
     def policy_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """The shipped actor: the mean's layers with the observation standardisation
         folded in (it takes raw observations; :func:`fold_normaliser`)."""
-        from auvpf.training.logs import actor_layers
+        from auvpf.agents.networks import actor_layers
 
         host = jax.device_get(self)
         return fold_normaliser(actor_layers(host.actor), host.obs_norm.mean, host.obs_norm.var)

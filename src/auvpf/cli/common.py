@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from typing import Any
 
@@ -23,7 +24,10 @@ __all__ = [
     "log",
     "parse_max_time",
     "parse_seed_list",
+    "plain_text",
+    "print_paper_table",
     "print_summary",
+    "print_written",
     "scenario_from_args",
 ]
 
@@ -39,6 +43,33 @@ def cli_value(text: str) -> Any:
     from auvpf.mapping import read_value
 
     return None if text.strip().lower() == "none" else read_value(text)
+
+
+#: ``:role:`text```, ``:role:`~a.b.c```, ``:role:`title <target>```
+_ROLE = re.compile(r":[\w:.-]+:`(~?)([^`<]*?)\s*(?:<[^`>]*>)?`")
+
+
+def _role_text(m: re.Match[str]) -> str:
+    text = m.group(2)
+    return text.rsplit(".", 1)[-1] if m.group(1) else text
+
+
+def plain_text(doc: str | None) -> str | None:
+    """A reST docstring as the plain text of a ``--help`` page.
+
+    Roles become their text (``:mod:`auvpf.x``` -> ``auvpf.x``; ``:func:`~a.b``` -> ``b``;
+    ``:class:`T <a.T>``` -> ``T``), double and single backquotes are dropped, a line of
+    ``::`` alone is dropped and a paragraph's closing ``::`` becomes ``:``; the layout
+    (indented examples, line breaks) is kept for ``RawTextHelpFormatter``.
+    """
+    if doc is None:
+        return None
+    text = _ROLE.sub(_role_text, doc)
+    text = re.sub(r"``([^`]+)``", r"\1", text)
+    text = re.sub(r"(?<![\w`])`([^`\n]+)`(?![\w`])", r"\1", text)
+    text = re.sub(r"(?m)^[ \t]*::[ \t]*\n", "", text)
+    text = re.sub(r"(?m)(\S)::[ \t]*$", r"\1:", text)
+    return re.sub(r"\n{3,}", "\n\n", text).strip("\n") + "\n"
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
@@ -216,8 +247,6 @@ def compare_and_report(controllers: dict[str, Any], scenario: Any,
 def print_summary(metrics: dict[str, Any], out: str) -> None:
     """One aligned line per controller of ``metrics.json`` (its completions as a count, the
     mean RMS and completion time over its runs), then every output it wrote."""
-    from pathlib import Path
-
     ctrl = metrics["controllers"]
     width = max((len(n) for n in ctrl), default=0)
     for name, m in ctrl.items():
@@ -231,7 +260,34 @@ def print_summary(metrics: dict[str, Any], out: str) -> None:
         print(f"{name:<{width}}  completed {done}/{n}  {mean}path error RMS "
               f"{'n/a' if rms is None else f'{rms:.3f} m'}  {mean}completion time "
               f"{'n/a' if t is None else f'{t:.1f} s'}")  # fmt: skip
+    print_written(out)
+
+
+def print_written(out: str) -> None:
+    """The last line of ``evaluate``, ``compare`` and ``paper``: every output they wrote
+    (``metrics.json``, ``report.md`` and, where written, ``figures/``, ``runs/``,
+    ``view.html``)."""
+    from pathlib import Path
+
     written = [f"{out}/metrics.json", f"{out}/report.md"]
     kept = ("figures/", "runs/", "view.html")
     written += [f"{out}/{p}" for p in kept if (Path(out) / p).exists()]
     print("wrote " + ", ".join(written))
+
+
+def print_paper_table(metrics: dict[str, Any]) -> None:
+    """One line per controller of a single-run ``metrics.json`` (``auvpf paper``), the
+    names padded to the longest and the numbers right-aligned in their columns."""
+    ctrl = metrics["controllers"]
+
+    def num(value: Any, digits: int) -> str:
+        return "n/a" if value is None else f"{value:.{digits}f}"
+
+    rms = {n: num(m.get("path_error_rms_m"), 3) for n, m in ctrl.items()}
+    chat = {n: num(m.get("chattering_index"), 4) for n, m in ctrl.items()}
+    w = max((len(n) for n in ctrl), default=0)
+    wr = max((len(v) for v in rms.values()), default=0)
+    wc = max((len(v) for v in chat.values()), default=0)
+    for name, m in ctrl.items():
+        print(f"{name:<{w}}  completed {int(bool(m.get('completed')))}/1  path error RMS "
+              f"{rms[name]:>{wr}} m  chattering {chat[name]:>{wc}} 1/s")  # fmt: skip
