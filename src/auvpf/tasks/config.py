@@ -19,6 +19,7 @@ from auvpf.tasks.disturbances import (  # noqa: F401  (the current limits, re-ex
     DisturbanceConfig,
     check_current,
 )
+from auvpf.tasks.obstacles import ObstacleConfig
 from auvpf.tasks.rewards import RewardWeights
 
 __all__ = [
@@ -245,6 +246,9 @@ class TaskConfig:
     """End the episode as a failure ("floor") when z exceeds this depth [m]; 0 = no floor."""
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     """Disturbance models (:mod:`auvpf.tasks.disturbances`); all off by default."""
+    obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
+    """Spheres, vertical cylinders, a seabed and the safety radius of a collision
+    (:mod:`auvpf.tasks.obstacles`, docs/obstacles.md); none by default."""
     plugins: tuple[str, ...] = ()
     """Python modules to import before the config is checked: modules that register
     observation variants or path generators (docs/extending.md). They are part of the
@@ -373,6 +377,9 @@ class TaskConfig:
                 f"task config: disturbance = {self.disturbance!r} must be a DisturbanceConfig"
             )
         self.disturbance.check()
+        if not isinstance(self.obstacles, ObstacleConfig):
+            raise ConfigError(f"task config: obstacles = {self.obstacles!r} must be a table")
+        self.obstacles.check()
         from auvpf.tasks.observations import OBSERVATIONS
         from auvpf.tasks.paths import PATH_GENERATORS
 

@@ -38,6 +38,7 @@ from auvpf.guidance.los import (
 )
 from auvpf.guidance.path import PAPER_INITIAL_STATE, paper_path, validate_waypoints
 from auvpf.tasks import disturbances as _dist
+from auvpf.tasks import obstacles as _obst
 from auvpf.tasks.config import TaskConfig
 from auvpf.tasks.observations import Observation, get_observation, obs_divisors
 from auvpf.tasks.paths import get_path_generator
@@ -65,12 +66,14 @@ FAILURE_NONFINITE = 1
 FAILURE_PITCH = 2
 FAILURE_SURFACED = 3
 FAILURE_FLOOR = 4
+FAILURE_COLLISION = 5
 FAILURE_REASONS = {
     0: "",
     FAILURE_NONFINITE: "non-finite state",
     FAILURE_PITCH: "pitch limit",
     FAILURE_SURFACED: "surfaced",
     FAILURE_FLOOR: "floor",
+    FAILURE_COLLISION: "collision",
 }
 
 #: the task fields a lane-guidance core reads from each episode's state (``EnvState.lane``,
@@ -116,6 +119,7 @@ class EnvState(NamedTuple):
     guide: Any = None  # (2,) ILOS integrals / ALOS crab estimates (else None: no leaves)
     base: Any = None  # (2, 3) residual mode: the PID's integrators; its action now (else None)
     lane: Any = None  # (4,) a lane-guidance core's LANE_FIELDS of this episode (else None)
+    obst: Any = None  # ObstacleState when the task has obstacles (else None: no leaves)
 
 
 @dataclass(frozen=True)
@@ -243,6 +247,8 @@ class TaskCore:
             state = state._replace(guide=jnp.zeros(2, f32))
         if self.lane_guidance:
             state = state._replace(lane=jnp.asarray(lane_vector(c), f32))
+        if c.obstacles.active:
+            state = state._replace(obst=_obst.init_obstacles(c.obstacles))
         return self._start(state)
 
     def _start(self, state: EnvState) -> tuple[EnvState, Array]:
@@ -461,7 +467,8 @@ class TaskCore:
             dist if c.reward.c_path != 0 else 0.0,
         )
         reward, terms = reward_terms(c.reward, inputs)
-        failure = self._failure(ns)
+        clear = None if ns.obst is None else _obst.clearance(ns.eta[:3], ns.obst)
+        failure = self._failure(ns, clear)
         failed = failure > 0
         # a failed episode ends with the failure penalty, and every output is kept finite
         # so that a learner never stores a NaN
@@ -473,6 +480,8 @@ class TaskCore:
         terminated = reached | failed  # eq. (17): last waypoint within R_T; or a failure
         truncated = (ns.steps >= c.max_steps) & ~terminated  # eq. (17): T = T_end
         info = self._info(ns, action, errors, g, dist, reached, failure, terms, plant)
+        if clear is not None:  # the distance to the nearest obstacle surface [m]
+            info["clearance"] = clear
         return ns, obs, reward, terminated, truncated, info
 
     def _advance(self, s: EnvState, action: Array) -> tuple[EnvState, Array, dict[str, Any]]:
@@ -530,10 +539,11 @@ class TaskCore:
             ns = ns._replace(base=self._pid_base(m, s.base[0], *seen))
         return ns, obs, (theta_e, psi_e, u_e, theta_d, psi_d), g
 
-    def _failure(self, ns: EnvState) -> Array:
+    def _failure(self, ns: EnvState, clear: Array | None = None) -> Array:
         """The failure code of the state after a step (0 = none): a non-finite state (the
         model left its valid range), a pitch past ``max_pitch`` (the Euler-angle kinematics
-        are singular at ±90°), and the optional sea surface and floor (docs/model.md)."""
+        are singular at ±90°), the optional sea surface and floor (docs/model.md), and a
+        clearance ``clear`` below the safety radius (:mod:`auvpf.tasks.obstacles`)."""
         c = self.config
         eta, nu = ns.eta, ns.nu
         finite = jnp.all(jnp.isfinite(eta)) & jnp.all(jnp.isfinite(nu))
@@ -543,6 +553,8 @@ class TaskCore:
             failure = jnp.where(eta[2] > c.floor_depth, FAILURE_FLOOR, failure)
         if c.terminate_at_surface:
             failure = jnp.where(eta[2] < 0.0, FAILURE_SURFACED, failure)
+        if clear is not None:
+            failure = jnp.where(clear < c.obstacles.safety_radius, FAILURE_COLLISION, failure)
         return jnp.where(~finite, FAILURE_NONFINITE, jnp.where(pitched, FAILURE_PITCH, failure))
 
     def _path_error(self, s: EnvState, ns: EnvState, g: Any) -> Array:
