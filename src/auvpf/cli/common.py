@@ -10,6 +10,7 @@ from auvpf.evaluation.scenarios import PART2_SEED_START, make_scenario, parse_cu
 
 __all__ = [
     "COMPARISON_FILES",
+    "add_obstacles_argument",
     "add_pdf_argument",
     "add_precision_argument",
     "add_run_arguments",
@@ -57,6 +58,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"first reset seed of the runs (default {PART2_SEED_START}; "
                         "the PID was tuned on seeds below 1000)")  # fmt: skip
     add_run_arguments(p)
+    add_obstacles_argument(p)
     p.add_argument("--no-figures", action="store_true", help="skip Figs. 7-10")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines on stderr (one per run and per engine group); "
@@ -77,6 +79,14 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
+
+
+def add_obstacles_argument(p: argparse.ArgumentParser) -> None:
+    """``--obstacles FILE``: a scenario file's obstacles and seabed added to every run
+    (``evaluate``, ``compare``, ``robustness``, ``simulate``; docs/obstacles.md)."""
+    p.add_argument("--obstacles", default=None, metavar="FILE",
+                   help="add the obstacles: and seabed: of a YAML/JSON scenario file to "
+                        "every run of the scenario (docs/obstacles.md)")  # fmt: skip
 
 
 def add_pdf_argument(p: argparse.ArgumentParser) -> None:
@@ -178,9 +188,12 @@ def scenario_from_args(args: argparse.Namespace) -> Any:
             f"--seed-start {args.seed_start}: scenario {args.scenario!r} has fixed paths and "
             "seeds of its own (--seed-start is for part2 and path files)"
         )
-    return make_scenario(args.scenario, seeds=args.seeds, seed_start=args.seed_start,
-                         current=parse_current(args.current), max_time_s=args.max_time,
-                         vehicle=args.vehicle)  # fmt: skip
+    from auvpf.evaluation.obstacle_scenarios import add_obstacles
+
+    scenario = make_scenario(args.scenario, seeds=args.seeds, seed_start=args.seed_start,
+                             current=parse_current(args.current), max_time_s=args.max_time,
+                             vehicle=args.vehicle)  # fmt: skip
+    return add_obstacles(scenario, getattr(args, "obstacles", None))
 
 
 def log(msg: str) -> None:

@@ -14,6 +14,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``auvpf robustness``."""
     from auvpf.cli.common import log
     from auvpf.evaluation.comparison import parse_named_policy, resolve_policy
+    from auvpf.evaluation.obstacle_scenarios import add_obstacles
     from auvpf.evaluation.robustness import parse_levels, run_robustness, suite_scenarios
     from auvpf.storage import check_output, invoked_command
 
@@ -27,6 +28,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--policy: controller name {dup[0]!r} is given twice")
     sweeps = parse_levels(args.levels)
     scenarios = suite_scenarios(args.scenario or DEFAULT_SCENARIOS, args.paths, args.max_time)
+    scenarios = [add_obstacles(sc, args.obstacles) for sc in scenarios]
     controllers = {name: resolve_policy(spec) for name, spec in pairs}
     result = run_robustness(controllers, scenarios, sweeps, args.out, overwrite=args.overwrite,
                             command=invoked_command(), log=log,
@@ -54,7 +56,7 @@ def _paths(text: str) -> int:
 
 def register(subparsers: Any) -> None:
     """Add the ``robustness`` sub-command."""
-    from auvpf.cli.common import add_precision_argument, parse_max_time
+    from auvpf.cli.common import add_obstacles_argument, add_precision_argument, parse_max_time
 
     p = subparsers.add_parser(
         "robustness",
@@ -91,4 +93,5 @@ def register(subparsers: Any) -> None:
                    help="write into an existing non-empty folder, replacing only this "
                         "command's files")  # fmt: skip
     add_precision_argument(p)
+    add_obstacles_argument(p)
     p.set_defaults(func=run)

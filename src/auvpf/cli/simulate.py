@@ -74,7 +74,7 @@ def register(sub: Any) -> None:
         help="constant action in [-1,1]^3 (default 0,0,0 = tau_u 5 N, no torque); "
         "not with --controller zero",
     )
-    from auvpf.cli.common import MAX_SEED, MAX_TIME_S, int_range
+    from auvpf.cli.common import MAX_SEED, MAX_TIME_S, add_obstacles_argument, int_range
 
     p.add_argument(
         "--steps",
@@ -92,6 +92,7 @@ def register(sub: Any) -> None:
     p.add_argument("--vehicle", default=None, metavar="NAME|FILE",
                    help="the vehicle: a shipped name or a parameter TOML "
                         "(default remus100)")  # fmt: skip
+    add_obstacles_argument(p)
     p.add_argument("--out", default=OUT, help=f"output folder (default {OUT})")
     p.add_argument(
         "--overwrite",
@@ -131,7 +132,13 @@ def run(args: argparse.Namespace) -> int:
         if not Path(args.scenario).is_file():
             raise FileNotFoundError(f"scenario {args.scenario!r}: no such file (or use 'paper')")
         env_id = "auvpf/PathFollowing-v0"
-        kwargs["waypoints"] = args.scenario
+        kwargs["waypoints"] = args.scenario  # with its own obstacles, if it has any
+    if args.obstacles is not None:
+        from auvpf.tasks.config import TaskConfig
+        from auvpf.tasks.scene_file import merge_scenes, read_scene
+
+        scene = merge_scenes(TaskConfig().obstacles, read_scene(args.obstacles, need=True))
+        kwargs["config"] = TaskConfig(obstacles=scene)
     env = gym.make(env_id, max_episode_steps=args.steps, **kwargs)
     action = ZERO_ACTION if args.controller == "zero" else (args.action or (0.0, 0.0, 0.0))
     traj = rollout(ConstantController(action), env, seed=args.seed,

@@ -28,6 +28,7 @@ from auvpf.tasks.layout import (  # noqa: F401  (the wrappers' packing, re-expor
     unpack_info,
     unpack_reset,
 )
+from auvpf.tasks.scene_file import merge_scenes, read_scene
 from auvpf.vehicle.params import VehicleParams
 
 #: the core never truncates behind a Gymnasium wrapper: the registered TimeLimit does
@@ -73,6 +74,9 @@ def build_core(
             raise ConfigError(f"waypoints= is only for auvpf/PathFollowing-v0, not {kind!r}")
         if isinstance(waypoints, str | Path):
             wp = load_waypoints(waypoints)  # refuses a waypoint above the surface too
+            scene = read_scene(waypoints)  # a scenario file's obstacles and seabed
+            if scene is not None:
+                cfg = cfg.replace(obstacles=merge_scenes(cfg.obstacles, scene))
         else:
             wp = validate_waypoints(waypoints)
             check_below_surface(wp, "waypoints", ConfigError)

@@ -112,6 +112,8 @@ class Scenario:
     parts: tuple[Scenario, ...] = ()
     """A family suite: one scenario per family, whose runs are this one's in order (the
     engine runs each part on its own core); empty for any other scenario."""
+    obstacles_file: str | None = None
+    """The ``--obstacles`` file whose scene was added (``obstacle_scenarios.add_obstacles``)."""
 
     def run_families(self) -> list[str | None]:
         """The family of each run (None where the scenario has none)."""
@@ -194,6 +196,11 @@ class Scenario:
             out["families"] = {p.family: len(p.runs) for p in self.parts}
         elif self.family is not None:
             out["family"] = self.family
+        from auvpf.evaluation.obstacle_scenarios import scene_summary
+
+        scene = scene_summary(self)
+        if scene is not None:  # only with obstacles: the obstacle-free description is as it was
+            out["obstacles"] = scene
         return out
 
 

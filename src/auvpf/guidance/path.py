@@ -159,7 +159,8 @@ def _rows_from_csv(path: Path) -> list[list[float]]:
 
 def _rows_from_data(data: Any, path: Path) -> list[list[float]]:
     if isinstance(data, dict):
-        unknown = sorted(set(data) - {"waypoints", "name", "description"})
+        # obstacles and seabed are a scenario file's (auvpf.tasks.scene_file), not the path's
+        unknown = sorted(set(data) - {"waypoints", "name", "description", "obstacles", "seabed"})
         if unknown:
             raise PathFileError(f"{path}: unknown key {unknown[0]!r} (expected 'waypoints')")
         if "waypoints" not in data:
