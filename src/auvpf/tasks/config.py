@@ -21,6 +21,7 @@ from auvpf.tasks.disturbances import (  # noqa: F401  (the current limits, re-ex
 )
 from auvpf.tasks.obstacles import ObstacleConfig
 from auvpf.tasks.rewards import RewardWeights
+from auvpf.tasks.sonar import SONAR_VARIANTS, SonarConfig
 
 __all__ = [
     "CONTROLLER_FIELDS",
@@ -44,7 +45,7 @@ __all__ = [
 CONTROLLER_FIELDS = (
     "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
     "turn_speed", "turn_angle", "turn_preview", "waypoint_switching", "plugins",
-    "lookahead", "filter_time_constant", "filter_surge", "obs_max",
+    "lookahead", "filter_time_constant", "filter_surge", "obs_max", "sonar",
 )  # fmt: skip
 
 #: task fields a controller's behaviour depends on that a scenario cannot follow (the
@@ -249,6 +250,9 @@ class TaskConfig:
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
     """Spheres, vertical cylinders, a seabed and the safety radius of a collision
     (:mod:`auvpf.tasks.obstacles`, docs/obstacles.md); none by default."""
+    sonar: SonarConfig = field(default_factory=SonarConfig)
+    """The forward-looking sonar of the sonar observation variants (:mod:`auvpf.tasks.sonar`):
+    field of view, range, ray grid, noise. A controller field."""
     plugins: tuple[str, ...] = ()
     """Python modules to import before the config is checked: modules that register
     observation variants or path generators (docs/extending.md). They are part of the
@@ -380,6 +384,9 @@ class TaskConfig:
         if not isinstance(self.obstacles, ObstacleConfig):
             raise ConfigError(f"task config: obstacles = {self.obstacles!r} must be a table")
         self.obstacles.check()
+        if not isinstance(self.sonar, SonarConfig):
+            raise ConfigError(f"task config: sonar = {self.sonar!r} must be a table")
+        self.sonar.check(SONAR_VARIANTS.get(self.observation))
         from auvpf.tasks.observations import OBSERVATIONS
         from auvpf.tasks.paths import PATH_GENERATORS
 

@@ -86,6 +86,9 @@ _LANE_DEFAULTS = {"waypoint_switching": "sphere", "turn_speed": None, "turn_angl
 #: order of the entries of the ``overrides`` array of :meth:`TaskCore.reset`
 OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
 
+#: fold_in tag of the sonar noise's key (auvpf.tasks.sonar)
+_SONAR_KEY = 0x50AA
+
 ATTITUDE_START = (0.0, 0.0, 50.0)  # [m] Part I has no path; the position only moves
 
 
@@ -248,7 +251,10 @@ class TaskCore:
         if self.lane_guidance:
             state = state._replace(lane=jnp.asarray(lane_vector(c), f32))
         if c.obstacles.active:
-            state = state._replace(obst=_obst.init_obstacles(c.obstacles))
+            obst = _obst.init_obstacles(c.obstacles)
+            if c.sonar.noise_m > 0:  # the sonar's noise: its own stream of the reset key
+                obst = obst._replace(key=_dist._pack_key(jax.random.fold_in(key, _SONAR_KEY)))
+            state = state._replace(obst=obst)
         return self._start(state)
 
     def _start(self, state: EnvState) -> tuple[EnvState, Array]:

@@ -155,6 +155,7 @@ class ObstacleState(NamedTuple):
     cylinder_ok: Array  # (Kc,) bool
     seabed: Array  # () depth of the seabed [m] (unused when not seabed_ok)
     seabed_ok: Array  # () bool
+    key: Any = None  # the sonar noise's key (packed, tasks.sonar) when it has noise, else None
 
 
 def init_obstacles(oc: ObstacleConfig) -> ObstacleState:
