@@ -91,10 +91,12 @@ def _json_safe(x: Any) -> Any:
 
 def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     from auvpf.evaluation.engine import ended_counts
+    from auvpf.evaluation.obstacle_metrics import controller_obstacle_summary
 
     if len(runs) == 1:
         entry = dict(next(iter(runs.values())))
         entry["ended"] = ended_counts(r["ended"] for r in runs.values())
+        entry.update(controller_obstacle_summary(runs))
         entry["runs"] = runs
         return entry
     agg = aggregate_runs(list(runs.values()))
@@ -106,6 +108,9 @@ def _summary(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     entry["completion_rate"] = agg["completed"]["mean"]
     entry["ended"] = ended_counts(r["ended"] for r in runs.values())
     entry["effort"] = {k: entry.get(f"effort_{k}") for k in ("tau_u", "tau_q", "tau_r")}
+    if "collided" in entry:  # among obstacles: the rate, the count, the smallest clearance
+        entry["collision_rate"] = entry.pop("collided")
+    entry.update(controller_obstacle_summary(runs))
     entry["runs"] = runs
     entry["aggregate"] = agg
     return entry

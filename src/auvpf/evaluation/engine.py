@@ -195,6 +195,7 @@ class _Lane(NamedTuple):
     bad_action: Any
     t_seg: Any  # time the replayed segment became active (0 for the first)
     straight: Any  # (STRAIGHT_BINS,) int32: binned path errors of the straight-leg rows
+    ob: Any = None  # with obstacles: (min clearance, near rows, clear rows, d² sum, its comp.)
 
 
 def _kahan(s: Any, c: Any, x: Any) -> tuple[Any, Any]:
@@ -250,7 +251,29 @@ def _init_lane(core: Any, ctrl: MixedFn, params: Any, s: Any, obs: Any) -> _Lane
         prev_pos=s.eta[:3], prev_tau=s.tau, term=no, trunc=no,
         failure=jnp.zeros((), jnp.int32), bad_action=no,
         t_seg=z, straight=jnp.zeros(STRAIGHT_BINS, jnp.int32),
+        ob=_init_ob() if core.config.obstacles.active else None,
     )  # fmt: skip
+
+
+def _init_ob() -> tuple[Any, ...]:
+    """The obstacle accumulators of a lane (evaluation.obstacle_metrics)."""
+    from auvpf.tasks.obstacles import FAR
+
+    f32, i32 = jnp.float32, jnp.int32
+    return (jnp.full((), FAR, f32), jnp.zeros((), i32), jnp.zeros((), i32), jnp.zeros((), f32),
+            jnp.zeros((), f32))  # fmt: skip
+
+
+def _step_ob(cfg: Any, ob: tuple[Any, ...], clear: Any, d: Any, live: Any) -> tuple[Any, ...]:
+    """The obstacle accumulators after a row with clearance ``clear`` and path error ``d``."""
+    from auvpf.evaluation.obstacle_metrics import CLEAR_M
+
+    min_c, near, n_clear, s, comp = ob
+    away = clear > CLEAR_M
+    s2, comp2 = _kahan(s, comp, jnp.where(away, d * d, 0.0).astype(jnp.float32))
+    new = (jnp.minimum(min_c, clear), near + (clear < 2 * cfg.obstacles.safety_radius),
+           n_clear + away, s2, comp2)  # fmt: skip
+    return tuple(jnp.where(live, a, b) for a, b in zip(new, ob, strict=True))
 
 
 def _step_lane(
@@ -317,6 +340,7 @@ def _step_lane(
         failure=held(info["failure"].astype(jnp.int32), c.failure),
         bad_action=c.bad_action | (live & bad),
         t_seg=held(t_seg, c.t_seg), straight=hist,
+        ob=None if c.ob is None else _step_ob(cfg, c.ob, info["clearance"], d, live),
     )  # fmt: skip
     return new, (obs, reward, term, info), tau[1:]
 
@@ -483,7 +507,8 @@ def simulate_group(
             recs.append(np.asarray(out["rec"]))  # (chunk, P, width)
         if not bool(np.asarray(carry.alive).any()):
             break
-    final = _Lane(*(None if name in ("s", "obs", "cs") else np.asarray(v)
+    final = _Lane(*(None if name in ("s", "obs", "cs") or v is None else
+                    tuple(map(np.asarray, v)) if name == "ob" else np.asarray(v)
                     for name, v in zip(_Lane._fields, carry, strict=True)))  # fmt: skip
     say(f"engine: {n_m * n_r} run(s) done in {done_steps} steps, "
         f"{time.perf_counter() - t_start:.1f} s with compilation")  # fmt: skip
@@ -510,6 +535,8 @@ def simulate_group(
             if spectral:
                 tqr = np.concatenate([t[:, m, r] for t in taus], axis=0)[:steps]
             metrics = _metrics(lane, steps, dt, scale, max_steps, tqr)
+            if final.ob is not None:  # only among obstacles (evaluation.obstacle_metrics)
+                metrics.update(_ob_metrics(final.ob, m, r, lane, dt, max_steps))
             meta = {
                 "seed": int(seeds[r]),
                 "terminated": lane["term"],
@@ -530,6 +557,20 @@ def simulate_group(
             row.append(LaneResult(metrics, meta, traj))
         out_rows.append(row)
     return out_rows
+
+
+def _ob_metrics(ob: tuple[np.ndarray, ...], m: int, r: int, lane: dict[str, Any], dt: float,
+                max_steps: int) -> dict[str, Any]:  # fmt: skip
+    """The obstacle metrics of lane (m, r) from its accumulators."""
+    from auvpf.evaluation.obstacle_metrics import run_obstacle_metrics
+    from auvpf.tasks.core import FAILURE_COLLISION
+
+    min_c, near, n_clear, s, comp = (x[m, r] for x in ob)
+    steps = lane["steps"]
+    interval = row_interval(dt, steps, max(max_steps, steps))
+    d2 = float(np.float64(s) - np.float64(comp))
+    return run_obstacle_metrics(lane["failure"] == FAILURE_COLLISION, float(min_c), int(near),
+                                int(n_clear), d2, interval)  # fmt: skip
 
 
 def _failure_reason(code: int) -> str:
@@ -871,6 +912,11 @@ def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> lis
             )  # fmt: skip
             if not spectral:
                 m["high_freq_power_share"] = m["caps_smoothness"] = None
+            oc = env.unwrapped.core.config.obstacles
+            if oc.active:  # the engine's obstacle metrics, from the table
+                from auvpf.evaluation.obstacle_metrics import trajectory_obstacle_metrics
+
+                m.update(trajectory_obstacle_metrics(tr, oc))
             meta = {k: tr.meta[k] for k in ("seed", "terminated", "truncated", "failure")}
             results.append(LaneResult(m, meta, tr if r in keep else None))
     finally:

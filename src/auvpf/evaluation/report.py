@@ -46,11 +46,23 @@ def metrics_table(controllers: Mapping[str, Mapping[str, Any]]) -> str:
     With several runs a cell reads ``mean [95 % bootstrap interval]``; the
     completion row counts the completed runs.
     """
+    from auvpf.evaluation.obstacle_metrics import OBSTACLE_METRIC_KEYS
+
     names = list(controllers)
     lines = ["| metric | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for key, label, fmt in METRIC_KEYS:
         cells = [_cell(controllers[n], key, fmt) for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if any("collisions" in controllers[n] for n in names):  # a scenario with obstacles
+        for key, label, fmt in OBSTACLE_METRIC_KEYS:
+            if key in ("collisions", "min_clearance_m"):  # the count; the smallest of the runs
+                runs = [len(controllers[n].get("runs") or {}) for n in names]
+                cells = [format_value(controllers[n].get(key), fmt) for n in names]
+                if key == "collisions":
+                    cells = [f"{c}/{k}" for c, k in zip(cells, runs, strict=True)]
+            else:
+                cells = [_cell(controllers[n], key, fmt) for n in names]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
     if any(isinstance(controllers[n].get("ended"), Mapping) for n in names):
         from auvpf.evaluation.engine import ended_text
 
