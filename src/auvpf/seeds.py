@@ -14,6 +14,8 @@ range                         used by       for
 ``SUITE_TEST``  3000 – 3099   ``suite:test``  reported only, never used to choose
 ``FAMILIES_VAL`` 4000 – 4099  ``suite:families-val``  every choice judged per family
 ``FAMILIES_TEST`` 5000 – 5199 ``suite:families-test`` reported per family, never used to choose
+``OBSTACLES_VAL`` 6000 – 6049 ``suite:obstacles-val``  every choice among obstacles (pid-avoid)
+``OBSTACLES_TEST`` 7000 – 7099 ``suite:obstacles-test`` reported only, never used to choose
 ============================  ============  =============================================
 
 The family suites give each path family (:data:`auvpf.tasks.families.FAMILIES`) a block of
@@ -32,6 +34,8 @@ __all__ = [
     "FAMILIES_VAL",
     "FAMILY_TEST_PATHS",
     "FAMILY_VAL_PATHS",
+    "OBSTACLES_TEST",
+    "OBSTACLES_VAL",
     "RANGES",
     "SHIP_VALIDATION",
     "SUITE_TEST",
@@ -46,6 +50,8 @@ SUITE_VAL = range(2000, 2050)
 SUITE_TEST = range(3000, 3100)
 FAMILIES_VAL = range(4000, 4100)
 FAMILIES_TEST = range(5000, 5200)
+OBSTACLES_VAL = range(6000, 6050)
+OBSTACLES_TEST = range(7000, 7100)
 FAMILY_VAL_PATHS = 10  # validation paths per family
 FAMILY_TEST_PATHS = 20  # test paths per family
 
@@ -58,4 +64,6 @@ RANGES: dict[str, range] = {
     "suite_test": SUITE_TEST,
     "families_val": FAMILIES_VAL,
     "families_test": FAMILIES_TEST,
+    "obstacles_val": OBSTACLES_VAL,
+    "obstacles_test": OBSTACLES_TEST,
 }

@@ -51,6 +51,9 @@ def test_pid_runs_into_a_sphere_on_its_path_and_past_one_beside_it(tmp_path):
     hit = run_policies(on, [pid], keep=[[0]])[0][0]
     assert ended_reason(hit.metrics, hit.meta) == "collision" and hit.metrics["collided"]
     assert hit.metrics["min_clearance_m"] < 1.0  # the default safety radius
+    # the run's scene travels with its trajectory (for Fig. 7 and the view)
+    assert hit.trajectory.meta["obstacles"] == {"spheres": [[80.0, 0.0, 30.0, 8.0]],
+                                                "cylinders": [], "seabed": None}  # fmt: skip
     pos = np.stack([hit.trajectory.columns[k] for k in ("x", "y", "z")], axis=1)
     clear = np.linalg.norm(pos - [80.0, 0.0, 30.0], axis=1) - 8.0
     assert hit.metrics["min_clearance_m"] == pytest.approx(clear.min(), abs=1e-3)

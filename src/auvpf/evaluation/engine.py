@@ -554,6 +554,11 @@ def simulate_group(
                     wp = None
                 traj = _trajectory(rec_all[:steps, kept[(m, r)]], lane, core, wp)
                 traj.meta.update(meta)
+                if states.obst is not None:  # the run's scene, for the figures and the view
+                    from auvpf.tasks.obstacles import scene_dict
+
+                    run_scene = jax.tree_util.tree_map(lambda x, r=r: x[r], states.obst)
+                    traj.meta["obstacles"] = scene_dict(run_scene)
             row.append(LaneResult(metrics, meta, traj))
         out_rows.append(row)
     return out_rows

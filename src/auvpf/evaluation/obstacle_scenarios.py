@@ -13,7 +13,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_obstacles", "scene_summary"]
+__all__ = ["add_obstacles", "obstacle_suite", "scene_summary"]
 
 
 def add_obstacles(scenario: Any, path: str | Path | None) -> Any:
@@ -54,3 +54,31 @@ def scene_summary(scenario: Any) -> dict[str, Any] | None:
     if scenario.obstacles_file is not None:
         out["file"] = scenario.obstacles_file
     return out
+
+
+def obstacle_suite(
+    name: str,
+    *,
+    seeds: int | None = None,
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_time_s: float = 3000.0,
+    vehicle: str | Path | None = None,
+) -> Any:
+    """``suite:obstacles-val`` / ``suite:obstacles-test``: multi-leg paths (the ``multileg``
+    generator) started on the path as a path file is, each with a scene of the ``mixed``
+    obstacle generator drawn around it (:mod:`auvpf.tasks.obstacle_generators`), from
+    the reset seeds of :data:`auvpf.seeds.OBSTACLES_VAL` / ``OBSTACLES_TEST``."""
+    from auvpf.evaluation.scenarios import OBSTACLE_SUITES, ON_PATH_START, Scenario, suite_config
+    from auvpf.tasks.obstacles import ObstacleConfig
+
+    first, count = OBSTACLE_SUITES[name]
+    n = count if seeds is None else seeds
+    if n > count:
+        raise ValueError(f"scenario {name!r} has {count} paths; --seeds {n} asks for more")
+    kwargs: dict[str, Any] = {"current": current} if any(current) else {}
+    if vehicle is not None:
+        kwargs["vehicle"] = str(vehicle)
+    cfg = suite_config("multileg", "path")
+    kwargs["config"] = cfg.replace(obstacles=ObstacleConfig(generator="mixed"))
+    runs = tuple((f"seed_{s}", s, dict(ON_PATH_START)) for s in range(first, first + n))
+    return Scenario(name, "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, current)

@@ -84,6 +84,11 @@ SUITES: dict[str, tuple[int, int]] = {
     "val": (seeds.SUITE_VAL.start, len(seeds.SUITE_VAL)),
     "test": (seeds.SUITE_TEST.start, len(seeds.SUITE_TEST)),
 }
+#: name -> (first reset seed, number of paths) of the obstacle suites (obstacle_scenarios)
+OBSTACLE_SUITES: dict[str, tuple[int, int]] = {
+    "suite:obstacles-val": (seeds.OBSTACLES_VAL.start, len(seeds.OBSTACLES_VAL)),
+    "suite:obstacles-test": (seeds.OBSTACLES_TEST.start, len(seeds.OBSTACLES_TEST)),
+}
 #: split -> (first reset seed of the family suites, paths per family)
 FAMILY_SPLITS: dict[str, tuple[int, int]] = {
     "val": (seeds.FAMILIES_VAL.start, seeds.FAMILY_VAL_PATHS),
@@ -270,6 +275,11 @@ def make_scenario(
         n = 10 if seeds is None else seeds
         runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
         return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+    if name in OBSTACLE_SUITES:
+        from auvpf.evaluation.obstacle_scenarios import obstacle_suite
+
+        return obstacle_suite(name, seeds=seeds, current=cur, max_time_s=max_time_s,
+                              vehicle=vehicle)  # fmt: skip
     if name.startswith("suite:") and name.removeprefix("suite:") not in SUITES:
         return family_suite(name, seeds=seeds, current=cur, max_time_s=max_time_s,
                             vehicle=vehicle)  # fmt: skip
@@ -324,9 +334,11 @@ def family_suite(
     displaced = body.endswith("-displaced")
     body = body.removesuffix("-displaced")
     fam, _, split = body.rpartition("-")
-    known = [f"suite:{k}" for k in SUITES] + [
-        f"suite:{f}-{s}[-displaced]" for f in ("families", *FAMILIES) for s in FAMILY_SPLITS
-    ]
+    known = (
+        [f"suite:{k}" for k in SUITES]
+        + list(OBSTACLE_SUITES)
+        + [f"suite:{f}-{s}[-displaced]" for f in ("families", *FAMILIES) for s in FAMILY_SPLITS]
+    )
     if split not in FAMILY_SPLITS or fam not in ("families", *FAMILIES):
         raise ValueError(f"scenario {name!r}: unknown suite (known: {', '.join(known)})")
     first, count = FAMILY_SPLITS[split]

@@ -88,6 +88,8 @@ OVERRIDE_FIELDS = ("psi", "theta", "u", "u_d")
 
 #: fold_in tag of the sonar noise's key (auvpf.tasks.sonar)
 _SONAR_KEY = 0x50AA
+#: fold_in tag of the generated obstacle scene's key (auvpf.tasks.obstacle_generators)
+_OBST_KEY = 0x0B57
 
 ATTITUDE_START = (0.0, 0.0, 50.0)  # [m] Part I has no path; the position only moves
 
@@ -252,6 +254,12 @@ class TaskCore:
             state = state._replace(lane=jnp.asarray(lane_vector(c), f32))
         if c.obstacles.active:
             obst = _obst.init_obstacles(c.obstacles)
+            if c.obstacles.generator is not None:  # a scene drawn around this episode's path
+                from auvpf.tasks.obstacle_generators import generate
+
+                n = jnp.asarray(wp.shape[0] if n_valid is None else n_valid, jnp.int32)
+                obst = generate(c.obstacles.generator, jax.random.fold_in(key, _OBST_KEY),
+                                wp.astype(f32), n, obst)  # fmt: skip
             if c.sonar.noise_m > 0:  # the sonar's noise: its own stream of the reset key
                 obst = obst._replace(key=_dist._pack_key(jax.random.fold_in(key, _SONAR_KEY)))
             state = state._replace(obst=obst)

@@ -43,6 +43,7 @@ __all__ = [
     "clearance",
     "cylinder_clearance",
     "init_obstacles",
+    "scene_dict",
     "sphere_clearance",
 ]
 
@@ -57,6 +58,10 @@ MAX_RADIUS = 1000.0
 MAX_COORDINATE = 1.0e5
 #: most slots of each kind (a padded array's rows)
 MAX_SLOTS = 256
+#: the scene generators of :mod:`auvpf.tasks.obstacle_generators` and the rows (spheres,
+#: cylinders) a generated scene takes, after the configured obstacles
+GENERATORS = ("sphere", "wall", "piles", "seabed", "mixed")
+GENERATOR_SLOTS = (1, 8)
 
 
 @dataclass(frozen=True)
@@ -74,18 +79,24 @@ class ObstacleConfig:
     """An episode ends as a ``collision`` when the vehicle's clearance to an obstacle's
     surface falls below this [m], in :data:`SAFETY_RADIUS_RANGE`."""
     slots: tuple[int, int] = (0, 0)
-    """Rows of the padded (spheres, cylinders) arrays: 0 = as many as given; more gives
+    """Rows of the padded (spheres, cylinders) arrays: 0 = as many as needed; more gives
     room for a scene drawn per episode (each at most :data:`MAX_SLOTS`)."""
+    generator: str | None = None
+    """A scene drawn per episode around its path and added to the configured obstacles
+    (:mod:`auvpf.tasks.obstacle_generators`: one of :data:`GENERATORS`), or None."""
 
     @property
     def active(self) -> bool:
         """Whether the task has obstacles (else the core skips this module)."""
-        return bool(self.spheres or self.cylinders or self.seabed is not None or any(self.slots))
+        given = self.spheres or self.cylinders or self.seabed is not None
+        return bool(given or any(self.slots) or self.generator is not None)
 
     @property
     def shape(self) -> tuple[int, int]:
-        """(sphere rows, cylinder rows) of the padded arrays."""
-        return (max(self.slots[0], len(self.spheres)), max(self.slots[1], len(self.cylinders)))
+        """(sphere rows, cylinder rows) of the padded arrays (the generated rows last)."""
+        gs, gc = GENERATOR_SLOTS if self.generator is not None else (0, 0)
+        return (max(self.slots[0], len(self.spheres) + gs),
+                max(self.slots[1], len(self.cylinders) + gc))  # fmt: skip
 
     def check(self, where: str = "task config") -> None:
         """Refuse a value out of range (ConfigError naming the entry, its index and field)."""
@@ -110,6 +121,9 @@ class ObstacleConfig:
             check_span(cyl[3:], f"{where}: obstacles.cylinders[{i}]")
         if self.seabed is not None:
             check_seabed(self.seabed, f"{where}: obstacles")
+        if self.generator is not None and self.generator not in GENERATORS:
+            raise ConfigError(f"{where}: obstacles.generator = {self.generator!r} (known: "
+                              f"{', '.join(GENERATORS)})")  # fmt: skip
         if len(self.slots) != 2 or not all(
             isinstance(k, int) and 0 <= k <= MAX_SLOTS for k in self.slots
         ):
@@ -176,6 +190,21 @@ def init_obstacles(oc: ObstacleConfig) -> ObstacleState:
         seabed=jnp.asarray(0.0 if oc.seabed is None else oc.seabed, f32),
         seabed_ok=jnp.asarray(oc.seabed is not None),
     )
+
+
+def scene_dict(o: ObstacleState) -> dict[str, Any]:
+    """The valid rows of one episode's scene as plain data (a recorded run's
+    ``meta["obstacles"]``): ``spheres`` [[n, e, d, R], ...], ``cylinders``
+    [[n, e, R, z0, z1], ...] and ``seabed`` (a depth or None) [m]."""
+    import numpy as np
+
+    sph = np.asarray(o.spheres, float)[np.asarray(o.sphere_ok, bool)]
+    cyl = np.asarray(o.cylinders, float)[np.asarray(o.cylinder_ok, bool)]
+    return {
+        "spheres": sph.tolist(),
+        "cylinders": cyl.tolist(),
+        "seabed": float(o.seabed) if bool(o.seabed_ok) else None,
+    }
 
 
 def sphere_clearance(p: Array, spheres: Array) -> Array:
