@@ -201,8 +201,6 @@ class Scenario:
             out["families"] = {p.family: len(p.runs) for p in self.parts}
         elif self.family is not None:
             out["family"] = self.family
-        from auvpf.evaluation.obstacle_scenarios import scene_summary
-
         scene = scene_summary(self)
         if scene is not None:  # only with obstacles: the obstacle-free description is as it was
             out["obstacles"] = scene
@@ -276,8 +274,6 @@ def make_scenario(
         runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
         return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
     if name in OBSTACLE_SUITES:
-        from auvpf.evaluation.obstacle_scenarios import obstacle_suite
-
         return obstacle_suite(name, seeds=seeds, current=cur, max_time_s=max_time_s,
                               vehicle=vehicle)  # fmt: skip
     if name.startswith("suite:") and name.removeprefix("suite:") not in SUITES:
@@ -366,3 +362,49 @@ def family_suite(
     runs_all = tuple(r for p in parts for r in p.runs)
     return Scenario(name, "auvpf/PathFollowing-v0", dict(parts[0].env_kwargs), runs_all,
                     max_time_s, cur, parts=tuple(parts))  # type: ignore[arg-type]  # fmt: skip
+
+
+def scene_summary(scenario: Any) -> dict[str, Any] | None:
+    """``{"spheres", "cylinders", "seabed_m", "safety_radius_m"}`` of the scenario's scene
+    (the obstacles of its task core), or None when it has none."""
+    oc = scenario.make_core().config.obstacles
+    if not oc.active:
+        return None
+    out: dict[str, Any] = {
+        "spheres": len(oc.spheres),
+        "cylinders": len(oc.cylinders),
+        "seabed_m": oc.seabed,
+        "safety_radius_m": oc.safety_radius,
+    }
+    if oc.generator is not None:  # a scene drawn per run (tasks.obstacle_generators)
+        out["generator"] = oc.generator
+    if scenario.obstacles_file is not None:
+        out["file"] = scenario.obstacles_file
+    return out
+
+
+def obstacle_suite(
+    name: str,
+    *,
+    seeds: int | None = None,
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_time_s: float = 3000.0,
+    vehicle: str | Path | None = None,
+) -> Any:
+    """``suite:obstacles-val`` / ``suite:obstacles-test``: multi-leg paths (the ``multileg``
+    generator) started on the path as a path file is, each with a scene of the ``mixed``
+    obstacle generator drawn around it (:mod:`auvpf.tasks.obstacle_generators`), from
+    the reset seeds of :data:`auvpf.seeds.OBSTACLES_VAL` / ``OBSTACLES_TEST``."""
+    from auvpf.tasks.obstacles import ObstacleConfig
+
+    first, count = OBSTACLE_SUITES[name]
+    n = count if seeds is None else seeds
+    if n > count:
+        raise ValueError(f"scenario {name!r} has {count} paths; --seeds {n} asks for more")
+    kwargs: dict[str, Any] = {"current": current} if any(current) else {}
+    if vehicle is not None:
+        kwargs["vehicle"] = str(vehicle)
+    cfg = suite_config("multileg", "path")
+    kwargs["config"] = cfg.replace(obstacles=ObstacleConfig(generator="mixed"))
+    runs = tuple((f"seed_{s}", s, dict(ON_PATH_START)) for s in range(first, first + n))
+    return Scenario(name, "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, current)
