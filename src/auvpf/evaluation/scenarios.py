@@ -84,6 +84,11 @@ SUITES: dict[str, tuple[int, int]] = {
     "val": (seeds.SUITE_VAL.start, len(seeds.SUITE_VAL)),
     "test": (seeds.SUITE_TEST.start, len(seeds.SUITE_TEST)),
 }
+#: name -> (first reset seed, number of paths) of the obstacle suites (obstacle_scenarios)
+OBSTACLE_SUITES: dict[str, tuple[int, int]] = {
+    "suite:obstacles-val": (seeds.OBSTACLES_VAL.start, len(seeds.OBSTACLES_VAL)),
+    "suite:obstacles-test": (seeds.OBSTACLES_TEST.start, len(seeds.OBSTACLES_TEST)),
+}
 #: split -> (first reset seed of the family suites, paths per family)
 FAMILY_SPLITS: dict[str, tuple[int, int]] = {
     "val": (seeds.FAMILIES_VAL.start, seeds.FAMILY_VAL_PATHS),
@@ -112,6 +117,8 @@ class Scenario:
     parts: tuple[Scenario, ...] = ()
     """A family suite: one scenario per family, whose runs are this one's in order (the
     engine runs each part on its own core); empty for any other scenario."""
+    obstacles_file: str | None = None
+    """The ``--obstacles`` file whose scene was added (``obstacle_scenarios.add_obstacles``)."""
 
     def run_families(self) -> list[str | None]:
         """The family of each run (None where the scenario has none)."""
@@ -194,6 +201,9 @@ class Scenario:
             out["families"] = {p.family: len(p.runs) for p in self.parts}
         elif self.family is not None:
             out["family"] = self.family
+        scene = scene_summary(self)
+        if scene is not None:  # only with obstacles: the obstacle-free description is as it was
+            out["obstacles"] = scene
         return out
 
 
@@ -263,6 +273,9 @@ def make_scenario(
         n = 10 if seeds is None else seeds
         runs = tuple((f"seed_{s}", s, None) for s in range(seed_start, seed_start + n))
         return Scenario("part2", "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, cur)  # type: ignore[arg-type]
+    if name in OBSTACLE_SUITES:
+        return obstacle_suite(name, seeds=seeds, current=cur, max_time_s=max_time_s,
+                              vehicle=vehicle)  # fmt: skip
     if name.startswith("suite:") and name.removeprefix("suite:") not in SUITES:
         return family_suite(name, seeds=seeds, current=cur, max_time_s=max_time_s,
                             vehicle=vehicle)  # fmt: skip
@@ -317,9 +330,11 @@ def family_suite(
     displaced = body.endswith("-displaced")
     body = body.removesuffix("-displaced")
     fam, _, split = body.rpartition("-")
-    known = [f"suite:{k}" for k in SUITES] + [
-        f"suite:{f}-{s}[-displaced]" for f in ("families", *FAMILIES) for s in FAMILY_SPLITS
-    ]
+    known = (
+        [f"suite:{k}" for k in SUITES]
+        + list(OBSTACLE_SUITES)
+        + [f"suite:{f}-{s}[-displaced]" for f in ("families", *FAMILIES) for s in FAMILY_SPLITS]
+    )
     if split not in FAMILY_SPLITS or fam not in ("families", *FAMILIES):
         raise ValueError(f"scenario {name!r}: unknown suite (known: {', '.join(known)})")
     first, count = FAMILY_SPLITS[split]
@@ -347,3 +362,49 @@ def family_suite(
     runs_all = tuple(r for p in parts for r in p.runs)
     return Scenario(name, "auvpf/PathFollowing-v0", dict(parts[0].env_kwargs), runs_all,
                     max_time_s, cur, parts=tuple(parts))  # type: ignore[arg-type]  # fmt: skip
+
+
+def scene_summary(scenario: Any) -> dict[str, Any] | None:
+    """``{"spheres", "cylinders", "seabed_m", "safety_radius_m"}`` of the scenario's scene
+    (the obstacles of its task core), or None when it has none."""
+    oc = scenario.make_core().config.obstacles
+    if not oc.active:
+        return None
+    out: dict[str, Any] = {
+        "spheres": len(oc.spheres),
+        "cylinders": len(oc.cylinders),
+        "seabed_m": oc.seabed,
+        "safety_radius_m": oc.safety_radius,
+    }
+    if oc.generator is not None:  # a scene drawn per run (tasks.obstacle_generators)
+        out["generator"] = oc.generator
+    if scenario.obstacles_file is not None:
+        out["file"] = scenario.obstacles_file
+    return out
+
+
+def obstacle_suite(
+    name: str,
+    *,
+    seeds: int | None = None,
+    current: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    max_time_s: float = 3000.0,
+    vehicle: str | Path | None = None,
+) -> Any:
+    """``suite:obstacles-val`` / ``suite:obstacles-test``: multi-leg paths (the ``multileg``
+    generator) started on the path as a path file is, each with a scene of the ``mixed``
+    obstacle generator drawn around it (:mod:`auvpf.tasks.obstacle_generators`), from
+    the reset seeds of :data:`auvpf.seeds.OBSTACLES_VAL` / ``OBSTACLES_TEST``."""
+    from auvpf.tasks.obstacles import ObstacleConfig
+
+    first, count = OBSTACLE_SUITES[name]
+    n = count if seeds is None else seeds
+    if n > count:
+        raise ValueError(f"scenario {name!r} has {count} paths; --seeds {n} asks for more")
+    kwargs: dict[str, Any] = {"current": current} if any(current) else {}
+    if vehicle is not None:
+        kwargs["vehicle"] = str(vehicle)
+    cfg = suite_config("multileg", "path")
+    kwargs["config"] = cfg.replace(obstacles=ObstacleConfig(generator="mixed"))
+    runs = tuple((f"seed_{s}", s, dict(ON_PATH_START)) for s in range(first, first + n))
+    return Scenario(name, "auvpf/PathFollowing-v0", kwargs, runs, max_time_s, current)
