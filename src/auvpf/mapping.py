@@ -164,7 +164,7 @@ def _check_values(cls: type, values: Mapping[str, Any], where: str, table: str) 
             if many
             else ("an integer" if is_int else "a number")
         )
-        for v in value if many else [value]:
+        for v in _flat(value) if many else [value]:
             if (
                 isinstance(v, bool)
                 or not isinstance(v, numbers.Real)
@@ -174,6 +174,16 @@ def _check_values(cls: type, values: Mapping[str, Any], where: str, table: str) 
             if v not in rng:
                 each = "each item " if many else ""
                 raise ConfigError(f"{start} is out of range: {each}must be {rng}")
+
+
+def _flat(value: Any) -> Any:
+    """The numbers of a (nested) list or tuple, in order (a tuple of tuples' range holds
+    for every number in it)."""
+    for v in value:
+        if isinstance(v, list | tuple):
+            yield from _flat(v)
+        else:
+            yield v
 
 
 def check_ranges(obj: Any, where: str, table: str = "", *, only: Any = None) -> None:

@@ -43,7 +43,7 @@ def test_gains_are_zero_or_positive_finite_numbers():
         PidGains().pitch_kp = 1.0  # type: ignore[misc]
     assert PidGains(surge_ki=0.0, heading_ki=0.5).surge_ki == 0.0  # 0 (and under 1) allowed
     for bad in (-1e-9, float("nan"), float("inf"), True, "1"):
-        with pytest.raises(ValueError, match="PID gain pitch_kd"):
+        with pytest.raises(ValueError, match="pitch_kd = "):
             PidGains(pitch_kd=bad)
 
 

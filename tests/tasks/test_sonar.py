@@ -154,7 +154,9 @@ def test_sonar_noise_perturbs_hits_only_and_is_reproducible():
 
 
 def test_sonar_config_refusals():
-    with pytest.raises(ConfigError, match=r"sonar.range_m = 0 must be in \[1, 500\] m"):
+    with pytest.raises(
+        ConfigError, match=r"sonar.range_m = 0 is out of range: must be in \[1, 500\] m"
+    ):
         TaskConfig(sonar=SonarConfig(range_m=0))
     with pytest.raises(ConfigError, match=r"sonar\.fov_deg"):
         TaskConfig(sonar=SonarConfig(fov_deg=(140.0, 200.0)))

@@ -33,7 +33,7 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from auvpf.mapping import ConfigError
+from auvpf.mapping import ConfigError, check_ranges, ranged
 
 __all__ = [
     "FAR",
@@ -68,17 +68,21 @@ GENERATOR_SLOTS = (1, 8)
 class ObstacleConfig:
     """The obstacles of a scenario (scenario, not controller, fields: docs/obstacles.md)."""
 
-    spheres: tuple[tuple[float, float, float, float], ...] = ()
+    spheres: tuple[tuple[float, float, float, float], ...] = ranged(
+        (), -MAX_COORDINATE, MAX_COORDINATE, unit="m"
+    )
     """Spheres as (n, e, d, R) [m]: centre north, east, depth, and radius > 0."""
-    cylinders: tuple[tuple[float, float, float, float, float], ...] = ()
+    cylinders: tuple[tuple[float, float, float, float, float], ...] = ranged(
+        (), -MAX_COORDINATE, MAX_COORDINATE, unit="m"
+    )
     """Vertical cylinders as (n, e, R, z0, z1) [m]: the axis's north and east, the
     radius > 0, and the depth span z0 < z1."""
-    seabed: float | None = None
+    seabed: float | None = ranged(None, 0.0, MAX_COORDINATE, unit="m", lo_open=True)
     """Depth of a flat seabed [m] (> 0), or None for none."""
-    safety_radius: float = 1.0
+    safety_radius: float = ranged(1.0, *SAFETY_RADIUS_RANGE, unit="m")
     """An episode ends as a ``collision`` when the vehicle's clearance to an obstacle's
     surface falls below this [m], in :data:`SAFETY_RADIUS_RANGE`."""
-    slots: tuple[int, int] = (0, 0)
+    slots: tuple[int, int] = ranged((0, 0), 0, MAX_SLOTS)
     """Rows of the padded (spheres, cylinders) arrays: 0 = as many as needed; more gives
     room for a scene drawn per episode (each at most :data:`MAX_SLOTS`)."""
     generator: str | None = None
@@ -99,13 +103,8 @@ class ObstacleConfig:
                 max(self.slots[1], len(self.cylinders) + gc))  # fmt: skip
 
     def check(self, where: str = "task config") -> None:
-        """Refuse a value out of range (ConfigError naming the entry, its index and field)."""
-        sr = self.safety_radius
-        lo, hi = SAFETY_RADIUS_RANGE
-        if not _number(sr) or not lo <= sr <= hi:
-            raise ConfigError(
-                f"{where}: obstacles.safety_radius = {sr!r} must be in [{lo:g}, {hi:g}] m"
-            )
+        """Refuse a value out of range (ConfigError naming the entry, its index and field):
+        each entry's shape and radius here, then the fields' declared ranges."""
         for i, sph in enumerate(self.spheres):
             if len(sph) != 4 or not all(_number(v) for v in sph):
                 raise ConfigError(f"{where}: obstacles.spheres[{i}] = {sph!r} must be 4 numbers "
@@ -124,11 +123,10 @@ class ObstacleConfig:
         if self.generator is not None and self.generator not in GENERATORS:
             raise ConfigError(f"{where}: obstacles.generator = {self.generator!r} (known: "
                               f"{', '.join(GENERATORS)})")  # fmt: skip
-        if len(self.slots) != 2 or not all(
-            isinstance(k, int) and 0 <= k <= MAX_SLOTS for k in self.slots
-        ):
+        if len(self.slots) != 2:
             raise ConfigError(f"{where}: obstacles.slots = {self.slots!r} must be two integers "
                               f"in [0, {MAX_SLOTS}]")  # fmt: skip
+        check_ranges(self, where, "obstacles")
 
 
 def _number(v: Any) -> bool:

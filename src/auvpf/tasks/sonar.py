@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from auvpf.mapping import ConfigError
+from auvpf.mapping import ConfigError, check_ranges, ranged
 from auvpf.tasks.obstacles import ObstacleState
 
 __all__ = [
@@ -61,31 +61,22 @@ SONAR_VARIANTS: dict[str, tuple[int, int]] = {}
 class SonarConfig:
     """The forward-looking sonar of the sonar observation variants (a controller field)."""
 
-    fov_deg: tuple[float, float] = (140.0, 140.0)
+    fov_deg: tuple[float, float] = ranged((140.0, 140.0), *FOV_RANGE, unit="deg")
     """Full (horizontal, vertical) field of view [deg], each in [1, 180]."""
-    range_m: float = 25.0
+    range_m: float = ranged(25.0, *RANGE_RANGE, unit="m")
     """Largest range [m], in [1, 500]; a miss reads this."""
-    rays: tuple[int, int] = (15, 15)
+    rays: tuple[int, int] = ranged((15, 15), *RAYS_RANGE)
     """Rays (rows, columns) of the grid, each in [1, 64], at least the pooled grid's."""
-    noise_m: float = 0.0
+    noise_m: float = ranged(0.0, *NOISE_RANGE, unit="m")
     """Standard deviation of the Gaussian noise of a hit's range [m], in [0, 10]."""
 
     def check(self, pooled: tuple[int, int] | None = None, where: str = "task config") -> None:
         """Refuse a field out of its range, or fewer rays than the ``pooled`` grid's cells."""
-        if len(self.fov_deg) != 2 or not all(_in(v, FOV_RANGE) for v in self.fov_deg):
-            raise ConfigError(f"{where}: sonar.fov_deg = {self.fov_deg!r} must be two angles "
-                              f"in [{FOV_RANGE[0]:g}, {FOV_RANGE[1]:g}] deg")  # fmt: skip
-        if not _in(self.range_m, RANGE_RANGE):
-            raise ConfigError(f"{where}: sonar.range_m = {self.range_m!r} must be in "
-                              f"[{RANGE_RANGE[0]:g}, {RANGE_RANGE[1]:g}] m")  # fmt: skip
-        if len(self.rays) != 2 or not all(
-            isinstance(n, int) and RAYS_RANGE[0] <= n <= RAYS_RANGE[1] for n in self.rays
-        ):
-            raise ConfigError(f"{where}: sonar.rays = {self.rays!r} must be two integers in "
-                              f"[{RAYS_RANGE[0]}, {RAYS_RANGE[1]}]")  # fmt: skip
-        if not _in(self.noise_m, NOISE_RANGE):
-            raise ConfigError(f"{where}: sonar.noise_m = {self.noise_m!r} must be in "
-                              f"[{NOISE_RANGE[0]:g}, {NOISE_RANGE[1]:g}] m")  # fmt: skip
+        for name in ("fov_deg", "rays"):
+            if len(getattr(self, name)) != 2:
+                raise ConfigError(f"{where}: sonar.{name} = {getattr(self, name)!r} must be "
+                                  "two values (horizontal, vertical)")  # fmt: skip
+        check_ranges(self, where, "sonar")
         if pooled is not None and any(n < p for n, p in zip(self.rays, pooled, strict=True)):
             raise ConfigError(f"{where}: sonar.rays = {self.rays!r} has fewer rays than the "
                               f"observation's pooled grid {pooled!r}")  # fmt: skip
