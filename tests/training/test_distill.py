@@ -30,7 +30,7 @@ SMALL_MPC = {"samples": 8, "horizon_s": 2.0, "knot_s": 1.0}
      ("hidden", ()), ("epochs", True)],
 )  # fmt: skip
 def test_config_refuses_bad_values_naming_the_field(field, value):
-    with pytest.raises(ValueError, match=f"distill option {field} = "):
+    with pytest.raises(ValueError, match=f"distill options: distill.{field} = "):
         DistillConfig(**{field: value})
 
 

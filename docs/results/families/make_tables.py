@@ -40,6 +40,13 @@ STUDIES = {
     ),
     "fa-val": ("Round FA on `suite:families-val` (nominal)", "pid"),
     "fa-val-current": ("Round FA on `suite:families-val` in the current", "pid-ilos"),
+    "dagger-val": ("Round DA/DE on `suite:families-val` (nominal)", "pid"),
+    "dagger-val-current": ("Round DA/DE on `suite:families-val` in the current", "pid-ilos"),
+    "dagger-test": ("Round DA/DE on `suite:families-test` (nominal; reported)", "pid"),
+    "dagger-test-current": (
+        "Round DA/DE on `suite:families-test` in the current (reported)",
+        "pid-ilos",
+    ),
 }
 
 
@@ -69,8 +76,13 @@ def _rows(study: str, folder: Path) -> list[dict[str, Any]]:
             rows.append({"study": study, "controller": name,
                          "family": path.rsplit("-seed_", 1)[0], "run": run,
                          "seed": seeds.get(path, ""),
-                         **{k: m.get(k) for k in COLUMNS[5:]}})  # fmt: skip
+                         **{k: _short(m.get(k)) for k in COLUMNS[5:]}})  # fmt: skip
     return rows
+
+
+def _short(v: Any) -> Any:
+    """A float to 6 significant digits (the tables print 3 decimals; the file stays small)."""
+    return float(f"{v:.6g}") if isinstance(v, float) else v
 
 
 def read_rows() -> list[dict[str, Any]]:

@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from auvpf.mapping import check_ranges, ranged
 from auvpf.mlp import forward
 
 __all__ = ["DISTILL_CONFIG", "DistillConfig", "distill", "fit", "label_rollouts", "retrain_command"]
@@ -61,59 +62,44 @@ DISTILL_CONFIG = "distill.json"
 
 @dataclass(frozen=True)
 class DistillConfig:
-    """Options of :func:`distill` (each checked in ``__post_init__``)."""
+    """Options of :func:`distill` (each number's range declared on its field)."""
 
-    residual: float = 0.3
+    residual: float = ranged(0.3, 0.0, 2.0, unit="action units")
     """Bound of the policy's correction of the base PID [action units]; 0: end to end."""
     observation: str = "invariant_tau_uqr_next"
     """The policy's observation (a registered variant; the next-leg preview by default:
     the MPC anticipates turns, so the policy needs to see them coming)."""
     generator: str = "families"
     """Path generator of the training episodes."""
-    on_path: float = 0.5
+    on_path: float = ranged(0.5, 0.0, 1.0)
     """Fraction of each iteration's lanes started on the path (the rest displaced)."""
-    lanes: int = 32
+    lanes: int = ranged(32, 1, 4096)
     """Episodes per iteration."""
-    steps: int = 1500
+    steps: int = ranged(1500, 10, 100_000)
     """Control steps per episode (0.1 s each)."""
-    iterations: int = 5
+    iterations: int = ranged(5, 1, 100)
     """DAgger iterations (the first is driven by the MPC alone)."""
-    beta: float = 0.5
+    beta: float = ranged(0.5, 0.0, 1.0)
     """Iteration i > 0 lets the MPC drive a fraction ``beta ** i`` of its lanes."""
-    hidden: tuple[int, ...] = (200, 100)
+    hidden: tuple[int, ...] = ranged((200, 100), 1, 65_536)
     """Hidden layer sizes of the policy MLP."""
-    epochs: int = 30
+    epochs: int = ranged(30, 1, 10_000)
     """Passes over the aggregated data per iteration."""
-    batch_size: int = 512
+    batch_size: int = ranged(512, 1, 1 << 20)
     """Samples per gradient step."""
-    learning_rate: float = 1e-3
+    learning_rate: float = ranged(1e-3, 0.0, 1.0, lo_open=True)
     """Adam's step size."""
     mirror: bool = True
     """Also store every step mirrored about the path's vertical plane."""
-    seed: int = 0
+    seed: int = ranged(0, 0, 2**31 - 1)
     """Seed of the episodes, the MPC's noise and the network."""
     mpc: dict[str, Any] = field(default_factory=dict)
     """Options of the expert MPC (:class:`~auvpf.control.mpc.MpcConfig` fields)."""
 
     def __post_init__(self) -> None:
-        checks = {
-            "residual": (0.0, 2.0), "on_path": (0.0, 1.0), "lanes": (1, 4096),
-            "steps": (10, 100_000), "iterations": (1, 100), "beta": (0.0, 1.0),
-            "epochs": (1, 10_000), "batch_size": (1, 1 << 20),
-            "learning_rate": (1e-7, 1.0), "seed": (0, 2**31 - 1),
-        }  # fmt: skip
-        for name, (lo, hi) in checks.items():
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or not (math.isfinite(v) and lo <= v <= hi)
-            ):
-                raise ValueError(f"distill option {name} = {v!r} must be in [{lo:g}, {hi:g}]")
-            if isinstance(lo, int) and not isinstance(v, int):
-                raise ValueError(f"distill option {name} = {v!r} must be an integer")
-        if not self.hidden or any(not isinstance(h, int) or h < 1 for h in self.hidden):
-            raise ValueError(f"distill option hidden = {self.hidden!r} must be positive ints")
+        check_ranges(self, "distill options", "distill")
+        if not self.hidden:
+            raise ValueError("distill options: distill.hidden = []: needs a hidden layer")
 
     def task_config(self, start_heading: str) -> Any:
         """The policy's task: plain LOS guidance, the residual bound, the observation."""
