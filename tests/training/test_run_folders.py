@@ -210,10 +210,12 @@ def test_training_stops_at_the_first_non_finite_loss_and_keeps_the_last_checkpoi
     tmp_path, capsys
 ):
     out = tmp_path / "nan"
-    # a reward weight of 1e30 gives rewards near float32's limit: their squared TD errors
-    # overflow, the critic loss is inf and every parameter NaN after one update
+    # a surge scale of 1e-30 m/s (inside its range, (0, 10]) makes the observed surge
+    # about 1e30: the critics' outputs and squared TD errors overflow float32, the critic
+    # loss is inf and every parameter NaN after one update (a reward weight of 1e30 did
+    # this before reward weights had ranges)
     rc = main(["train", "--out", str(out), "--part", "1", "--total-steps", "1000",
-               "--max-steps", "100", "--set", "task.reward={\"k3\": 1e30}",
+               "--max-steps", "100", "--set", "task.obs_max={\"u\": 1e-30}",
                "--set", "train.checkpoint_every=100", *TINY,
                "--set", "train.learning_starts=200"])  # fmt: skip
     assert rc == 2

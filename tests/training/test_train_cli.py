@@ -281,6 +281,7 @@ def test_a_plugin_variant_reaches_the_spawned_seeds_and_a_fresh_evaluation(tmp_p
         "--out",
         str(tmp_path / "ev"),
         "--no-figures",
+        "--save-trajectories",
     ]
     done = subprocess.run(ev, env=env, capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
