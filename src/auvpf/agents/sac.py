@@ -42,7 +42,7 @@ from jax import Array
 from auvpf.agents.config import AgentConfig
 from auvpf.agents.plain import dense_init, ensemble_apply, ensemble_init, mlp_hidden, mlp_init
 from auvpf.agents.replay import Batch
-from auvpf.agents.td3 import UpdateInfo, caps_terms
+from auvpf.agents.td3 import UpdateInfo, caps_terms, delayed_step
 
 __all__ = ["LOG_STD_MAX", "LOG_STD_MIN", "SAC", "SACState", "squashed_log_prob"]
 
@@ -210,22 +210,5 @@ class SAC:
             )  # fmt: skip
             return s, loss
 
-        def skip(s: SACState) -> tuple[SACState, Array]:
-            return s, jnp.float32(jnp.nan)
-
-        if c.policy_delay == 1:
-            state, actor_loss = actor_step(state)
-        else:
-            due = n_updates % c.policy_delay == 0
-            if seed_axis is None:
-                state, actor_loss = jax.lax.cond(due, actor_step, skip, state)
-            else:
-
-                def where_due(s: SACState) -> tuple[SACState, Array]:
-                    new, loss = actor_step(s)
-                    kept = jax.tree.map(lambda a, b: jnp.where(due, a, b), new, s)
-                    return kept, jnp.where(due, loss, jnp.float32(jnp.nan))
-
-                any_due = jax.lax.pmax(due.astype(jnp.int32), seed_axis) > 0
-                state, actor_loss = jax.lax.cond(any_due, where_due, skip, state)
+        state, actor_loss = delayed_step(actor_step, state, n_updates, c.policy_delay, seed_axis)
         return state, UpdateInfo(critic_loss=critic_loss, actor_loss=actor_loss, q_mean=q_mean)

@@ -36,7 +36,7 @@ from auvpf.agents.config import AgentConfig
 from auvpf.agents.networks import Actor, Critic, CriticEnsemble
 from auvpf.agents.replay import Batch
 
-__all__ = ["TD3", "AgentState", "UpdateInfo", "caps_terms"]
+__all__ = ["TD3", "AgentState", "UpdateInfo", "caps_terms", "delayed_step"]
 
 
 def caps_terms(act: Any, obs: Array, next_obs: Array, key: Array | None, sigma: float,
@@ -235,19 +235,30 @@ class TD3:
             )
             return s, loss
 
-        def skip(s: AgentState) -> tuple[AgentState, Array]:
-            return s, jnp.float32(jnp.nan)
-
-        due = n_updates % c.policy_delay == 0
-        if seed_axis is None:
-            state, actor_loss = jax.lax.cond(due, actor_step, skip, state)
-        else:
-
-            def where_due(s: AgentState) -> tuple[AgentState, Array]:
-                new, loss = actor_step(s)
-                kept = jax.tree.map(lambda a, b: jnp.where(due, a, b), new, s)
-                return kept, jnp.where(due, loss, jnp.float32(jnp.nan))
-
-            any_due = jax.lax.pmax(due.astype(jnp.int32), seed_axis) > 0
-            state, actor_loss = jax.lax.cond(any_due, where_due, skip, state)
+        state, actor_loss = delayed_step(actor_step, state, n_updates, c.policy_delay, seed_axis)
         return state, UpdateInfo(critic_loss=critic_loss, actor_loss=actor_loss, q_mean=q_mean)
+
+
+def delayed_step(
+    step: Any, state: Any, n_updates: Array, delay: int, seed_axis: str | None = None
+) -> tuple[Any, Array]:
+    """``step(state) -> (state, loss)`` on every ``delay``-th update (TD3's delayed actor
+    update), else ``(state, NaN)``. Under a vmap over seeds (``seed_axis``) the branch is
+    taken when any seed is due, and each seed keeps its own state where it is not."""
+
+    def skip(s: Any) -> tuple[Any, Array]:
+        return s, jnp.float32(jnp.nan)
+
+    if delay == 1:
+        return step(state)
+    due = n_updates % delay == 0
+    if seed_axis is None:
+        return jax.lax.cond(due, step, skip, state)
+
+    def where_due(s: Any) -> tuple[Any, Array]:
+        new, loss = step(s)
+        kept = jax.tree.map(lambda a, b: jnp.where(due, a, b), new, s)
+        return kept, jnp.where(due, loss, jnp.float32(jnp.nan))
+
+    any_due = jax.lax.pmax(due.astype(jnp.int32), seed_axis) > 0
+    return jax.lax.cond(any_due, where_due, skip, state)
