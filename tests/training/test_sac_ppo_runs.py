@@ -4,13 +4,8 @@ standardisation folded in), and short Part I runs learn."""
 
 from __future__ import annotations
 
-import csv
 import json
-import os
 import signal
-import subprocess
-import sys
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -43,55 +38,25 @@ KEEP = ("part", "episode", "global_step", "reward", "length", "success", "critic
         "actor_loss")  # fmt: skip
 
 
-def _env(tmp: Path) -> dict:
-    src = str(Path(__file__).resolve().parents[2] / "src")
-    return {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]),
-        "JAX_COMPILATION_CACHE_DIR": str(tmp / "jax-cache"),
-        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-        "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false",
-    }
-
-
-def _train(env, *args, fault=None):
-    e = {k: v for k, v in env.items() if k != "AUVPF_FAULT"}
-    if fault:
-        e["AUVPF_FAULT"] = fault
-    cmd = [sys.executable, "-m", "auvpf.cli", "train", *args]
-    return subprocess.run(cmd, env=e, capture_output=True, text=True, timeout=900)
-
-
-def _arrays(path):
-    with np.load(path) as d:
-        return {k: d[k] for k in d.files}
-
-
-def _rows(path):
-    with open(path, newline="") as fh:
-        return [[r[k] for k in KEEP] for r in csv.DictReader(fh)]
-
-
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
-def test_resume_after_a_kill_is_bit_for_bit(algo, tmp_path):
-    env = _env(tmp_path)
+def test_resume_after_a_kill_is_bit_for_bit(algo, tmp_path, train_cli):
     ref, run = tmp_path / "ref", tmp_path / "run"
     args = [*BUDGET, *COMMON, *TINY[algo]]
-    p = _train(env, "--out", str(ref), *args)
+    p = train_cli.run("--out", str(ref), *args)
     assert p.returncode == 0, p.stderr[-3000:]
-    p = _train(env, "--out", str(run), *args, fault="checkpoint-npz-write=4")
+    p = train_cli.run("--out", str(run), *args, fault="checkpoint-npz-write=4")
     assert p.returncode == -signal.SIGKILL, p.stderr[-3000:]
     assert json.loads((run / "checkpoint.json").read_text())["global_step"] == 768
-    p = _train(env, "--resume", str(run), "--quiet")
+    p = train_cli.run("--resume", str(run), "--quiet")
     assert p.returncode == 0, p.stderr[-3000:]
     assert "resuming from global step 768" in p.stderr
     meta = json.loads((ref / "checkpoint.json").read_text())
     assert meta["global_step"] == 2048
-    a, b = _arrays(ref / meta["arrays"]), _arrays(run / meta["arrays"])
+    a, b = train_cli.arrays(ref / meta["arrays"]), train_cli.arrays(run / meta["arrays"])
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
     assert a[".obs"].shape == (4, 10)
-    rows = _rows(run / "episodes.csv")
-    assert rows == _rows(ref / "episodes.csv")
+    rows = train_cli.rows(run / "episodes.csv", KEEP)
+    assert rows == train_cli.rows(ref / "episodes.csv", KEEP)
     assert len(rows) == meta["episode"] >= 4 * (512 // 150)
     assert sum(int(r[KEEP.index("length")]) for r in rows) + int(a[".ep_length"].sum()) == 2048
     assert all(np.isfinite(float(r[KEEP.index("critic_loss")])) for r in rows)
