@@ -34,6 +34,24 @@ def test_config_refuses_bad_values_naming_the_field(field, value):
         DistillConfig(**{field: value})
 
 
+def test_the_command_line_and_a_file_are_refused_naming_their_source(tmp_path):
+    from auvpf.cli.distill import distill_config
+
+    cfg = distill_config(None, ["lanes=2", "hidden=[16]", "residual=0", 'mpc={"samples": 8}'], 7)
+    got = (cfg.lanes, cfg.hidden, cfg.residual, cfg.mpc, cfg.seed)
+    assert got == (2, (16,), 0.0, {"samples": 8}, 7)
+    with pytest.raises(ValueError, match=r"^command line: unknown key 'distill.lane'"):
+        distill_config(None, ["lane=2"], 0)
+    with pytest.raises(ValueError, match=r"^command line: distill.lanes = 0 is out of range"):
+        distill_config(None, ["lanes=0"], 0)
+    f = tmp_path / "d.json"
+    f.write_text('{"epochs": 0}')
+    with pytest.raises(ValueError, match=rf"^{f}: distill.epochs = 0 is out of range"):
+        distill_config(str(f), [], 0)
+    f.write_text('{"epochs": 3}')
+    assert distill_config(str(f), ["epochs=4"], 0).epochs == 4  # the command line wins
+
+
 def test_mirror_flips_the_lateral_entries_and_the_yaw_torque():
     cfg = DistillConfig(observation="invariant_tau_uqr_next")
     names = ["u", "q", "r", "theta", "theta_e", "sin_psi_e", "cos_psi_e", "u_e",

@@ -12,44 +12,30 @@ __all__ = ["distill_config", "register", "run"]
 
 def distill_config(config: str | None, sets: list[str], seed: int) -> Any:
     """The :class:`~auvpf.training.distill.DistillConfig` of a JSON file's fields and
-    ``--set FIELD=VALUE`` items (each value JSON, or a plain string), and the seed."""
-    import dataclasses
-
+    ``--set FIELD=VALUE`` items (each value JSON, or a plain string), and the seed; each
+    refused in one line naming its source (the file, or the command line), the field
+    and the value (:func:`auvpf.mapping.dataclass_from_mapping`)."""
+    from auvpf.mapping import dataclass_from_mapping, read_value
     from auvpf.training.distill import DistillConfig
 
-    fields = {f.name for f in dataclasses.fields(DistillConfig)}
     values: dict[str, Any] = {}
     if config is not None:
         p = Path(config)
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
+            values = json.loads(p.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise FileNotFoundError(f"--config {p}: no such file") from None
         except (OSError, ValueError) as exc:
             raise ValueError(f"--config {p}: not a JSON file ({exc})") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"--config {p}: expected a mapping of distill options")
-        for k in data:
-            if k not in fields:
-                raise ValueError(f"--config {p}: unknown distill option {k!r} "
-                                 f"(known: {', '.join(sorted(fields))})")  # fmt: skip
-        values.update(data)
+        dataclass_from_mapping(DistillConfig, values, str(p), table="distill")
+    given: dict[str, Any] = {"seed": seed}
     for item in sets:
         key, eq, text = item.partition("=")
-        if not eq or key not in fields:
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE with FIELD one of "
-                             f"{', '.join(sorted(fields))}")  # fmt: skip
-        try:
-            values[key] = json.loads(text)
-        except ValueError:
-            values[key] = text
-    if "hidden" in values and isinstance(values["hidden"], list):
-        values["hidden"] = tuple(values["hidden"])
-    values["seed"] = seed
-    try:
-        return DistillConfig(**values)
-    except TypeError as exc:
-        raise ValueError(f"distill options: {exc}") from None
+        if not eq:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
+        given[key] = read_value(text)
+    return dataclass_from_mapping(DistillConfig, {**values, **given}, "command line",
+                                  table="distill")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
