@@ -83,16 +83,19 @@ def test_residual_control_is_mirror_symmetric():
         eta=jnp.array([50.0, 3.0, 22.0, 0.1, 0.3]),
         nu=jnp.array([1.4, 0.08, -0.02, 0.01, 0.05]),
         tau=jnp.array([4.0, 1.0, -2.0]),
-        base=jnp.array([[0.5, 0.2, -0.3], [0.1, 0.2, -0.4]]),
+        base=jnp.array([[0.5, 0.2, -0.3], [0.1, 0.2, -0.4], [1.0, 1.0, 1.0]]),
     )
     sign = jnp.asarray(ACTION_MIRROR)
+    # the integrators and the base action mirror as the actions do; the gate (row 2) is a
+    # factor on the bound, the same on both sides
+    base_sign = jnp.stack([sign, sign, jnp.ones(3)])
     flip5 = jnp.array([1.0, -1.0, 1.0, 1.0, -1.0])
-    m = s._replace(eta=s.eta * flip5, nu=s.nu * flip5, tau=s.tau * sign, base=s.base * sign)
+    m = s._replace(eta=s.eta * flip5, nu=s.nu * flip5, tau=s.tau * sign, base=s.base * base_sign)
     a = jnp.array([0.3, -0.2, 0.4])
     s1, o1, r1, *_ = core.step(s, a)
     m1, mo1, mr1, *_ = core.step(m, a * sign)
     np.testing.assert_allclose(np.asarray(m1.eta), np.asarray(s1.eta * flip5), atol=1e-5)
-    np.testing.assert_allclose(np.asarray(m1.base), np.asarray(s1.base * sign), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(m1.base), np.asarray(s1.base * base_sign), atol=1e-5)
     np.testing.assert_allclose(mo1, np.asarray(core.observation.mirror) * np.asarray(o1),
                                atol=1e-5)  # fmt: skip
     assert float(mr1) == pytest.approx(float(r1), rel=1e-5)
@@ -207,3 +210,61 @@ def test_a_policy_with_a_surge_bound_needs_an_env_with_it(tmp_path):
         check_compatible("rs", policy, make_core("fixed", cfg, waypoints=WP))
     check_compatible("rs", policy, make_core("fixed", cfg.replace(residual_surge=1.0),
                                              waypoints=WP))  # fmt: skip
+
+
+def _gated_state(core, x, psi):
+    """A reset of ``core`` moved to (x, 0, 20) on WP's first leg with heading ``psi``, at
+    rest in pitch, its residual base (and gate) recomputed there."""
+    s, _ = core.reset(jax.random.key(2))
+    s = s._replace(
+        eta=jnp.array([x, 0.0, 20.0, 0.0, psi], jnp.float32),
+        nu=jnp.array([1.5, 0.0, 0.0, 0.0, 0.0], jnp.float32),
+        segment=jnp.asarray(0, s.segment.dtype),
+    )
+    return core._start(s)[0]
+
+
+def test_the_straight_leg_gate_scales_the_bound_by_the_turn_demand():
+    """γ + (1 - γ) ρ by hand on WP's first leg (along x at 20 m; a 90° turn at x = 200):
+    mid-leg on the line, the LOS aims along it (ψ_d = 0, θ_d = 0), so ρ = |ψ| / χ_0; 5 m
+    before the corner ρ_end = (1 - 5 / D) min(1, (π/2) / χ_0); the applied action is the
+    base's plus bound × gate × action, clipped."""
+    r, gamma, chi0, d = 0.8, 0.25, 0.5, 20.0
+    cfg = TaskConfig(residual=r, residual_gate=gamma, turn_angle=chi0, turn_preview=d,
+                     filter_time_constant=0.0)  # fmt: skip
+    core = make_core("fixed", cfg, waypoints=WP)
+    mid = _gated_state(core, 100.0, 0.2)
+    want_mid = gamma + (1 - gamma) * (0.2 / chi0)  # 0.55
+    np.testing.assert_allclose(np.asarray(mid.base[2]), [want_mid] * 3, rtol=1e-5)
+    corner = _gated_state(core, 195.0, 0.0)
+    want_corner = gamma + (1 - gamma) * (1 - 5.0 / d) * 1.0  # 0.8125
+    np.testing.assert_allclose(np.asarray(corner.base[2]), [want_corner] * 3, rtol=1e-5)
+    a = jnp.array([0.5, -1.0, 0.75])
+    s1, *_ = core.step(mid, a)
+    want = np.clip(np.asarray(mid.base[1]) + r * want_mid * np.asarray(a), -1.0, 1.0)
+    lo, hi = np.asarray(core.vehicle.tau_min), np.asarray(core.vehicle.tau_max)
+    np.testing.assert_allclose(np.asarray(s1.tau), lo + 0.5 * (want + 1.0) * (hi - lo), atol=1e-5)
+
+
+def test_a_closed_gate_leaves_the_pid_alone_on_the_line():
+    """γ = 0 on the line, heading along it, far from a corner: ρ = 0, so any correction
+    is multiplied by 0 and the torques are the base PID's to the bit; without the gate
+    the same correction moves them."""
+    cfg = TaskConfig(residual=1.0, residual_gate=0.0, turn_preview=20.0, filter_time_constant=0.0)
+    core = make_core("fixed", cfg, waypoints=WP)
+    s = _gated_state(core, 100.0, 0.0)
+    assert np.asarray(s.base[2]).tolist() == [0.0, 0.0, 0.0]
+    big, zero = core.step(s, jnp.array([1.0, -1.0, 1.0]))[0], core.step(s, jnp.zeros(3))[0]
+    np.testing.assert_array_equal(np.asarray(big.tau), np.asarray(zero.tau))
+    open_core = make_core("fixed", cfg.replace(residual_gate=None, turn_preview=0.0), waypoints=WP)
+    s_open = _gated_state(open_core, 100.0, 0.0)
+    assert np.asarray(s_open.base[2]).tolist() == [1.0, 1.0, 1.0]
+    moved = open_core.step(s_open, jnp.array([1.0, -1.0, 1.0]))[0]
+    assert not np.allclose(np.asarray(moved.tau), np.asarray(zero.tau))
+
+
+def test_the_gate_needs_a_residual():
+    with pytest.raises(ConfigError, match=r"residual_gate = 0\.5 needs residual > 0"):
+        TaskConfig(residual_gate=0.5)
+    with pytest.raises(ConfigError, match=r"residual_gate"):
+        TaskConfig(residual=0.5, residual_gate=1.5)

@@ -94,20 +94,53 @@ def test_fit_recovers_a_known_map():
     assert err < 0.05
 
 
+def test_fit_ignores_what_its_weights_zero():
+    """Rows of weight 0 carry garbage labels; the weighted fit recovers the map from the
+    others, and an unweighted fit of the same rows does not."""
+    rng = np.random.default_rng(1)
+    a = np.asarray([[0.5, -0.3, 0.2], [0.2, 0.4, -0.6]], np.float32)
+    x = rng.uniform(-1, 1, (4096, 2)).astype(np.float32)
+    y = np.tanh(x @ a)
+    junk = x[:, 0] > 0.3  # a region of labels to ignore
+    y_bad = np.where(junk[:, None], 0.9, y).astype(np.float32)
+    w = np.where(junk[:, None], 0.0, 1.0).astype(np.float32) * np.ones((1, 3), np.float32)
+    cfg = DistillConfig(hidden=(32,), epochs=150, batch_size=256, learning_rate=3e-3)
+    from auvpf.mlp import forward
+
+    errs = []
+    for weights in (w, None):
+        layers = init_layers([2, 32, 3], jax.random.PRNGKey(1))
+        layers, _, _ = fit(layers, x, y_bad, cfg, jax.random.PRNGKey(2), weights=weights)
+        keep = ~junk
+        errs.append(np.abs(forward(layers, x[keep]) - y[keep]).max())
+    assert errs[0] < 0.05  # the rows it fits
+    assert errs[1] > 0.1  # the garbage pulls an unweighted fit off near the boundary
+
+
 @pytest.mark.slow
-def test_expert_labels_in_residual_units_apply_the_mpc_action():
-    """An episode driven by its residual labels (base PID + bound × label) follows the
-    same trajectory as one driven by the MPC's own action (end to end), while no
-    label is clipped: the label is the MPC's offset from the base PID over the bound."""
+@pytest.mark.parametrize("gate", [None, 0.6])
+def test_expert_labels_in_residual_units_apply_the_mpc_action(gate):
+    """An episode driven by its residual labels (base PID + bound × gate × label) follows
+    the same trajectory as one driven by the MPC's own action (end to end), while no
+    label is clipped: the label is the MPC's offset from the base PID over the (gated)
+    bound, and its weight the gate."""
     common = {"lanes": 2, "steps": 60, "mpc": SMALL_MPC, "generator": "lawnmower"}
-    res = _rollout_fn(DistillConfig(residual=0.5, **common), "path")
+    opts = {} if gate is None else {"residual_gate": gate, "turn_angle": 0.5,
+                                    "turn_preview": 20.0}  # fmt: skip
+    res = _rollout_fn(DistillConfig(residual=1.0, **opts, **common), "path")
     e2e = _rollout_fn(DistillConfig(residual=0.0, **common), "path")
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
     expert = np.ones(2, bool)
     zero = [(np.zeros((15, 3), np.float32), np.zeros(3, np.float32))]
-    o_r, lab_r, alive_r, err_r = (np.asarray(v) for v in res(zero, keys, expert))
-    o_e, lab_e, alive_e, err_e = (np.asarray(v) for v in e2e(zero, keys, expert))
+    o_r, lab_r, w_r, alive_r, err_r = (np.asarray(v) for v in res(zero, keys, expert))
+    o_e, lab_e, w_e, alive_e, err_e = (np.asarray(v) for v in e2e(zero, keys, expert))
     assert alive_r.all() and alive_e.all()
+    assert (w_e == 1.0).all()
+    if gate is None:
+        assert (w_r == 1.0).all()
+    else:  # between the floor and 1, and not constant: the demand moves it
+        assert w_r.min() >= gate - 1e-6 and w_r.max() <= 1.0 + 1e-6
+        assert w_r.max() - w_r.min() > 0.01
     assert np.abs(lab_r).max() < 1.0  # the premise: no label clipped
     assert np.abs(lab_r).max() > 0.01  # the MPC corrects the PID here
     np.testing.assert_allclose(err_r, err_e, atol=1e-3)
@@ -124,7 +157,7 @@ def test_learner_lanes_with_a_zero_correction_fly_the_base_pid():
     run = _rollout_fn(cfg, "path")
     keys = jax.random.split(jax.random.PRNGKey(4), 1)
     zero = [(np.zeros((15, 3), np.float32), np.zeros(3, np.float32))]
-    _, _, _, err_learn = (np.asarray(v) for v in run(zero, keys, np.zeros(1, bool)))
+    _, _, _, _, err_learn = (np.asarray(v) for v in run(zero, keys, np.zeros(1, bool)))
     # the same episode with the residual core's own zero action, step by step
     from auvpf.training.distill import _cores
 

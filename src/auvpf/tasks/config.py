@@ -44,7 +44,7 @@ __all__ = [
 #: and exported with them)
 CONTROLLER_FIELDS = (
     "observation", "theta_d_max", "guidance", "guidance_gain", "residual", "residual_surge",
-    "turn_speed", "turn_angle", "turn_preview", "waypoint_switching", "plugins",
+    "residual_gate", "turn_speed", "turn_angle", "turn_preview", "waypoint_switching", "plugins",
     "lookahead", "filter_time_constant", "filter_surge", "obs_max", "sonar",
 )  # fmt: skip
 
@@ -210,6 +210,13 @@ class TaskConfig:
     (the default) = ``residual``, the bound of all three channels. Only with ``residual``
     > 0. A wider surge bound lets the correction change the speed, which sets the error
     of a turn at the torque limits (docs/model.md, *Residual control*)."""
+    residual_gate: float | None = ranged(None, 0.0, 1.0, why="the straight-leg floor γ, or unset")
+    """Residual control's straight-leg gate: ``None`` (the default) = the bound holds
+    everywhere; γ in [0, 1] = the bound is multiplied by ``γ + (1 - γ) ρ``, with the turn
+    demand ρ in [0, 1] (``turn_angle`` χ_0 and ``turn_preview`` D, as in *Slowing for
+    turns*) on the errors the controller sees, so that the correction fades to γ times its
+    bound on a straight leg flown on the path and opens fully in a turn or when far off it
+    (docs/model.md, *Residual control*). Only with ``residual`` > 0."""
     turn_speed: float | None = ranged(
         None, 0.0, 1.0, lo_open=True, why="a fraction of u_d, or unset"
     )
@@ -295,11 +302,17 @@ class TaskConfig:
                 f"task config: residual_surge = {self.residual_surge!r} needs residual > 0 "
                 "(it bounds a residual correction)"
             )
+        if self.residual_gate is not None and self.residual == 0:
+            raise ConfigError(
+                f"task config: residual_gate = {self.residual_gate!r} needs residual > 0 "
+                "(it gates a residual correction)"
+            )
         a, d = self.turn_angle, self.turn_preview
-        if self.turn_speed is None and (a != 1.0 or d != 0.0):
+        if self.turn_speed is None and self.residual_gate is None and (a != 1.0 or d != 0.0):
             name, v = ("turn_angle", a) if a != 1.0 else ("turn_preview", d)
             raise ConfigError(
-                f"task config: {name} = {v!r} needs turn_speed (it shapes the speed schedule)"
+                f"task config: {name} = {v!r} needs turn_speed or residual_gate (it shapes "
+                "the turn demand of the speed schedule or of the residual's gate)"
             )
         if not isinstance(self.terminate_at_surface, bool):
             raise ConfigError(

@@ -122,7 +122,7 @@ class EnvState(NamedTuple):
     psi_target: Array  # () attitude task: desired heading [rad]
     dist: Any = None  # DisturbanceState when a disturbance model is on (else None: no leaves)
     guide: Any = None  # (2,) ILOS integrals / ALOS crab estimates (else None: no leaves)
-    base: Any = None  # (2, 3) residual mode: the PID's integrators; its action now (else None)
+    base: Any = None  # (3, 3) residual mode: the PID's integrators, its action, the gate
     lane: Any = None  # (4,) a lane-guidance core's LANE_FIELDS of this episode (else None)
     obst: Any = None  # ObstacleState when the task has obstacles (else None: no leaves)
 
@@ -271,9 +271,9 @@ class TaskCore:
             return state, self.observe(state)
         # residual control: the base PID's first step on the observation's own errors
         m = self.measured(state)
-        theta_e, psi_e, u_e, *_ = self._errors(m)
-        f32 = jnp.float32
-        state = state._replace(base=self._pid_base(m, jnp.zeros(3, f32), theta_e, psi_e, u_e))
+        theta_e, psi_e, u_e, _, _, g = self._errors(m)
+        zero = jnp.zeros(3, jnp.float32)
+        state = state._replace(base=self._pid_base(m, zero, theta_e, psi_e, u_e, g))
         return state, self._obs(m, theta_e, psi_e, u_e)
 
     def with_lane(self, state: EnvState, lane: Array) -> tuple[EnvState, Array]:
@@ -325,7 +325,17 @@ class TaskCore:
 
     def turn_speed(self, s: EnvState, theta_e: Array, psi_e: Array, g: Any) -> Array:
         """The desired speed under ``TaskConfig.turn_speed`` (docs/model.md, *Slowing for
-        turns*): ``u_d (1 - (1 - f) ρ)`` with the turn demand
+        turns*): ``u_d (1 - (1 - f) ρ)`` with the turn demand ρ of :meth:`turn_demand`."""
+        if self.lane_guidance:  # the episode's value (lane_vector); no schedule slows by 0
+            slowing = s.lane[1]
+        else:  # 1 - f in Python: the float32 constant of the product is that of a lane
+            slowing = 1.0 - self.config.turn_speed
+        rho = self.turn_demand(s, theta_e, psi_e, g)
+        return (s.u_d * (1.0 - slowing * rho)).astype(s.u_d.dtype)
+
+    def turn_demand(self, s: EnvState, theta_e: Array, psi_e: Array, g: Any) -> Array:
+        """The turn demand ρ in [0, 1] of ``TaskConfig.turn_speed`` and
+        ``TaskConfig.residual_gate`` (docs/model.md, *Slowing for turns*):
         ``ρ = max(min(1, max(|ψ_e|, |θ_e|) / χ_0), ρ_end, ρ_start)``; for D > 0 the two
         corners of the active leg add ``ρ_end = (1 - min(1, (L - s) / D)) min(1, α_end / χ_0)``
         and ``ρ_start = (1 - min(1, max(s, 0) / D)) min(1, α_start / χ_0)``, with s the
@@ -334,14 +344,13 @@ class TaskCore:
         are the guidance's own (``g``, :func:`~auvpf.guidance.los.los_guidance` of ``s``)."""
         c = self.config
         dtype = s.u_d.dtype
-        if self.lane_guidance:  # the episode's values (lane_vector); no schedule slows by 0
-            slowing, turn_angle, preview = s.lane[1], s.lane[2], s.lane[3]
+        if self.lane_guidance:  # the episode's values (lane_vector)
+            turn_angle, preview = s.lane[2], s.lane[3]
             # XLA divides by a constant as a product with its float32 reciprocal: so do the
             # lanes, and a lane's run is its task's to the bit
             over = lambda x, v: x * (1.0 / v)  # noqa: E731
         else:
-            # 1 - f in Python: the float32 constant of the product below is that of a lane
-            slowing, turn_angle, preview = 1.0 - c.turn_speed, c.turn_angle, c.turn_preview
+            turn_angle, preview = c.turn_angle, c.turn_preview
             over = lambda x, v: x / v  # noqa: E731
         chi = jnp.maximum(jnp.abs(psi_e), jnp.abs(theta_e)).astype(dtype)
         rho = jnp.minimum(1.0, over(chi, turn_angle))
@@ -362,7 +371,7 @@ class TaskCore:
                 if self.lane_guidance:
                     demand = jnp.where(on, demand, 0.0)
                 rho = jnp.maximum(rho, demand.astype(dtype))
-        return (s.u_d * (1.0 - slowing * rho)).astype(dtype)
+        return rho
 
     def _advance_guidance(self, s: EnvState, ns: EnvState, m: EnvState) -> Array:
         """The ILOS / ALOS state after a step: zero on a new segment, then one Euler step
@@ -410,22 +419,37 @@ class TaskCore:
 
     # ------------------------------------------------------------------ residual control
     def _pid_base(
-        self, m: EnvState, integral: Array, theta_e: Array, psi_e: Array, u_e: Array
+        self, m: EnvState, integral: Array, theta_e: Array, psi_e: Array, u_e: Array, g: Any
     ) -> Array:
-        """(2, 3): the base PID's integrators after a step on the measured state ``m`` and
-        its errors, and its action for them (``TaskConfig.residual``; docs/model.md)."""
+        """(3, 3): the base PID's integrators after a step on the measured state ``m`` and
+        its errors, its action for them (``TaskConfig.residual``; docs/model.md), and the
+        straight-leg gate of the correction's bound on each channel (:meth:`residual_gate`)."""
         f32 = jnp.float32
         params = jnp.asarray(pid_params(PidGains()), f32)
         lo = jnp.asarray(self.vehicle.tau_min, f32)
         hi = jnp.asarray(self.vehicle.tau_max, f32)
         action, integral = pid_step(params, m.nu[0], m.nu[3], m.nu[4], theta_e, psi_e, u_e,
                                     integral, lo, hi, self.config.dt)  # fmt: skip
-        return jnp.stack([integral, action]).astype(f32)
+        gate = jnp.broadcast_to(self.residual_gate(m, theta_e, psi_e, g), (3,))
+        return jnp.stack([integral, action, gate]).astype(f32)
+
+    def residual_gate(self, m: EnvState, theta_e: Array, psi_e: Array, g: Any) -> Array:
+        """The factor on the residual correction's bound: 1 without
+        ``TaskConfig.residual_gate``; with it, ``γ + (1 - γ) ρ``, the turn demand ρ of
+        :meth:`turn_demand` on what the sensors report, so that the correction fades to
+        γ times its bound on a straight leg flown on the path (docs/model.md, *Residual
+        control*)."""
+        floor = self.config.residual_gate
+        if floor is None or g is None:
+            return jnp.float32(1.0)
+        rho = self.turn_demand(m, theta_e, psi_e, g).astype(jnp.float32)
+        return floor + (1.0 - floor) * rho
 
     def applied_action(self, s: EnvState, action: Array) -> Array:
         """The action the actuators get: ``action`` itself (eq. 12 clips it), or in residual
         mode the base PID's action plus the bound times ``action`` (each clipped to
-        [-1, 1]); the bound is ``residual`` on every channel, or ``residual_surge`` on τ_u."""
+        [-1, 1]); the bound is ``residual`` on every channel, or ``residual_surge`` on τ_u,
+        times the straight-leg gate (:meth:`residual_gate`) where one is configured."""
         c = self.config
         if c.residual == 0:
             return action
@@ -434,6 +458,8 @@ class TaskCore:
             bound = jnp.float32(c.residual)
         else:
             bound = jnp.asarray([c.residual_surge, c.residual, c.residual], jnp.float32)
+        if c.residual_gate is not None:
+            bound = bound * s.base[2]
         return jnp.clip(s.base[1] + bound * a, -1.0, 1.0)
 
     # ------------------------------------------------------------------ actions
@@ -545,12 +571,12 @@ class TaskCore:
             ns, m = ns._replace(guide=guide), m._replace(guide=guide)
         theta_e, psi_e, u_e, theta_d, psi_d, g = self._errors(ns)  # true errors
         if c.disturbance.noise is None:
-            seen = (theta_e, psi_e, u_e)
+            seen, g_seen = (theta_e, psi_e, u_e), g
         else:  # the measured state and its errors
-            seen = self._errors(m)[:3]
+            *seen, _, _, g_seen = self._errors(m)
         obs = self._obs(m, *seen)
         if c.residual > 0:  # the base PID acts on what the sensors report, as a policy does
-            ns = ns._replace(base=self._pid_base(m, s.base[0], *seen))
+            ns = ns._replace(base=self._pid_base(m, s.base[0], *seen, g_seen))
         return ns, obs, (theta_e, psi_e, u_e, theta_d, psi_d), g
 
     def _failure(self, ns: EnvState, clear: Array | None = None) -> Array:

@@ -66,6 +66,13 @@ class DistillConfig:
 
     residual: float = ranged(0.3, 0.0, 2.0, unit="action units")
     """Bound of the policy's correction of the base PID [action units]; 0: end to end."""
+    residual_gate: float | None = ranged(None, 0.0, 1.0, why="the straight-leg floor γ, or unset")
+    """The bound's straight-leg gate (:attr:`TaskConfig.residual_gate`): ``None`` = none;
+    γ = the correction fades to γ times its bound where the turn demand is 0."""
+    turn_angle: float = ranged(1.0, 0.0, math.pi, unit="rad", lo_open=True)
+    """χ_0 of the gate's turn demand (:attr:`TaskConfig.turn_angle`); only with a gate."""
+    turn_preview: float = ranged(0.0, 0.0, 1000.0, unit="m")
+    """D of the gate's turn demand (:attr:`TaskConfig.turn_preview`); only with a gate."""
     observation: str = "invariant_tau_uqr_next"
     """The policy's observation (a registered variant; the next-leg preview by default:
     the MPC anticipates turns, so the policy needs to see them coming)."""
@@ -108,6 +115,9 @@ class DistillConfig:
         return TaskConfig(
             observation=self.observation,
             residual=self.residual,
+            residual_gate=self.residual_gate,
+            turn_angle=self.turn_angle,
+            turn_preview=self.turn_preview,
             max_steps=self.steps,
             paths=PathConfig(generator=self.generator, start_heading=start_heading),
         )
@@ -118,7 +128,8 @@ def _cores(cfg: DistillConfig, start_heading: str) -> tuple[Any, Any]:
     from auvpf.tasks.core import make_core
 
     task = cfg.task_config(start_heading)
-    plant = dataclasses.replace(task, residual=0.0)
+    plant = dataclasses.replace(task, residual=0.0, residual_gate=None, turn_angle=1.0,
+                                turn_preview=0.0)  # fmt: skip
     return make_core("path", task), make_core("path", plant)
 
 
@@ -132,20 +143,22 @@ def label_rollouts(
     """Run one batch of episodes (module docstring, step 1) and label every step.
 
     ``expert`` is a (lanes,) bool array: which lanes the MPC drives (the rest: the
-    policy of ``layers``). Returns ``(obs (n, d), labels (n, 3), stats)`` of the steps
-    taken before each episode ended, and the path-error RMS over the driven steps.
+    policy of ``layers``). Returns ``(obs (n, d), labels (n, 3), weights (n, 3), stats)``
+    of the steps taken before each episode ended, and the path-error RMS over the driven
+    steps. A weight is the step's gate on each channel (1 without a gate): a label's
+    error costs its gate times as much torque.
     """
     run = _rollout_fn(cfg, start_heading)
     params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in layers]
     keys = jax.random.split(key, len(expert))
-    o, lab, alive, err = (np.asarray(x) for x in run(params, keys, jnp.asarray(expert)))
+    o, lab, wt, alive, err = (np.asarray(x) for x in run(params, keys, jnp.asarray(expert)))
     n_alive = alive.sum(axis=1)
     stats = {
         "steps": int(alive.sum()),
         "ran_to_the_end": float(np.mean(n_alive == cfg.steps)),
         "path_error_rms_m": float(np.sqrt(np.sum(err**2 * alive) / max(1, alive.sum()))),
     }
-    return o[alive], lab[alive], stats
+    return o[alive], lab[alive], wt[alive], stats
 
 
 _ROLLOUTS: dict[tuple, Any] = {}
@@ -155,13 +168,15 @@ def _rollout_fn(cfg: DistillConfig, start_heading: str) -> Any:
     """The jitted, vmapped episode of ``label_rollouts`` (cached per task and MPC)."""
     from auvpf.control.mpc import MpcConfig, MpcPolicy
 
-    cache_key = (cfg.residual, cfg.observation, cfg.generator, cfg.steps,
+    cache_key = (cfg.residual, cfg.residual_gate, cfg.turn_angle, cfg.turn_preview,
+                 cfg.observation, cfg.generator, cfg.steps,
                  json.dumps(cfg.mpc, sort_keys=True), start_heading)  # fmt: skip
     if cache_key in _ROLLOUTS:
         return _ROLLOUTS[cache_key]
     core, plant = _cores(cfg, start_heading)
     mpc_fn, mpc_params = MpcPolicy(MpcConfig(**cfg.mpc), core.config.dt).functional()
     bound = jnp.float32(cfg.residual)
+    gated = cfg.residual > 0 and cfg.residual_gate is not None
     on_path = start_heading == "path"
 
     def lane(params: Any, k: Any, drive_expert: Any) -> tuple[Any, ...]:
@@ -176,14 +191,16 @@ def _rollout_fn(cfg: DistillConfig, start_heading: str) -> Any:
             s, obs, ms, done = carry
             env = s._replace(base=None) if cfg.residual > 0 else s
             a_mpc, ms2 = mpc_fn.apply(mpc_params, obs, ms, env, plant)
-            if cfg.residual > 0:
-                label = jnp.clip((a_mpc - s.base[1]) / bound, -1.0, 1.0)
+            if cfg.residual > 0:  # in units of the (gated) bound; the gate weighs the fit
+                weight = s.base[2] if gated else jnp.ones(3, jnp.float32)
+                scale = bound * jnp.maximum(weight, 1e-6)
+                label = jnp.clip((a_mpc - s.base[1]) / scale, -1.0, 1.0)
             else:
-                label = a_mpc
+                label, weight = a_mpc, jnp.ones(3, jnp.float32)
             mine = forward(params, obs, xp=jnp)
             action = jnp.where(drive_expert, label, mine)
             ns, nobs, _, term, trunc, info = core.step(s, action)
-            out = (obs, label, ~done, jnp.where(done, 0.0, info["path_error"]))
+            out = (obs, label, weight, ~done, jnp.where(done, 0.0, info["path_error"]))
             carry2 = _freeze(done, (s, obs, ms), (ns, nobs, ms2))
             return (*carry2, done | term | trunc), out
 
@@ -217,10 +234,11 @@ def init_layers(sizes: list[int], key: Any) -> list[tuple[np.ndarray, np.ndarray
 
 def fit(
     layers: list, obs: np.ndarray, lab: np.ndarray, cfg: DistillConfig, key: Any,
-    opt_state: Any = None,
+    opt_state: Any = None, weights: np.ndarray | None = None,
 ) -> tuple[list, Any, float]:  # fmt: skip
     """``cfg.epochs`` passes of Adam on the mean squared error of ``forward(obs)`` against
-    ``lab``; returns ``(layers, optimiser state, last epoch's mean loss)``."""
+    ``lab`` (each entry's error times its ``weights`` entry, where given); returns
+    ``(layers, optimiser state, last epoch's mean loss)``."""
     opt = optax.adam(cfg.learning_rate)
     params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in layers]
     opt_state = opt.init(params) if opt_state is None else opt_state
@@ -228,9 +246,11 @@ def fit(
     bs = min(cfg.batch_size, n)
     n_batches = n // bs
     x_all, y_all = jnp.asarray(obs), jnp.asarray(lab)
+    w_all = None if weights is None else jnp.asarray(weights, jnp.float32)
 
-    def loss_fn(p: Any, x: Any, y: Any) -> Any:
-        return jnp.mean((forward(p, x, xp=jnp) - y) ** 2)
+    def loss_fn(p: Any, x: Any, y: Any, w: Any) -> Any:
+        err = forward(p, x, xp=jnp) - y
+        return jnp.mean(err**2 if w is None else (w * err) ** 2)
 
     @jax.jit
     def epoch(p: Any, st: Any, k: Any) -> tuple[Any, Any, Any]:
@@ -238,7 +258,8 @@ def fit(
 
         def step(c: Any, i: Any) -> tuple[Any, Any]:
             p, st = c
-            loss, g = jax.value_and_grad(loss_fn)(p, x_all[i], y_all[i])
+            w = None if w_all is None else w_all[i]
+            loss, g = jax.value_and_grad(loss_fn)(p, x_all[i], y_all[i], w)
             upd, st = opt.update(g, st, p)
             return (optax.apply_updates(p, upd), st), loss
 
@@ -265,6 +286,8 @@ def distill(cfg: DistillConfig, out: str | Path, log: Any = print) -> Path:
     layers = init_layers(sizes, jax.random.fold_in(root, 10_000))
     data_o: list[np.ndarray] = []
     data_l: list[np.ndarray] = []
+    data_w: list[np.ndarray] = []
+    gated = cfg.residual > 0 and cfg.residual_gate is not None
     opt_state = None
     rows = []
     n_on = round(cfg.lanes * cfg.on_path)
@@ -281,17 +304,20 @@ def distill(cfg: DistillConfig, out: str | Path, log: Any = print) -> Path:
             sub = dataclasses.replace(cfg, lanes=n)
             kd, ke = jax.random.split(jax.random.fold_in(k_it, j))
             expert = np.asarray(jax.random.uniform(ke, (n,)) < frac) if it else np.ones(n, bool)
-            o, lab, st = label_rollouts(sub, heading, layers, kd, expert)
+            o, lab, wt, st = label_rollouts(sub, heading, layers, kd, expert)
             stats_it.append((heading, st))
-            if cfg.mirror:
+            if cfg.mirror:  # the gate is the same on both sides
                 o, lab = _mirror(cfg, o, lab)
+                wt = np.concatenate([wt, wt])
             data_o.append(o)
             data_l.append(lab)
+            data_w.append(wt)
             total += st["steps"]
         obs = np.concatenate(data_o)
         lab = np.concatenate(data_l)
+        wts = np.concatenate(data_w) if gated else None
         layers, opt_state, loss = fit(layers, obs, lab, cfg, jax.random.fold_in(k_it, 99),
-                                      opt_state)  # fmt: skip
+                                      opt_state, wts)  # fmt: skip
         meta = policy_metadata("distill-mpc", "jax", core, "path", {
             "part": 2, "seed": cfg.seed, "global_step": total,
             "hyperparameters": _jsonable(dataclasses.asdict(cfg)),
