@@ -80,7 +80,8 @@ _fault_hits: dict[str, int] = {}
 #: points ``F-write`` and ``F-commit``
 FAULT_POINTS = (
     *(f"{f}-{stage}" for f in ("checkpoint-npz", "checkpoint-json", "checkpoint-prev",
-                               "policy-npz", "policy-json") for stage in ("write", "commit")),
+                               "policy-npz", "policy-json", "distill-iteration")
+      for stage in ("write", "commit")),
     "chunk", "export", "log-row", "output-swap", "sweep-trial", "validation-row",
 )  # fmt: skip
 

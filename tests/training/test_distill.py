@@ -34,6 +34,31 @@ def test_config_refuses_bad_values_naming_the_field(field, value):
         DistillConfig(**{field: value})
 
 
+def test_task_fields_reach_both_cores_and_own_fields_are_refused():
+    """``task`` sets the episodes' guidance and disturbances for the policy's core and
+    the expert's alike; a field with an option of its own, or a bad value, is refused
+    naming it."""
+    from auvpf.training.distill import _cores
+
+    cfg = DistillConfig(residual=1.0, residual_gate=0.0, turn_angle=0.5, turn_preview=20.0,
+                        task={"guidance": "ilos", "guidance_gain": 0.1,
+                              "disturbance": {"current": {"speed": [0.0, 0.5]}}})  # fmt: skip
+    core, plant = _cores(cfg, "path")
+    for c in (core, plant):
+        assert (c.config.guidance, c.config.guidance_gain) == ("ilos", 0.1)
+        assert c.config.disturbance.current.speed == (0.0, 0.5)
+        assert c.config.paths.generator == "families"
+    assert (core.config.residual, core.config.residual_gate) == (1.0, 0.0)
+    assert (plant.config.residual, plant.config.residual_gate) == (0.0, None)
+    assert (core.config.turn_angle, plant.config.turn_angle) == (0.5, 1.0)
+    with pytest.raises(ValueError, match=r"distill\.task\.residual: set by distill's own option"):
+        DistillConfig(task={"residual": 0.5})
+    with pytest.raises(ValueError, match=r"distill\.task\.guidance_gain = -1\.0 is out of range"):
+        DistillConfig(task={"guidance_gain": -1.0})
+    with pytest.raises(ValueError, match=r"unknown key 'distill\.task\.nope'"):
+        DistillConfig(task={"nope": 1})
+
+
 def test_the_command_line_and_a_file_are_refused_naming_their_source(tmp_path):
     from auvpf.cli.distill import distill_config
 
@@ -205,3 +230,52 @@ def test_distill_cli_writes_policies_that_evaluate_reads(tmp_path):
     assert "--set lanes=2" in line and "--set iterations=2" in line
     assert "residual" not in line  # the default is not repeated
     assert (out / "command.txt").read_text().startswith("auvpf distill --seed 7")
+
+
+@pytest.mark.slow
+def test_a_killed_distill_run_resumes_to_the_uninterrupted_result(tmp_path):
+    """Killed while writing its second iteration's checkpoint (a named fault point), the
+    run resumes from its first iteration and ends with the uninterrupted run's weights,
+    log (but the wall time) and snapshots, bit for bit; --resume refuses new options and
+    a new run refuses a folder that holds one."""
+    import os
+
+    args = ["--seed", "3", "--set", "lanes=2", "--set", "steps=15", "--set", "iterations=3",
+            "--set", "epochs=2", "--set", "hidden=[8]", "--set", f"mpc={json.dumps(SMALL_MPC)}",
+            "--set", "residual_gate=0.2", "--set", "turn_preview=20", "--quiet"]  # fmt: skip
+    base = [sys.executable, "-m", "auvpf.cli", "distill"]
+
+    def cli(*words, fault=None):
+        env = {**os.environ, **({"AUVPF_FAULT": fault} if fault else {})}
+        return subprocess.run([*base, *words], capture_output=True, text=True, timeout=600,
+                              env=env)  # fmt: skip
+
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert cli("--out", str(whole), *args).returncode == 0
+    killed = cli("--out", str(cut), *args, fault="distill-iteration-commit=2")
+    assert killed.returncode == -9  # died at the fault point
+    assert not (cut / "policy.json").exists()
+    assert len((cut / "distill.jsonl").read_text().splitlines()) == 1
+    refused = cli("--out", str(cut), *args)
+    assert refused.returncode != 0 and "continue it with --resume" in refused.stderr
+    refused = cli("--resume", str(cut), "--set", "lanes=4")
+    assert refused.returncode != 0 and "--set cannot be given with it" in refused.stderr
+    done = cli("--resume", str(cut))
+    assert done.returncode == 0, done.stderr
+    from auvpf.control.policy import load_policy
+
+    a, b = load_policy(whole / "policy.json"), load_policy(cut / "policy.json")
+    for (wa, ba), (wb, bb) in zip(a.layers, b.layers, strict=True):
+        np.testing.assert_array_equal(wa, wb)
+        np.testing.assert_array_equal(ba, bb)
+
+    def log(d):
+        lines = (d / "distill.jsonl").read_text().splitlines()
+        return [{k: v for k, v in json.loads(r).items() if k != "wall_s"} for r in lines]
+
+    rows = [log(whole), log(cut)]
+    assert rows[0] == rows[1] and len(rows[0]) == 3
+    snaps = [
+        sorted(p.name for p in (d / "part2" / "snapshots").glob("*.npz")) for d in (whole, cut)
+    ]
+    assert snaps[0] == snaps[1] and len(snaps[0]) == 3

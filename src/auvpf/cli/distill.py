@@ -38,23 +38,61 @@ def distill_config(config: str | None, sets: list[str], seed: int) -> Any:
                                   table="distill")  # fmt: skip
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``auvpf distill``."""
-    from auvpf.cli.common import log
-    from auvpf.storage import append_command, check_output, invoked_command, staged_output
-    from auvpf.training.distill import distill
+def _resumed_config(folder: Path) -> Any:
+    """The options a run folder was started with (its ``distill.json``), checked again."""
+    from auvpf.mapping import dataclass_from_mapping
+    from auvpf.training.distill import DISTILL_CONFIG, DistillConfig
 
-    check_output(args.out, args.overwrite)  # before any computing
-    cfg = distill_config(args.config, args.set, args.seed)
+    path = folder / DISTILL_CONFIG
+    try:
+        values = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(
+            f"--resume {folder}: no {DISTILL_CONFIG} (not a distill run)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a JSON file ({exc})") from None
+    return dataclass_from_mapping(DistillConfig, values, str(path), table="distill")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``auvpf distill``: the run folder is written as the run goes (options first,
+    then each iteration), so that ``--resume`` continues a killed run."""
+    from auvpf.cli.common import log
+    from auvpf.storage import RunLock, append_command, check_output, invoked_command
+    from auvpf.training.distill import DISTILL_CONFIG, distill
+
+    if args.resume is not None:
+        given = [o for o, v in (("--out", args.out), ("--config", args.config),
+                                ("--seed", args.seed), ("--overwrite", args.overwrite or None))
+                 if v is not None] + (["--set"] if args.set else [])  # fmt: skip
+        if given:
+            raise ValueError(f"--resume continues {args.resume} with its own {DISTILL_CONFIG}; "
+                             f"{', '.join(given)} cannot be given with it")  # fmt: skip
+        out = Path(args.resume)
+        cfg = _resumed_config(out)
+    else:
+        if args.out is None:
+            raise ValueError("--out DIR is required (or --resume DIR)")
+        out = Path(args.out)
+        if (out / DISTILL_CONFIG).is_file():
+            raise ValueError(f"--out {out} holds a distill run: continue it with --resume "
+                             f"{out}, or choose another folder")  # fmt: skip
+        cfg = distill_config(args.config, args.set, 0 if args.seed is None else args.seed)
+        check_output(out, args.overwrite)  # before any computing
+        out.mkdir(parents=True, exist_ok=True)
     say = (lambda _m: None) if args.quiet else log
-    with staged_output(args.out, args.overwrite) as tmp:
-        final = distill(cfg, tmp, log=say)
-        append_command(tmp, invoked_command())
-    rows = [json.loads(r) for r in (Path(args.out) / "distill.jsonl").read_text().splitlines()]
+    lock = RunLock(out, invoked_command()).acquire()
+    try:
+        final = distill(cfg, out, log=say, resume=args.resume is not None)
+        append_command(out, invoked_command())
+    finally:
+        lock.release()
+    rows = [json.loads(r) for r in (out / "distill.jsonl").read_text().splitlines()]
     last = rows[-1]
     print(f"distilled {last['labelled_steps']} labelled steps in {last['wall_s']:.0f} s "
           f"({len(rows)} DAgger iterations)")  # fmt: skip
-    print(f"wrote {Path(args.out) / final.name}, part2/snapshots/, distill.json, distill.jsonl")
+    print(f"wrote {out / final.name}, part2/snapshots/, distill.json, distill.jsonl")
     return 0
 
 
@@ -70,8 +108,14 @@ def register(subparsers: Any) -> None:
         "snapshot per iteration (part2/snapshots/), which auvpf ship --snapshots takes "
         "(docs/agents.md, Distilling the MPC).",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the whole run (default 0)")
-    p.add_argument("--out", required=True, help="the run folder (new or empty)")
+    p.add_argument("--seed", type=int, help="seed of the whole run (default 0)")
+    p.add_argument("--out", help="the run folder (new or empty)")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="continue the killed run in this folder, with its own options",
+    )
     p.add_argument("--config", metavar="FILE.json",
                    help="a JSON mapping of distill options (auvpf.training.distill."
                         "DistillConfig)")  # fmt: skip

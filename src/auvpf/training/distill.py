@@ -54,10 +54,20 @@ import optax
 from auvpf.mapping import check_ranges, ranged
 from auvpf.mlp import forward
 
-__all__ = ["DISTILL_CONFIG", "DistillConfig", "distill", "fit", "label_rollouts", "retrain_command"]
+__all__ = [
+    "CHECKPOINTS", "DISTILL_CONFIG", "DistillConfig", "distill", "fit", "label_rollouts",
+    "retrain_command",
+]  # fmt: skip
 
 #: the resolved options of a distill run folder (what marks a folder as one)
 DISTILL_CONFIG = "distill.json"
+
+#: task fields that distill sets from its own options (task field -> option)
+OWN_TASK_FIELDS = {
+    "observation": "observation", "residual": "residual", "residual_gate": "residual_gate",
+    "turn_angle": "turn_angle", "turn_preview": "turn_preview", "max_steps": "steps",
+    "paths": "generator",
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -102,25 +112,39 @@ class DistillConfig:
     """Seed of the episodes, the MPC's noise and the network."""
     mpc: dict[str, Any] = field(default_factory=dict)
     """Options of the expert MPC (:class:`~auvpf.control.mpc.MpcConfig` fields)."""
+    task: dict[str, Any] = field(default_factory=dict)
+    """Further :class:`~auvpf.tasks.config.TaskConfig` fields of the training episodes,
+    the policy's and the expert's alike: e.g. ``guidance = "ilos"`` with its
+    ``guidance_gain`` (the base PID under integral LOS), or a ``disturbance`` table (a
+    randomised current, which the expert knows). The fields that have options of their
+    own here (:data:`OWN_TASK_FIELDS`) are refused."""
 
     def __post_init__(self) -> None:
         check_ranges(self, "distill options", "distill")
         if not self.hidden:
             raise ValueError("distill options: distill.hidden = []: needs a hidden layer")
+        own = sorted(set(self.task) & set(OWN_TASK_FIELDS))
+        if own:
+            name = own[0]
+            raise ValueError(f"distill options: distill.task.{name}: set by distill's own "
+                             f"option (distill.{OWN_TASK_FIELDS[name]}), not in task")  # fmt: skip
+        self.task_config("path")  # a bad task field is refused here, naming it
 
     def task_config(self, start_heading: str) -> Any:
-        """The policy's task: plain LOS guidance, the residual bound, the observation."""
-        from auvpf.tasks.config import PathConfig, TaskConfig
+        """The policy's task: the ``task`` fields (plain LOS guidance by default), the
+        residual bound and its gate, the observation, the episode length and paths."""
+        from auvpf.tasks.config import from_mapping
 
-        return TaskConfig(
-            observation=self.observation,
-            residual=self.residual,
-            residual_gate=self.residual_gate,
-            turn_angle=self.turn_angle,
-            turn_preview=self.turn_preview,
-            max_steps=self.steps,
-            paths=PathConfig(generator=self.generator, start_heading=start_heading),
-        )
+        own = {
+            "observation": self.observation,
+            "residual": self.residual,
+            "residual_gate": self.residual_gate,
+            "turn_angle": self.turn_angle,
+            "turn_preview": self.turn_preview,
+            "max_steps": self.steps,
+            "paths": {"generator": self.generator, "start_heading": start_heading},
+        }
+        return from_mapping({**self.task, **own}, "distill options", table="distill.task")
 
 
 def _cores(cfg: DistillConfig, start_heading: str) -> tuple[Any, Any]:
@@ -128,8 +152,10 @@ def _cores(cfg: DistillConfig, start_heading: str) -> tuple[Any, Any]:
     from auvpf.tasks.core import make_core
 
     task = cfg.task_config(start_heading)
-    plant = dataclasses.replace(task, residual=0.0, residual_gate=None, turn_angle=1.0,
-                                turn_preview=0.0)  # fmt: skip
+    off: dict[str, Any] = {"residual": 0.0, "residual_gate": None}
+    if task.turn_speed is None:  # the gate's demand shape has no use without the gate
+        off.update(turn_angle=1.0, turn_preview=0.0)
+    plant = dataclasses.replace(task, **off)
     return make_core("path", task), make_core("path", plant)
 
 
@@ -169,7 +195,7 @@ def _rollout_fn(cfg: DistillConfig, start_heading: str) -> Any:
     from auvpf.control.mpc import MpcConfig, MpcPolicy
 
     cache_key = (cfg.residual, cfg.residual_gate, cfg.turn_angle, cfg.turn_preview,
-                 cfg.observation, cfg.generator, cfg.steps,
+                 json.dumps(cfg.task, sort_keys=True), cfg.observation, cfg.generator, cfg.steps,
                  json.dumps(cfg.mpc, sort_keys=True), start_heading)  # fmt: skip
     if cache_key in _ROLLOUTS:
         return _ROLLOUTS[cache_key]
@@ -273,31 +299,111 @@ def fit(
     return out, opt_state, float(loss)
 
 
-def distill(cfg: DistillConfig, out: str | Path, log: Any = print) -> Path:
+#: where each iteration's data, weights and optimiser state are kept (``--resume``)
+CHECKPOINTS = Path("part2") / "dagger"
+
+
+def _checkpoint(out: Path, it: int) -> Path:
+    return out / CHECKPOINTS / f"iteration_{it:03d}.npz"
+
+
+def _save_iteration(out: Path, it: int, data: tuple, layers: list, opt_state: Any) -> None:
+    """The iteration's labelled steps (obs, labels, weights), the policy after its fit and
+    Adam's state, as one plain ``.npz`` written atomically (fault points
+    ``distill-iteration-write``, ``distill-iteration-commit``)."""
+    import io
+
+    from auvpf.storage import atomic_write
+
+    arrays = {"obs": data[0], "labels": data[1], "weights": data[2]}
+    for k, (w, b) in enumerate(layers):
+        arrays[f"layer{k}_w"], arrays[f"layer{k}_b"] = np.asarray(w), np.asarray(b)
+    for k, leaf in enumerate(jax.tree_util.tree_leaves(opt_state)):
+        arrays[f"adam{k}"] = np.asarray(leaf)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write(_checkpoint(out, it), buf.getvalue(), fault="distill-iteration")
+
+
+def _load_iterations(cfg: DistillConfig, out: Path, layers: list) -> tuple[Any, ...]:
+    """What a killed run left (``--resume``): ``(rows, data lists, layers, opt_state)`` of
+    every iteration whose checkpoint and log row were both written, or ``None``."""
+    log_path = out / "distill.jsonl"
+    rows = [json.loads(r) for r in log_path.read_text().splitlines()] if log_path.is_file() else []
+    done = 0
+    while done < len(rows) and _checkpoint(out, done).is_file():
+        done += 1
+    if done == 0:
+        return None
+    data: tuple[list, list, list] = ([], [], [])
+    for it in range(done):
+        with np.load(_checkpoint(out, it)) as z:
+            for lst, key in zip(data, ("obs", "labels", "weights"), strict=True):
+                lst.append(z[key])
+            if it == done - 1:
+                layers = [(z[f"layer{k}_w"], z[f"layer{k}_b"]) for k in range(len(layers))]
+                template = optax.adam(cfg.learning_rate).init(
+                    [(jnp.asarray(w), jnp.asarray(b)) for w, b in layers]
+                )
+                leaves, tree = jax.tree_util.tree_flatten(template)
+                got = [jnp.asarray(z[f"adam{k}"]) for k in range(len(leaves))]
+                opt_state = jax.tree_util.tree_unflatten(tree, got)
+    return rows[:done], data, layers, opt_state
+
+
+def _write_rows(out: Path, rows: list[dict[str, Any]]) -> None:
+    from auvpf.storage import atomic_write
+
+    atomic_write(out / "distill.jsonl", "".join(json.dumps(r) + "\n" for r in rows))
+
+
+def distill(cfg: DistillConfig, out: str | Path, log: Any = print, resume: bool = False) -> Path:
     """Train a policy by DAgger from the MPC (module docstring) into the run folder
-    ``out``; returns the final ``policy.json``."""
+    ``out``; returns the final ``policy.json``.
+
+    The options are written first (``distill.json``); after each iteration its labelled
+    steps, the fitted weights and Adam's state (``part2/dagger/iteration_NNN.npz``), its
+    snapshot and its log row. With ``resume`` a killed run goes on after its last
+    complete iteration: every later draw is keyed by the seed and the iteration, so the
+    result is the uninterrupted run's on the same machine.
+    """
+    from auvpf.storage import atomic_write
     from auvpf.training.logs import export_policy, policy_metadata
 
     out = Path(out)
+    (out / CHECKPOINTS).mkdir(parents=True, exist_ok=True)
     (out / "part2" / "snapshots").mkdir(parents=True, exist_ok=True)
+    if not resume:
+        text = json.dumps(_jsonable(dataclasses.asdict(cfg)), indent=1)
+        atomic_write(out / DISTILL_CONFIG, text)
     root = jax.random.PRNGKey(cfg.seed)
     core, _ = _cores(cfg, "path")
     sizes = [core.obs_size, *cfg.hidden, 3]
     layers = init_layers(sizes, jax.random.fold_in(root, 10_000))
-    data_o: list[np.ndarray] = []
-    data_l: list[np.ndarray] = []
-    data_w: list[np.ndarray] = []
-    gated = cfg.residual > 0 and cfg.residual_gate is not None
+    data: tuple[list, list, list] = ([], [], [])
     opt_state = None
-    rows = []
+    rows: list[dict[str, Any]] = []
+    gated = cfg.residual > 0 and cfg.residual_gate is not None
     n_on = round(cfg.lanes * cfg.on_path)
-    t0 = time.perf_counter()
-    total = 0
+    left = _load_iterations(cfg, out, layers) if resume else None
+    if left is not None:
+        rows, data, layers, opt_state = left
+        log(f"resuming after DAgger iteration {len(rows) - 1}")
+    t0 = time.perf_counter() - (rows[-1]["wall_s"] if rows else 0.0)
+    total = rows[-1]["labelled_steps"] if rows else 0
     final = out / "policy.json"
+    meta: dict[str, Any] = {}
     for it in range(cfg.iterations):
+        meta = policy_metadata("distill-mpc", "jax", core, "path", {
+            "part": 2, "seed": cfg.seed, "global_step": total,
+            "hyperparameters": _jsonable(dataclasses.asdict(cfg)),
+        })  # fmt: skip
+        if it < len(rows):
+            continue
         frac = 1.0 if it == 0 else cfg.beta**it
         k_it = jax.random.fold_in(root, it)
         stats_it = []
+        new: tuple[list, list, list] = ([], [], [])
         for j, (heading, n) in enumerate((("path", n_on), ("drawn", cfg.lanes - n_on))):
             if n == 0:
                 continue
@@ -309,30 +415,26 @@ def distill(cfg: DistillConfig, out: str | Path, log: Any = print) -> Path:
             if cfg.mirror:  # the gate is the same on both sides
                 o, lab = _mirror(cfg, o, lab)
                 wt = np.concatenate([wt, wt])
-            data_o.append(o)
-            data_l.append(lab)
-            data_w.append(wt)
+            for lst, arr in zip(new, (o, lab, wt), strict=True):
+                lst.append(arr)
             total += st["steps"]
-        obs = np.concatenate(data_o)
-        lab = np.concatenate(data_l)
-        wts = np.concatenate(data_w) if gated else None
+        step_data = tuple(np.concatenate(lst) for lst in new)
+        for lst, arr in zip(data, step_data, strict=True):
+            lst.append(arr)
+        obs, lab = np.concatenate(data[0]), np.concatenate(data[1])
+        wts = np.concatenate(data[2]) if gated else None
         layers, opt_state, loss = fit(layers, obs, lab, cfg, jax.random.fold_in(k_it, 99),
                                       opt_state, wts)  # fmt: skip
-        meta = policy_metadata("distill-mpc", "jax", core, "path", {
-            "part": 2, "seed": cfg.seed, "global_step": total,
-            "hyperparameters": _jsonable(dataclasses.asdict(cfg)),
-        })  # fmt: skip
-        snap = out / "part2" / "snapshots" / f"step_{total:09d}"
-        export_policy(snap, layers, meta)
+        meta = {**meta, "global_step": total}
+        _save_iteration(out, it, step_data, layers, opt_state)
+        export_policy(out / "part2" / "snapshots" / f"step_{total:09d}", layers, meta)
         row = {"iteration": it, "labelled_steps": total, "samples": int(obs.shape[0]),
                "loss": loss, "wall_s": round(time.perf_counter() - t0, 1),
                **{f"{h}_{k}": v for h, st in stats_it for k, v in st.items()}}  # fmt: skip
         rows.append(row)
+        _write_rows(out, rows)
         log(json.dumps(row))
     export_policy(final.with_suffix(""), layers, meta)
-    text = "\n".join(json.dumps(r) for r in rows) + "\n"
-    (out / "distill.jsonl").write_text(text)
-    (out / DISTILL_CONFIG).write_text(json.dumps(_jsonable(dataclasses.asdict(cfg)), indent=1))
     return final
 
 
