@@ -85,6 +85,21 @@ def test_score_policies_errors_name_the_bad_input(tmp_path):
         score_policies(["pid"], "part2", max_lanes=0)
 
 
+def test_ship_scores_in_a_current_when_given_one():
+    """``auvpf ship --current``: every family of the suite runs in that current, its
+    seeds are the nominal suite's, and the recorded rule says so."""
+    from auvpf.training.ship import _describe
+
+    nominal = ship_scenario("suite:families-val", 2)
+    cur = ship_scenario("suite:families-val", 2, current=(0.2, 0.2, 0.0))
+    assert [p.current for p in cur.parts] == [(0.2, 0.2, 0.0)] * 6
+    assert [p.current for p in nominal.parts] == [(0.0, 0.0, 0.0)] * 6
+    assert [s for _, s, _ in cur.runs] == [s for _, s, _ in nominal.runs]
+    assert "in a current of (0.2, 0.2, 0) m/s" in _describe(cur)
+    assert "current" not in _describe(nominal)
+    assert ship_scenario("part2", 2, current=(0.0, 0.3, 0.0)).current == (0.0, 0.3, 0.0)
+
+
 def test_ship_validates_on_part2_or_the_validation_suite_only(tmp_path, capsys):
     assert [s for _, s, _ in ship_scenario("part2").runs] == list(range(500, 520))
     assert [s for _, s, _ in ship_scenario("part2", 3).runs] == [500, 501, 502]

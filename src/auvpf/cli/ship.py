@@ -17,6 +17,7 @@ __all__ = ["register", "run"]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``auvpf ship``."""
+    from auvpf.evaluation.scenarios import parse_current
     from auvpf.storage import invoked_command
 
     items = [f"{k}=null" if v.strip().lower() == "none" else f"{k}={v}"
@@ -38,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
         command=invoked_command(),
         overwrite=args.overwrite,
         guidance_change=change,
+        current=parse_current(args.current),
     )
     return 0
 
@@ -92,6 +94,9 @@ def register(subparsers: Any) -> None:
                         "equally; --validation is then paths per family)")  # fmt: skip
     p.add_argument("--max-time", type=parse_max_time, default=3000.0, metavar="SECONDS",
                    help="time limit of each validation run (default 3000 s)")  # fmt: skip
+    p.add_argument("--current", default=None, metavar="VX,VY,VZ",
+                   help="score every candidate in this constant current in the earth frame "
+                        "[m/s] (a controller chosen for currents)")  # fmt: skip
     p.add_argument("--out-dir", default=str(default_dir),
                    help="where the shipped policies live (default: the package's)")  # fmt: skip
     p.add_argument("--snapshots", action="store_true",

@@ -233,9 +233,11 @@ def _check_finished(seed_dir: Path) -> None:
 
 
 def ship_scenario(spec: str = "part2", n_paths: int | None = None,
-                  max_time_s: float = 3000.0) -> Any:  # fmt: skip
+                  max_time_s: float = 3000.0,
+                  current: tuple[float, float, float] | None = None) -> Any:  # fmt: skip
     """The scenario ``auvpf ship`` validates on: ``part2`` (reset seeds 500, 501, ...;
-    20 paths by default) or a validation suite (``suite:val``; all its paths by default).
+    20 paths by default) or a validation suite (``suite:val``; all its paths by default),
+    in a constant earth-frame ``current`` [m/s] if one is given.
 
     Raises
     ------
@@ -249,13 +251,14 @@ def ship_scenario(spec: str = "part2", n_paths: int | None = None,
         raise ValueError(f"--validation must be at least 1, got {n_paths}")
     if spec == "part2":
         return make_scenario("part2", seeds=20 if n_paths is None else n_paths,
-                             seed_start=VALIDATION_SEED_START, max_time_s=max_time_s)  # fmt: skip
+                             seed_start=VALIDATION_SEED_START, max_time_s=max_time_s,
+                             current=current)  # fmt: skip
     suites = [f"suite:{k}" for k in SUITES if k != "test"]
     if spec in suites:
-        return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s)
+        return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s, current=current)
     body = spec.removeprefix("suite:").removesuffix("-displaced")
     if spec.startswith("suite:") and body.endswith("-val"):  # a family validation suite
-        return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s)
+        return make_scenario(spec, seeds=n_paths, max_time_s=max_time_s, current=current)
     raise ValueError(
         f"--scenario {spec!r}: ship validates on part2, {', '.join(suites)} or a family "
         "validation suite (suite:families-val[-displaced], suite:FAMILY-val) "
@@ -267,6 +270,9 @@ def _describe(scen: Any) -> str:
     seeds = [s for _, s, _ in scen.runs]
     what = "Part II" if scen.name == "part2" else scen.name
     text = f"{len(seeds)} {what} paths (reset seeds {seeds[0]}-{seeds[-1]})"
+    current = getattr(scen, "current", None)
+    if current is not None and any(current):
+        text += f" in a current of ({', '.join(f'{v:g}' for v in current)}) m/s"
     if scen.parts:
         text += (f", {len(scen.parts)} families of {len(scen.parts[0].runs)}, the RMS the mean "
                  "of the families' means (each family weighted equally)")  # fmt: skip
@@ -340,6 +346,7 @@ def ship_policy(
     say: Callable[[str], Any] = print,
     overwrite: bool = False,
     guidance_change: dict[str, Any] | None = None,
+    current: tuple[float, float, float] | None = None,
 ) -> Path:
     """Choose one policy among ``runs`` by the module docstring's rule and save it as
     ``out_dir/name`` with the choice under ``shipping`` in its metadata; returns the
@@ -348,14 +355,15 @@ def ship_policy(
     (:func:`auvpf.storage.check_name`), and an existing ``name.json`` / ``name.npz`` is
     replaced only with ``overwrite``; both are checked before anything is scored.
     ``guidance_change`` (from :func:`parse_guidance_change`) is applied to every
-    candidate before it is scored and to the shipped policy."""
+    candidate before it is scored and to the shipped policy. ``current`` [m/s] scores
+    every candidate in that constant current (:func:`ship_scenario`)."""
     from auvpf.control.policy import load_policy, save_policy
     from auvpf.storage import check_file_output, check_name, read_commands
 
     check_name(name, "shipped name")
     for ext in (".json", ".npz"):
         check_file_output(Path(out_dir) / f"{name}{ext}", overwrite)
-    scen = ship_scenario(scenario, validation, max_time)
+    scen = ship_scenario(scenario, validation, max_time, current)
     if snapshots and from_checkpoint:
         raise ValueError("--snapshots chooses among a finished run's snapshots; it does not "
                          "combine with --from-checkpoint")  # fmt: skip
