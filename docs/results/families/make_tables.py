@@ -47,12 +47,17 @@ STUDIES = {
         "Round DA/DE on `suite:families-test` in the current (reported)",
         "pid-ilos",
     ),
+    "db-val": ("Round DB on `suite:families-val` (nominal)", "pid"),
+    "db-val-current": ("Round DB on `suite:families-val` in the current", "pid-ilos"),
+    "db-test": ("Round DB on `suite:families-test` (nominal; reported)", "pid"),
+    "db-test-current": ("Round DB on `suite:families-test` in the current (reported)", "pid-ilos"),
 }
 
 
-def export(pairs: list[str]) -> None:
+def export(pairs: list[str], controllers: set[str] | None = None) -> None:
     """Append (or replace) the studies ``STUDY=RUN_FOLDER[,RUN_FOLDER...]`` in
-    ``runs.csv.gz``."""
+    ``runs.csv.gz`` (only the ``controllers`` named, if given: the rows of the others are
+    in earlier studies of the same paths)."""
     from auvpf.storage import write_csv_gz
 
     rows = [r for r in read_rows() if r["study"] not in {p.split("=", 1)[0] for p in pairs}]
@@ -61,7 +66,8 @@ def export(pairs: list[str]) -> None:
         if study not in STUDIES:
             raise SystemExit(f"unknown study {study!r} (known: {', '.join(STUDIES)})")
         for folder in folders.split(","):  # a study may be several runs (one per family)
-            rows.extend(_rows(study, Path(folder)))
+            rows.extend(r for r in _rows(study, Path(folder))
+                        if controllers is None or r["controller"] in controllers)  # fmt: skip
     write_csv_gz(RUNS, COLUMNS, rows)
 
 
@@ -151,10 +157,13 @@ def compact(study: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     ap.add_argument("--export", nargs="+", metavar="STUDY=RUN_FOLDER")
+    ap.add_argument(
+        "--controllers", metavar="A,B,...", help="export only these controllers (with --export)"
+    )
     ap.add_argument("--compact", metavar="STUDY", help="one study's narrow table")
     args = ap.parse_args()
     if args.export:
-        export(args.export)
+        export(args.export, set(args.controllers.split(",")) if args.controllers else None)
     print(compact(args.compact) if args.compact else tables())
 
 
