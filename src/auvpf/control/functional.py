@@ -186,7 +186,8 @@ def functional_controller(
     :class:`~auvpf.control.pid.PidPolicy` with one gain set, each with its own
     ``predict`` (a subclass that overrides it is run by its ``predict``), and the
     :class:`~auvpf.control.mpc.MpcPolicy` (a structure that reads the episode state,
-    ``reads_state``; it runs in the engine only). An MLP runs in ``precision`` (see the
+    ``reads_state``; it runs in the engine only), and the sonar avoider
+    :class:`~auvpf.control.avoid.AvoidPolicy` (``pid-avoid``, float64). An MLP runs in ``precision`` (see the
     module docstring); the PID always in float64; the MPC in float32, the core's.
     """
     check_precision(precision)
@@ -195,6 +196,10 @@ def functional_controller(
     from auvpf.control.policy import Policy
 
     if isinstance(policy, MpcPolicy):
+        return policy.functional()  # type: ignore[return-value]
+    from auvpf.control.avoid import AvoidPolicy
+
+    if isinstance(policy, AvoidPolicy) and type(policy).predict is AvoidPolicy.predict:
         return policy.functional()  # type: ignore[return-value]
 
     if isinstance(policy, Policy) and type(policy).predict is Policy.predict:

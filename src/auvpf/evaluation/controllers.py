@@ -26,7 +26,8 @@ __all__ = [
 
 def resolve_policy(spec: str) -> Policy:
     """A controller from ``pid``, ``pid-ilos``, ``pid-alos``, ``pid:GAINS.json``, ``mpc``,
-    ``mpc:OPTIONS.json`` (:mod:`auvpf.control.mpc`), a saved policy or a shipped policy name.
+    ``mpc:OPTIONS.json`` (:mod:`auvpf.control.mpc`), ``pid-avoid``, ``pid-avoid:OPTIONS.json``
+    (:mod:`auvpf.control.avoid`), a saved policy or a shipped policy name.
 
     Raises
     ------
@@ -41,6 +42,10 @@ def resolve_policy(spec: str) -> Policy:
         return load_pid(spec)
     if spec.startswith("pid:"):
         return load_pid(spec[4:])
+    if spec == "pid-avoid" or spec.startswith("pid-avoid:"):
+        from auvpf.control.avoid import load_avoid
+
+        return load_avoid(spec[10:] if spec.startswith("pid-avoid:") else None)  # type: ignore[return-value]
     if spec == "mpc" or spec.startswith("mpc:"):
         from auvpf.control.mpc import load_mpc
 
@@ -149,6 +154,8 @@ def parse_named_policy(text: str) -> tuple[str, str]:
             return "pid", text
         if text == "mpc" or text.startswith("mpc:"):
             return "mpc", text
+        if text == "pid-avoid" or text.startswith("pid-avoid:"):
+            return "pid-avoid", text
         raise ValueError(f"controller {text!r}: expected NAME=PATH or NAME=pid")
     from auvpf.storage import check_name
 
@@ -223,7 +230,9 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
 
     recorded = getattr(policy, "obs_max", None)
     core = env if isinstance(env, TaskCore) else getattr(env.unwrapped, "core", None)
-    if isinstance(policy, PidPolicy):
+    from auvpf.control.avoid import AvoidPolicy
+
+    if isinstance(policy, PidPolicy | AvoidPolicy):
         why = policy.mismatch(core) if core is not None else None
         if why is not None:
             raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")

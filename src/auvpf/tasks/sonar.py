@@ -238,3 +238,6 @@ def sonar_key(obst: ObstacleState) -> Array:
 
 #: gym-auv-3D's sonar input beside the invariant observation: 8 x 8 pooled cells
 register_sonar_observation("invariant_tau_uqr_sonar", "invariant_tau_uqr", (8, 8))
+#: the same cells beside the paper's eq. (8): what the classical avoider ``pid-avoid`` reads
+#: (:mod:`auvpf.control.avoid`)
+register_sonar_observation("paper_sonar", "paper", (8, 8))
