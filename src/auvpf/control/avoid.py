@@ -264,7 +264,8 @@ class AvoidPolicy:
             return (f"pid-avoid reads the observation {AVOID_OBSERVATION!r}, but the "
                     f"environment's is {core.config.observation!r}")  # fmt: skip
         if core.config.sonar != self.sonar:
-            return f"pid-avoid reads the sonar {self.sonar}, the environment has {core.config.sonar}"
+            return (f"pid-avoid reads the sonar {self.sonar}, the environment has "
+                    f"{core.config.sonar}")  # fmt: skip
         env_max = np.asarray(core.obs_divisors, float)[:10]
         if np.any(np.abs(env_max - self.obs_max) > 1e-9):
             return f"pid-avoid has obs_max {self.obs_max.tolist()}, the env {env_max.tolist()}"
@@ -316,4 +317,3 @@ def load_avoid(spec: str | Path | None = None) -> AvoidPolicy:
         return AvoidPolicy(config)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
-

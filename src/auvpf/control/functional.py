@@ -187,8 +187,9 @@ def functional_controller(
     ``predict`` (a subclass that overrides it is run by its ``predict``), and the
     :class:`~auvpf.control.mpc.MpcPolicy` (a structure that reads the episode state,
     ``reads_state``; it runs in the engine only), and the sonar avoider
-    :class:`~auvpf.control.avoid.AvoidPolicy` (``pid-avoid``, float64). An MLP runs in ``precision`` (see the
-    module docstring); the PID always in float64; the MPC in float32, the core's.
+    :class:`~auvpf.control.avoid.AvoidPolicy` (``pid-avoid``, float64). An MLP runs in
+    ``precision`` (see the module docstring); the PID always in float64; the MPC in
+    float32, the core's.
     """
     check_precision(precision)
     from auvpf.control.mpc import MpcPolicy
