@@ -21,7 +21,8 @@ it never sees an obstacle's position. Each step:
 2. The LOS's desired direction (ψ_d, θ_d) and a fixed grid of candidate directions
    (heading offsets within ±:data:`YAW_SPAN_DEG`, pitches within ±:data:`PITCH_SPAN_DEG`,
    every :data:`GRID_STEP_DEG`) are scored by their angle from the desired direction
-   plus :data:`VIOLATION_WEIGHT` times their largest violation ``max_c (req_c - angle)⁺``.
+   plus :data:`VIOLATION_WEIGHT` times their largest violation
+   ``max_c (cos(angle to c) - cos(req_c))⁺`` (a cosine, which spares an arccos per pair).
 3. The lowest score wins (the desired direction first on a tie): with no blocking
    return the desired direction itself, so the action is ``pid``'s bit for bit; else the
    PID steers to the chosen direction (θ_e = θ_c - θ, ψ_e = Δψ_c).
@@ -68,9 +69,10 @@ POOLED = (8, 8)
 YAW_SPAN_DEG = 90.0
 PITCH_SPAN_DEG = 36.0
 GRID_STEP_DEG = 6.0
-#: score per radian of violated separation, against 1 per radian off the desired
-#: direction: a clear candidate always beats a violating one within the grid
-VIOLATION_WEIGHT = 10.0
+#: score per unit of violated separation (a cosine: cos(angle) - cos(needed angle)),
+#: against 1 per radian off the desired direction: a clear candidate beats any but a
+#: marginal violation, and with none clear the least violating wins
+VIOLATION_WEIGHT = 100.0
 #: where the paper's observation holds the PID's inputs (eq. 8)
 _U, _Q, _R, _THETA, _THETA_E, _PSI_E, _U_E = (
     PID_OBS_NAMES.index(k) for k in ("u", "q", "r", "theta", "theta_e", "psi_e", "u_e")
@@ -154,13 +156,13 @@ def avoid_direction(
     cells = jnp.asarray(centres) @ rot.T  # (C, 3)
     d = jnp.maximum(ranges, 1e-6)
     need = jnp.asarray(radii) + alpha0 + jnp.arcsin(jnp.minimum(1.0, margin / d))
-    need = jnp.where(ranges < trigger, need, -1.0)  # (C,): a far cell blocks nothing
+    # (C,) cos of the angle each cell needs; 2 (never exceeded by a cosine): blocks nothing
+    cos_need = jnp.where(ranges < trigger, jnp.cos(jnp.minimum(need, jnp.pi)), 2.0)
     cand = jnp.asarray(_candidates())
     theta_d = theta + theta_e
     dirs = jnp.concatenate([jnp.stack([psi_e, theta_d])[None, :], cand], axis=0)  # (K+1, 2)
     vec = _unit(dirs[:, 0], dirs[:, 1])  # (K+1, 3)
-    sep = jnp.arccos(jnp.clip(vec @ cells.T, -1.0, 1.0))  # (K+1, C)
-    violation = jnp.max(jnp.maximum(need[None, :] - sep, 0.0), axis=1)
+    violation = jnp.max(jnp.maximum(vec @ cells.T - cos_need[None, :], 0.0), axis=1)
     off = jnp.arccos(jnp.clip(vec @ vec[0], -1.0, 1.0)).at[0].set(0.0)
     score = off + VIOLATION_WEIGHT * violation
     # the first lowest score (argmin's reduction mixes dtypes inside the engine's x64 trace)
