@@ -34,6 +34,10 @@ BASE_COLUMNS: tuple[str, ...] = (
     "path_error", "waypoint_index", "reward",
 )  # fmt: skip
 
+#: a run folder's scene beside its trajectory (``Trajectory.meta["obstacles"]``: the
+#: spheres, cylinders and seabed of ``auvpf.tasks.obstacles.scene_dict``), when it has one
+SCENE_FILE = "obstacles.json"
+
 #: the step ``info`` vectors and the columns their entries become
 INFO_VECTORS: dict[str, tuple[str, ...]] = {
     "eta": ("x", "y", "z", "theta", "psi"),
@@ -100,6 +104,12 @@ def save_run(traj: Trajectory, folder: str | Path) -> Path:
     _write_csv(out / "trajectory.csv", data, "%.8g", ",".join(names))
     wp = np.asarray(traj.waypoints, dtype=float)
     np.savetxt(out / "waypoints.csv", wp, fmt="%.10g", delimiter=",", header="x,y,z", comments="")
+    if traj.meta.get("obstacles"):  # the run's scene (docs/obstacles.md), for Fig. 7 and the view
+        import json
+
+        from auvpf.storage import atomic_write
+
+        atomic_write(out / SCENE_FILE, json.dumps(traj.meta["obstacles"]) + "\n")
     return out
 
 
@@ -136,7 +146,23 @@ def load_run(folder: str | Path) -> Trajectory:
         bad = next(i for i, r in enumerate(rows[1:], 2) if not _numeric(r))
         raise ValueError(f"{path}: row {bad} is not numeric") from None
     columns = {name: data[:, j] for j, name in enumerate(header)}
-    return Trajectory(columns, load_waypoints(folder / "waypoints.csv"), {"run": folder.name})
+    meta: dict[str, Any] = {"run": folder.name}
+    if (folder / SCENE_FILE).is_file():
+        meta["obstacles"] = _read_scene(folder / SCENE_FILE)
+    return Trajectory(columns, load_waypoints(folder / "waypoints.csv"), meta)
+
+
+def _read_scene(path: Path) -> dict[str, Any]:
+    """A run folder's ``obstacles.json`` (``scene_dict``'s keys), or a ValueError naming it."""
+    import json
+
+    try:
+        scene = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read the run's scene ({exc})") from None
+    if not isinstance(scene, dict) or set(scene) != {"spheres", "cylinders", "seabed"}:
+        raise ValueError(f"{path}: a scene needs exactly the keys spheres, cylinders, seabed")
+    return scene
 
 
 def _numeric(row: list[str]) -> bool:

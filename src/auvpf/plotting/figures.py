@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from auvpf.plotting.colors import START_COLOR, controller_colors
+from auvpf.plotting.scene import draw_scene, scene_of
 from auvpf.trajectory import Trajectory
 
 __all__ = [
@@ -227,7 +228,8 @@ def _draw_zoom(fig: Any, trajs: Mapping[str, Trajectory], wp: np.ndarray,
 
 
 def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None = None) -> Any:
-    """Fig. 7: waypoints, the desired path and each controller's 3D trajectory.
+    """Fig. 7: waypoints, the desired path and each controller's 3D trajectory, and the
+    obstacles of the runs' scene (:func:`auvpf.plotting.scene.draw_scene`) when it has any.
 
     The axes hold the path's frame (:func:`path_frame`): the path and the
     controllers that follow it fill the picture; a top-view zoom (:func:`zoom_window`)
@@ -257,6 +259,8 @@ def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None =
             if i is not None:
                 ax.scatter(*pos[-1], color=colors[name], marker="x", s=60, linewidths=2,
                            depthshade=False)  # fmt: skip
+        scene = scene_of(trajs)
+        extra = draw_scene(ax, scene, lo, hi)[1] if scene is not None else []
         ax.plot(wp[:, 0], wp[:, 1], wp[:, 2], "k--", lw=0.8, label="desired path")
         ax.scatter(wp[1:, 0], wp[1:, 1], wp[1:, 2], c="k", s=14, marker="o", label="waypoints")
         ax.scatter(*wp[0], c=START_COLOR, s=40, marker="^", label="start P0", depthshade=False)
@@ -274,7 +278,10 @@ def plot_path_3d(trajs: Mapping[str, Trajectory], waypoints: np.ndarray | None =
         ax.set_ylabel("y (east) [m]")
         ax.set_zlabel("z (depth) [m]")
         ax.invert_zaxis()
-        fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3)
+        handles, labels = ax.get_legend_handles_labels()
+        handles += extra
+        labels += [h.get_label() for h in extra]
+        fig.legend(handles, labels, loc="outside lower center", ncols=3)
         fig.suptitle("Path following in 3D")
         _draw_zoom(fig, trajs, wp, colors)
     return fig

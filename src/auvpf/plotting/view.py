@@ -3,8 +3,9 @@
 :func:`write_view` writes one HTML page (docs/viewer.md) with
 
 * a 3D scene: the desired path, the waypoints, the switching spheres of radius
-  R_T (eq. 7), one trajectory per controller (hover: time, path error and the
-  applied torques) and, at the slider's time, each vehicle's position and heading;
+  R_T (eq. 7), the scene's obstacles (if any), one trajectory per controller (hover:
+  time, path error and the applied torques) and, at the slider's time, each vehicle's
+  position and heading (and, among obstacles, its sonar's field of view);
 * linked time-series panels (one shared time axis) of the path error, the
   heading and pitch errors and the torques; hovering a panel moves the vehicles
   and the time cursors to that time;
@@ -40,6 +41,7 @@ import numpy as np
 
 from auvpf.plotting.colors import START_COLOR, controller_colors
 from auvpf.plotting.figures import LABEL_GAP, lost_times, path_frame, spaced
+from auvpf.plotting.scene import add_view_scene, cone_xyz, scene_of
 from auvpf.trajectory import Trajectory
 
 __all__ = [
@@ -201,18 +203,24 @@ def build_view(
     *,
     max_points: int = MAX_POINTS,
     slider_steps: int = SLIDER_STEPS,
+    sonar: Any = None,
 ) -> tuple[Any, dict[str, Any]]:
     """The plotly figure (as plotly JSON data: ``data``, ``layout``, ``frames``) and the
     page's data block for ``{controller: Trajectory}``.
 
     The first trajectory's path and switching radius are drawn (every
-    controller ran the same path).
+    controller ran the same path), and the obstacles of its scene when it has any
+    (:mod:`auvpf.plotting.scene`), with each vehicle's sonar field of view
+    (``sonar``, a :class:`~auvpf.tasks.sonar.SonarConfig`: the default's when omitted)
+    at the slider's time.
     """
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
     from auvpf.tasks.config import TaskConfig
+    from auvpf.tasks.sonar import SonarConfig
 
+    sonar = SonarConfig() if sonar is None else sonar
     if not trajs:
         raise ValueError("view.html: no trajectories to show")
     first = next(iter(trajs.values()))
@@ -254,6 +262,9 @@ def build_view(
                                 k=t[:, 2].astype(np.int32), color="gray", opacity=0.18,
                                 name=f"switching spheres (R_T = {radius:g} m)",
                                 showlegend=True, hoverinfo="name"), row=1, col=1)  # fmt: skip
+    scene = scene_of(trajs)
+    if scene is not None:  # the obstacles, and the sonar's cone of each vehicle below
+        add_view_scene(fig, go, scene, *path_frame(wp))
     extent = float(np.ptp(wp, axis=0).max()) if len(wp) > 1 else 50.0
     arrow = max(3.0, 0.03 * extent)
     ctrl_meta: dict[str, Any] = {}
@@ -292,6 +303,15 @@ def build_view(
                                    name=f"{name} vehicle", legendgroup=name, showlegend=False,
                                    hoverinfo="name"), row=1, col=1)  # fmt: skip
         moving.append(len(fig.data) - 1)
+        if scene is not None:
+            cx, cy, cz = cone_xyz(tr, 0, sonar)
+            fig.add_trace(go.Scatter3d(x=cx, y=cy, z=cz, mode="lines",
+                                       line={"color": color, "width": 2}, opacity=0.6,
+                                       name=f"{name} sonar", legendgroup=name,
+                                       showlegend=False, meta={"controller": name,
+                                                               "role": "sonar"},
+                                       hoverinfo="name"), row=1, col=1)  # fmt: skip
+            moving.append(len(fig.data) - 1)
         ctrl_meta[name] = {
             "run": tr.meta.get("run"),
             "rows": len(tr),
@@ -328,6 +348,9 @@ def build_view(
             i = min(int(np.searchsorted(tr["time"], tk)), len(tr) - 1)
             hx, hy, hz = _heading(tr, i, arrow)
             data.append({"type": "scatter3d", "x": hx, "y": hy, "z": hz})
+            if scene is not None:
+                cx, cy, cz = cone_xyz(tr, i, sonar)
+                data.append({"type": "scatter3d", "x": cx, "y": cy, "z": cz})
         data += [{"type": "scatter", "x": [float(tk)] * 2, "y": list(lim)} for lim in lims]
         frames.append({"data": data, "traces": list(moving), "name": f"f{k}"})
         steps.append({"label": f"{tk:.0f} s", "method": "animate",
@@ -375,6 +398,9 @@ def build_view(
         "frame_times_s": times.tolist(),
         "controllers": ctrl_meta,
     }
+    if scene is not None:
+        data_block["obstacles"] = scene
+        data_block["sonar"] = {"fov_deg": list(sonar.fov_deg), "range_m": sonar.range_m}
     return figure, data_block
 
 
