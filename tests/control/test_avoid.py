@@ -55,8 +55,12 @@ def _angle_to(ned_dir: np.ndarray, theta_c: float, dpsi: float) -> float:
 
 @pytest.mark.parametrize(
     ("where", "centre"),
-    [("starboard", (12.0, 3.0, 0.0)), ("port", (12.0, -3.0, 0.0)),
-     ("below", (12.0, 0.0, 3.0)), ("above", (12.0, 0.0, -3.0))],  # fmt: skip
+    [
+        ("starboard", (12.0, 3.0, 0.0)),
+        ("port", (12.0, -3.0, 0.0)),
+        ("below", (12.0, 0.0, 3.0)),
+        ("above", (12.0, 0.0, -3.0)),
+    ],
 )
 def test_the_avoider_turns_away_from_a_sphere_on_the_side_it_is(where, centre):
     """A sphere of radius 3 m 12 m ahead, its centre 3 m off the line on one side: the
@@ -153,9 +157,13 @@ def test_the_engine_converts_pid_avoid_and_its_options_are_its_params():
 
 @pytest.mark.parametrize(
     ("data", "words"),
-    [({"trigger_m": -1}, ["trigger_m", "-1"]), ({"angle_deg": 90}, ["angle_deg", "90"]),
-     ({"margin_m": float("nan")}, ["margin_m", "nan"]), ({"trigger": 10}, ["trigger"]),
-     ({"trigger_m": 40}, ["trigger_m", "40", "range_m"])],  # fmt: skip
+    [
+        ({"trigger_m": -1}, ["trigger_m", "-1"]),
+        ({"angle_deg": 90}, ["angle_deg", "90"]),
+        ({"margin_m": float("nan")}, ["margin_m", "nan"]),
+        ({"trigger": 10}, ["trigger"]),
+        ({"trigger_m": 40}, ["trigger_m", "40", "range_m"]),
+    ],
 )
 def test_bad_options_are_refused_in_one_line_naming_file_field_and_value(tmp_path, data, words):
     path = tmp_path / "avoid.json"
@@ -187,3 +195,46 @@ def test_predict_is_the_functional_step_and_refuses_a_wrong_length():
     np.testing.assert_array_equal(a, np.asarray(ref))
     with pytest.raises(ValueError, match="length 74"):
         pol.predict(np.zeros(10))
+
+
+@pytest.mark.slow
+def test_pid_hits_a_sphere_on_a_straight_path_and_pid_avoid_passes_it(tmp_path):
+    """A sphere of radius 8 m centred on a 200 m straight leg: the PID ends as a collision;
+    pid-avoid, which sees it only through the sonar, completes the path with its smallest
+    clearance above the safety radius (1 m) and back on the line after it."""
+    from auvpf.evaluation.engine import ended_reason, run_policies
+    from auvpf.evaluation.scenarios import make_scenario
+
+    path = tmp_path / "sphere.yaml"
+    sphere = "  - {type: sphere, center: [100, 0, 30], radius: 8}\n"
+    path.write_text("waypoints: [[0, 0, 30], [200, 0, 30]]\nobstacles:\n" + sphere)
+    sc = make_scenario(path, max_time_s=400)
+    both = [resolve_policy("pid"), resolve_policy("pid-avoid")]
+    pid, avoid = (r[0] for r in run_policies(sc, both))
+    assert ended_reason(pid.metrics, pid.meta) == "collision"
+    m = avoid.metrics
+    assert m["completed"] and not m["collided"]
+    assert m["min_clearance_m"] >= 1.0
+    # away from the sphere it follows the line as the PID does (its straight-leg median)
+    assert m["straight_leg_median_error_m"] < 0.05
+
+
+@pytest.mark.slow
+def test_without_obstacles_pid_avoid_runs_the_pids_run(tmp_path):
+    """On a path with no obstacles the sonar reads nothing: pid-avoid's run is the PID's
+    (every recorded position within 1e-6 m; measured: equal)."""
+    from auvpf.evaluation.engine import run_policies
+    from auvpf.evaluation.scenarios import make_scenario
+
+    path = tmp_path / "free.csv"
+    path.write_text("x,y,z\n0,0,20\n80,0,26\n80,50,30\n")
+    sc = make_scenario(path, max_time_s=300)
+    both = [resolve_policy("pid"), resolve_policy("pid-avoid")]
+    pid, avoid = (r[0] for r in run_policies(sc, both, keep=[[0], [0]]))
+    assert pid.metrics["completed"] and avoid.metrics["completed"]
+    a, b = pid.trajectory, avoid.trajectory
+    assert len(a) == len(b)
+    for k in ("x", "y", "z", "tau_q", "tau_r"):
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-6)
+    assert avoid.metrics["path_error_rms_m"] == pytest.approx(pid.metrics["path_error_rms_m"],
+                                                              abs=1e-9)  # fmt: skip
