@@ -238,3 +238,26 @@ def test_without_obstacles_pid_avoid_runs_the_pids_run(tmp_path):
         np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-6)
     assert avoid.metrics["path_error_rms_m"] == pytest.approx(pid.metrics["path_error_rms_m"],
                                                               abs=1e-9)  # fmt: skip
+
+
+def test_for_core_takes_the_vehicles_limits_and_mismatch_names_what_differs():
+    """``for_core`` of a core with other torque limits: the engine's structure holds them;
+    the default avoider's ``mismatch`` names the field, and a PID's observation is refused."""
+    from types import SimpleNamespace
+
+    from auvpf.control.pid import PID_OBS_NAMES
+    from auvpf.tasks.config import TaskConfig
+
+    names = (*PID_OBS_NAMES, *(f"sonar_r{r}c{c}" for r in range(8) for c in range(8)))
+    base = AvoidPolicy()
+    core = SimpleNamespace(
+        obs_names=names, obs_divisors=(*base.obs_max, *(1.0,) * 64),
+        vehicle=SimpleNamespace(tau_min=(-5.0, -2.0, -2.0), tau_max=(5.0, 2.0, 2.0)),
+        config=TaskConfig(observation="paper_sonar"),
+    )  # fmt: skip
+    fitted = base.for_core(core)
+    assert fitted.functional()[0].static[:2] == ((-5.0, -2.0, -2.0), (5.0, 2.0, 2.0))
+    assert fitted.mismatch(core) is None
+    assert "tau_min" in base.mismatch(core)
+    pid_core = SimpleNamespace(obs_names=PID_OBS_NAMES, config=TaskConfig())
+    assert "'paper_sonar'" in base.mismatch(pid_core)

@@ -259,6 +259,15 @@ class AvoidPolicy:
             (*pid_params(self.gains), *opts), np.float64
         )
 
+    def for_core(self, core: Any) -> AvoidPolicy:
+        """The same avoider for the task core ``core``: its vehicle's torque limits, its
+        observation's divisors and Δt (the options, gains and sonar kept)."""
+        return AvoidPolicy(self.config, self.gains, self.sonar,
+                           tau_min=tuple(float(v) for v in core.vehicle.tau_min),
+                           tau_max=tuple(float(v) for v in core.vehicle.tau_max),
+                           obs_max=tuple(float(v) for v in core.obs_divisors[:10]),
+                           dt=float(core.config.dt))  # fmt: skip
+
     def mismatch(self, core: Any) -> str | None:
         """What differs between this controller and the task core it would drive, or None."""
         names = tuple(core.obs_names)

@@ -182,6 +182,10 @@ def fit_pid(controller: Any, scenario: Any) -> Any:
         return PolicyGroup(members, controller.specs)
     if isinstance(controller, PidPolicy):
         return PidPolicy.for_core(scenario.make_core(controller_task(controller)), controller.gains)
+    from auvpf.control.avoid import AvoidPolicy
+
+    if isinstance(controller, AvoidPolicy):
+        return controller.for_core(scenario.make_core(controller_task(controller)))
     return controller
 
 
@@ -235,7 +239,8 @@ def check_compatible(name: str, policy: Any, env: Any) -> None:
     if isinstance(policy, PidPolicy | AvoidPolicy):
         why = policy.mismatch(core) if core is not None else None
         if why is not None:
-            raise ValueError(f"controller {name}: {why} (build it with PidPolicy.for_core)")
+            fix = "PidPolicy.for_core" if isinstance(policy, PidPolicy) else "AvoidPolicy.for_core"
+            raise ValueError(f"controller {name}: {why} (build it with {fix})")
         return
     _check_fixed_fields(name, policy, core)
     limits = (getattr(policy, "meta", None) or {}).get("action_limits")
