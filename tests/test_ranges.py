@@ -14,6 +14,7 @@ import pytest
 
 from auvpf.agents.config import AgentConfig
 from auvpf.cli import main
+from auvpf.control.avoid import AvoidConfig
 from auvpf.control.mpc import MpcConfig
 from auvpf.mapping import ConfigError, check_ranges, field_range
 from auvpf.sweep.spec import _ObjectiveTable, _SweepTable
@@ -24,7 +25,7 @@ from auvpf.vehicle.params import VehicleParams, available_vehicles, load_vehicle
 
 #: the configs a user sets (files, --set, options files); nested ones are walked into
 ROOTS = (TaskConfig, VehicleParams, AgentConfig, TrainConfig, PartConfig, RunConfig,
-         _SweepTable, _ObjectiveTable, MpcConfig, PidGains)  # fmt: skip
+         _SweepTable, _ObjectiveTable, MpcConfig, PidGains, AvoidConfig)  # fmt: skip
 
 
 def _leaves(tp: typing.Any) -> list[typing.Any]:
