@@ -222,7 +222,8 @@ def test_pid_hits_a_sphere_on_a_straight_path_and_pid_avoid_passes_it(tmp_path):
 @pytest.mark.slow
 def test_without_obstacles_pid_avoid_runs_the_pids_run(tmp_path):
     """On a path with no obstacles the sonar reads nothing: pid-avoid's run is the PID's
-    (every recorded position within 1e-6 m; measured: equal)."""
+    (every recorded position and torque within 1e-6; measured December 2026: equal to
+    the bit over its 1,250 steps)."""
     from auvpf.evaluation.engine import run_policies
     from auvpf.evaluation.scenarios import make_scenario
 
