@@ -286,3 +286,45 @@ def test_closed_loop_on_paper_path_matches_evaluate(tmp_path):
         if key in ref and ref[key] is not None:
             print(f"{key}: onnx {got[key]!r} evaluate {ref[key]!r}")
             assert got[key] == pytest.approx(ref[key], rel=1e-4, abs=1e-6), key
+
+
+def test_a_sonar_policy_exports_the_sonar_in_its_contract(tmp_path):
+    """A policy of ``invariant_tau_uqr_sonar`` (11 entries + 8 x 8 sonar cells): the
+    contract says where the cells sit, what they hold and which rays each pools; the
+    first ray looks up and to port, the last down and to starboard (the documented
+    order); the graph takes all 75 inputs and agrees with predict."""
+    import math
+
+    rng = np.random.default_rng(3)
+    layers = [(rng.normal(0, 0.3, (a, b)).astype(np.float32), np.zeros(b, np.float32))
+              for a, b in ((75, 16), (16, 3))]  # fmt: skip
+    from auvpf.tasks.observations import get_observation
+
+    obs = get_observation("invariant_tau_uqr_sonar")
+    cfg = TaskConfig(observation="invariant_tau_uqr_sonar")
+    meta = {"algorithm": "td3", "observation": cfg.observation, "obs_names": list(obs.names),
+            "action_limits": {"tau_min": [0.0, -5.0, -5.0], "tau_max": [10.0, 5.0, 5.0]},
+            "task": {"kind": "path", "config": cfg.to_dict()}}  # fmt: skip
+    spec = save_policy(tmp_path / "sonar", layers, meta)
+    out = tmp_path / "sonar.onnx"
+    contract = export_onnx(str(spec), out)
+    sonar = read_contract(out)["sonar"]
+    assert sonar == contract["sonar"]
+    assert (sonar["first_index"], sonar["cells"], sonar["pooled"]) == (11, 64, [8, 8])
+    assert contract["obs_names"][11] == "sonar_r0c0" and contract["obs_names"][-1] == "sonar_r7c7"
+    assert contract["obs_divisors"][11:] == [1.0] * 64
+    assert (sonar["fov_deg"], sonar["range_m"], sonar["rays"]) == ([140.0, 140.0], 25.0, [15, 15])
+    # 15 rays split 2, 2, 2, 2, 2, 2, 2, 1 per cell row and column
+    assert sonar["cell_rays"][0] == [0, 1, 15, 16] and sonar["cell_rays"][-1] == [224]
+    assert sorted(r for c in sonar["cell_rays"] for r in c) == list(range(225))
+    first, last = np.asarray(sonar["ray_directions_body"])[[0, -1]]
+    h = math.radians(70.0)
+    np.testing.assert_allclose(first, [math.cos(h) ** 2, -math.cos(h) * math.sin(h),
+                                       -math.sin(h)], atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(last, [math.cos(h) ** 2, math.cos(h) * math.sin(h),
+                                      math.sin(h)], atol=1e-6)  # fmt: skip
+    policy = load_policy(str(spec))
+    y = rng.uniform(-1, 1, (64, 75)).astype(np.float32)
+    _, _, action = OnnxController(out).run(y.astype(np.float64) * np.asarray(
+        contract["obs_divisors"]), np.zeros((64, 3)))  # fmt: skip
+    assert np.abs(action - policy.predict(y)[0]).max() <= 1e-5

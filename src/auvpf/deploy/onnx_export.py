@@ -189,10 +189,42 @@ def deployment_contract(policy: Policy, files: dict[str, Path] | None = None) ->
         "package_version": str(policy.meta.get("package_version", "")),
         "weights_sha256": str(policy.meta.get("sha256", "")),
     }
+    sonar = _sonar_contract(variant, list(obs.names), config)
+    if sonar is not None:
+        contract["sonar"] = sonar
     if files:
         contract["policy_files"] = {k: Path(p).name for k, p in files.items()}
         contract["policy_sha256"] = {k: _sha256(Path(p)) for k, p in files.items()}
     return contract
+
+
+def _sonar_contract(variant: str, names: list[str], config: Any) -> dict[str, Any] | None:
+    """The sonar's part of the contract for a variant with sonar cells (else None): where
+    its cells sit in the observation, what each holds, and the sonar that measures them
+    (docs/obstacles.md, *Sonar*)."""
+    from auvpf.tasks.sonar import SONAR_VARIANTS, pool_matrix, ray_directions
+
+    pooled = SONAR_VARIANTS.get(variant)
+    if pooled is None:
+        return None
+    sc = config.sonar
+    first = names.index("sonar_r0c0")
+    member = pool_matrix(tuple(sc.rays), tuple(pooled))
+    return {
+        "first_index": first,
+        "cells": int(pooled[0] * pooled[1]),
+        "pooled": [int(pooled[0]), int(pooled[1])],
+        "order": "row-major: rows from up to down, columns from port to starboard, "
+        "entry first_index + row * pooled[1] + column",
+        "value": "the smallest range of the rays in the cell divided by range_m "
+        "(dimensionless, 1 = nothing within range_m)",
+        "fov_deg": [float(v) for v in sc.fov_deg],
+        "range_m": float(sc.range_m),
+        "rays": [int(v) for v in sc.rays],
+        "noise_m": float(sc.noise_m),
+        "ray_directions_body": ray_directions(sc).reshape(-1, 3).round(9).tolist(),
+        "cell_rays": [np.flatnonzero(row).tolist() for row in member],
+    }
 
 
 def build_onnx_model(policy: Policy, contract: dict[str, Any], precision: str = "float64") -> Any:
