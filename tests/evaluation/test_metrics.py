@@ -247,3 +247,105 @@ def test_high_frequency_share_counts_the_nyquist_bin_once_and_a_sine_twice():
     t = DT * np.arange(201)
     y = a * np.sin(2 * np.pi * 2.0 * t) + b * np.sin(2 * np.pi * 0.5 * t)
     assert high_frequency_share(y, DT) == pytest.approx(a**2 / (a**2 + b**2), abs=2e-3)
+
+
+def _quiet(fn, *args):
+    """``fn(*args)`` with every warning an error (a guard must answer without numpy's
+    "mean of empty slice")."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return fn(*args)
+
+
+@pytest.mark.parametrize("fn", [chattering_index, high_frequency_share, caps_smoothness])
+def test_torque_metrics_of_one_row_are_nan_and_of_two_rows_are_hand_computed(fn):
+    # one row has no change and no spectrum: NaN, quietly (no numpy warning)
+    assert math.isnan(_quiet(fn, np.array([0.3]), DT))
+    assert math.isnan(_quiet(fn, np.zeros((1, 2)), DT))
+    # two rows 0.7, -0.1: one change of 0.8 in 0.1 s; about the mean, ±0.4 at the
+    # Nyquist frequency 5 Hz only (all the power above 1 Hz); CAPS: M = 0.4 at
+    # f = 5 Hz over n = 2 bins: Sm = 2 / (2 · 10) · 0.4 · 5 = 0.2
+    want = {chattering_index: 8.0, high_frequency_share: 1.0, caps_smoothness: 0.2}[fn]
+    assert _quiet(fn, np.array([0.7, -0.1]), DT) == pytest.approx(want, rel=1e-12)
+
+
+def test_odd_length_spectra_count_their_last_bin_twice():
+    # five samples, dt = 1 s: bins at 0, 0.2 and 0.4 Hz, the last an interior one (±f)
+    n = np.arange(5)
+    low, high = np.cos(2 * np.pi * n / 5), np.cos(2 * np.pi * 2 * n / 5)
+    # equal amplitudes on both bins: half of the power above 0.3 Hz
+    assert high_frequency_share(low + high, 1.0, 0.3) == pytest.approx(0.5, rel=1e-12)
+    # a cosine of amplitude 1 on the last bin: M = 1 at 0.4 Hz, n = 3 bins:
+    # Sm = 2 / (3 · 1) · 1 · 0.4
+    assert caps_smoothness(high, 1.0) == pytest.approx(0.8 / 3, rel=1e-12)
+
+
+def test_high_frequency_share_counts_only_strictly_above_the_cutoff():
+    # 20 s at 0.1 s: 1 Hz is exactly bin 20; its power is not above a 1 Hz cutoff
+    t = DT * np.arange(200)
+    assert np.fft.rfftfreq(200, DT)[20] == 1.0
+    x = 0.6 * np.sin(2 * np.pi * 1.0 * t) + 0.2 * np.sin(2 * np.pi * 2.0 * t)
+    assert high_frequency_share(x, DT) == pytest.approx(0.2**2 / (0.6**2 + 0.2**2))
+    assert high_frequency_share(x, DT, 0.5) == pytest.approx(1.0)
+
+
+def test_spectral_metrics_read_tau_q_and_tau_r_with_the_1_hz_default_cutoff():
+    # 200 rows at 0.1 s (bins every 0.05 Hz); normalised torques (limits 10, 5, 5):
+    # tau_u a Nyquist square wave of 0.9 (left out of the chattering measures),
+    # tau_q a 0.5 Hz sine of 0.6 (bin 10), tau_r a 1.5 Hz sine of 0.2 (bin 30)
+    n = 200
+    t = DT * np.arange(1, n + 1)
+    wp = np.array([[0.0, 0.0, 0.0], [1000.0, 0.0, 0.0]])
+    pos = np.column_stack([np.arange(n, dtype=float), np.zeros(n), np.zeros(n)])
+    tau_u = 10.0 * 0.9 * np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+    tau_q = 5.0 * 0.6 * np.sin(2 * np.pi * 0.5 * t)
+    tau_r = 5.0 * 0.2 * np.sin(2 * np.pi * 1.5 * t)
+    m = compute_metrics(table(pos, tau_u=tau_u, tau_q=tau_q, tau_r=tau_r), wp)
+    # mean squares 0.6² / 2 and 0.2² / 2: only tau_r's lies above 1 Hz
+    assert m["high_freq_power_share"] == pytest.approx(0.2**2 / (0.6**2 + 0.2**2))
+    # Sm of a sine of amplitude A on bin k: 2 A k / (N n) with n = N / 2 + 1 bins; the mean
+    # of the two channels
+    bins = n // 2 + 1
+    want = 0.5 * (2 * 0.6 * 10 / (n * bins) + 2 * 0.2 * 30 / (n * bins))
+    assert m["caps_smoothness"] == pytest.approx(want, rel=1e-9)
+
+
+def test_a_two_row_run_is_evaluated_and_its_duration_is_the_last_time():
+    wp = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]])
+    pos = np.array([[0.0, 1.0, 0.0], [1.5, 1.0, 0.0]])
+    m = compute_metrics(table(pos, tau_q=np.array([3.5, -0.5])), wp)
+    assert m["steps"] == 2 and m["duration_s"] == pytest.approx(0.2)
+    assert m["path_error_rms_m"] == pytest.approx(1.0)
+    # tau_q / 5 N m: 0.7, -0.1 (the two-row values above); tau_r = 0
+    assert m["chattering_tau_q"] == pytest.approx(8.0)
+    assert m["chattering_index"] == pytest.approx(4.0)
+    # the times of a longer run: its last one, not the second or the one before the last
+    x = np.arange(7, dtype=float)
+    m = compute_metrics(table(np.column_stack([x, np.zeros(7), np.zeros(7)])), wp)
+    assert m["duration_s"] == pytest.approx(0.7) and m["steps"] == 7
+
+
+def test_straight_leg_bins_are_5_mm_wide_and_the_last_one_holds_the_rest():
+    from auvpf.evaluation.metrics import STRAIGHT_BINS, straight_leg_bins
+
+    d = np.array([0.0, 0.0049, 0.005, 0.0123, 9.9951, 9.996, 50.0, np.inf, np.nan])
+    # a NaN error (a run that blew up) counts as the largest
+    assert straight_leg_bins(d).tolist() == [0, 0, 1, 2, 1999, 1999, 1999, 1999, 1999]
+    assert STRAIGHT_BINS == 2000
+
+
+def test_straight_leg_rows_restart_the_30_s_at_each_switch_by_hand():
+    from auvpf.evaluation.metrics import straight_leg_rows
+
+    # rows every 10 s; the segment switches at 50 s; 100 m segments
+    time = 10.0 * np.arange(11)  # 0 .. 100 s
+    segment = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1])
+    along = np.array([0, 15, 30, 45, 90, 0, 15, 30, 45, 90, 95], dtype=float)
+    length = np.full(11, 100.0)
+    # counted: 30 s or more since the start (t = 30, 40; at 40 s exactly 10 m before the
+    # end) or since the switch (t = 80, 90: exactly 30 s and 10 m; not 100: 5 m before
+    # the end); never the rows 0 to 29 s after the switch
+    want = [False, False, False, True, True, False, False, False, True, True, False]
+    assert straight_leg_rows(time, segment, along, length).tolist() == want
