@@ -19,7 +19,9 @@ Fault injection (for the tests): ``AUVPF_FAULT="point=N[,point=N...]"`` makes th
 N-th pass through the named :func:`fault_point` kill the process with SIGKILL,
 where the write it guards would otherwise go on (after half of the data for a
 ``*-write`` point, before the rename for a ``*-commit`` point). Unset, a fault
-point costs one dictionary lookup.
+point costs one dictionary lookup. ``AUVPF_HOLD="point=FIFO"`` makes the first pass
+through the named :func:`hold_point` wait until another process has written the named
+FIFO and closed it: a barrier between processes, in place of a wait on the clock.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ __all__ = [
     "describe_os_error",
     "fault_point",
     "fsync_dir",
+    "hold_point",
     "invoked_command",
     "pid_alive",
     "read_commands",
@@ -83,6 +86,11 @@ FAULT_POINTS = (
                                "policy-npz", "policy-json") for stage in ("write", "commit")),
     "chunk", "export", "log-row", "output-swap", "sweep-trial", "validation-row",
 )  # fmt: skip
+HOLD_ENV = "AUVPF_HOLD"
+_held: set[str] = set()
+#: every hold point's name (``$AUVPF_HOLD`` naming another is refused like a fault point):
+#: ``sweep-trial``, a sweep worker's first trial, claimed, before its training starts
+HOLD_POINTS = ("sweep-trial",)
 
 
 def check_fault_spec() -> None:
@@ -100,6 +108,11 @@ def check_fault_spec() -> None:
             )
         if n and not (n.isdigit() and int(n) >= 1):
             raise ValueError(f"${FAULT_ENV} = {spec!r}: {item.strip()!r}: N must be >= 1")
+    for item in filter(None, os.environ.get(HOLD_ENV, "").split(",")):
+        point, _, fifo = item.strip().partition("=")
+        if point not in HOLD_POINTS or not fifo:
+            raise ValueError(f"${HOLD_ENV} = {item.strip()!r}: not POINT=FIFO with POINT one "
+                             f"of {', '.join(HOLD_POINTS)}")  # fmt: skip
 
 
 class OutputError(ValueError):
@@ -122,6 +135,21 @@ def fault_point(name: str) -> bool:
             _fault_hits[name] = _fault_hits.get(name, 0) + 1
             return _fault_hits[name] == int(n or 1)
     return False
+
+
+def hold_point(name: str) -> None:
+    """At the first pass through ``name``, wait until another process has opened the FIFO
+    that ``$AUVPF_HOLD`` names for it (``name=FIFO``) for writing and closed it."""
+    spec = os.environ.get(HOLD_ENV)
+    if not spec or name in _held:
+        return
+    for item in spec.split(","):
+        point, _, fifo = item.strip().partition("=")
+        if point == name:
+            _held.add(name)
+            with open(fifo, "rb") as fh:  # blocks until a writer opens the FIFO ...
+                fh.read()  # ... and until it closes it
+            return
 
 
 def crash() -> NoReturn:

@@ -5,8 +5,13 @@ in a temporary folder, listening on 127.0.0.1 only, run as a non-root user when 
 as root), then a coordinator (``auvpf sweep FILE --out A --storage URL``) and a second process
 (``--worker-only --out B``) that stands for another machine: it runs in its own UTS namespace
 with another host name where the system allows it, so that only the heartbeat can tell the
-coordinator that it died. The second process is killed with SIGKILL while it trains a trial;
-the trial is failed, retried by the coordinator, and ``results.csv`` holds every trial once.
+coordinator that it died. The second process dies by SIGKILL while it trains a trial; the
+trial is failed, retried by the coordinator, and ``results.csv`` holds every trial once.
+
+Nothing waits on the machine's speed: the coordinator holds inside its first trial (the hold
+point ``sweep-trial``, ``$AUVPF_HOLD``, a FIFO the test writes) until the second process has
+claimed a trial of its own and died in it (the fault point ``sweep-trial``, ``$AUVPF_FAULT``,
+right after its training started), so the coordinator cannot finish the study first.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -165,9 +171,15 @@ def test_two_machines_share_a_postgres_study_and_a_killed_worker_loses_nothing(
     cmd = [sys.executable, "-m", "auvpf.cli", "sweep", str(f), "--storage", postgres_url,
            "--heartbeat", "2"]  # fmt: skip
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    for k in ("AUVPF_FAULT", "AUVPF_HOLD"):
+        env.pop(k, None)
+    hold = tmp_path / "hold"
+    os.mkfifo(hold)
     logs = {k: open(tmp_path / f"{k}.txt", "w") for k in ("out", "err", "w_out", "w_err")}
-    # the coordinator creates the study; the other machine joins once it exists
-    coord = subprocess.Popen([*cmd, "--out", str(a)], env=env, stdout=logs["out"],
+    # the coordinator creates the study and holds in its first trial; the other machine
+    # joins once the study exists
+    held = {**env, "AUVPF_HOLD": f"sweep-trial={hold}"}
+    coord = subprocess.Popen([*cmd, "--out", str(a)], env=held, stdout=logs["out"],
                              stderr=logs["err"])  # fmt: skip
     procs = [coord]
 
@@ -183,28 +195,30 @@ def test_two_machines_share_a_postgres_study_and_a_killed_worker_loses_nothing(
 
     _wait_for(study_exists, "the coordinator's study", procs)
     other = _other_machine()
-    worker = subprocess.Popen([*other, *cmd, "--out", str(b), "--worker-only"], env=env,
+    # the machine dies mid-trial: SIGKILL at the fault point, its training just started
+    worker = subprocess.Popen([*other, *cmd, "--out", str(b), "--worker-only"],
+                              env={**env, "AUVPF_FAULT": "sweep-trial=1"},
                               stdout=logs["w_out"], stderr=logs["w_err"])  # fmt: skip
-    procs.append(worker)
-
-    def worker_trains():
-        if worker.poll() == 0:
-            raise AssertionError("the second machine ended without a trial of its own")
-        for t in _study(postgres_url).get_trials(deepcopy=False):
-            who = t.user_attrs.get("worker") or {}
-            if t.state.name == "RUNNING" and who.get("pid") == worker.pid:
-                return (b / "logs" / f"trial_{t.number}.log").is_file()
-        return False
-
-    _wait_for(worker_trains, "a trial on the second machine", procs)
+    try:
+        worker.wait(timeout=WAIT_S)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"the second machine did not die within {WAIT_S} s") from None
+    w_err = (tmp_path / "w_err.txt").read_text()
+    assert worker.returncode == -signal.SIGKILL, w_err[-3000:]
     killed = next(t for t in _study(postgres_url).get_trials()
                   if t.state.name == "RUNNING"
                   and (t.user_attrs.get("worker") or {}).get("pid") == worker.pid)  # fmt: skip
+    assert (b / "logs" / f"trial_{killed.number}.log").is_file()
     if other:
         assert killed.user_attrs["worker"]["host"] == "auvpf-machine-b"
-    os.kill(worker.pid, signal.SIGKILL)  # the machine dies mid-trial
-    worker.wait(timeout=60)
-    assert worker.returncode == -signal.SIGKILL
+    # the coordinator goes on: it opens the FIFO at its hold point, the test writes it
+    release = threading.Thread(target=lambda: open(hold, "wb").close(), daemon=True)
+    release.start()
+    release.join(timeout=WAIT_S)
+    if release.is_alive():
+        os.close(os.open(hold, os.O_RDONLY | os.O_NONBLOCK))  # let the thread end
+        coord.kill()
+        raise AssertionError(f"the coordinator did not reach its hold point within {WAIT_S} s")
 
     coord.wait(timeout=WAIT_S)
     for fh in logs.values():

@@ -310,7 +310,7 @@ def score_trial(spec: SweepSpec, folders: list[Path]) -> dict[str, Any]:
 def make_objective(spec: SweepSpec, out: Path, log: Any = None) -> Any:
     optuna = _optuna()
     say = log or (lambda _m: None)
-    from auvpf.storage import crash, fault_point
+    from auvpf.storage import crash, fault_point, hold_point
 
     def objective(trial: Any) -> float:
         trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
@@ -326,6 +326,7 @@ def make_objective(spec: SweepSpec, out: Path, log: Any = None) -> Any:
         log.parent.mkdir(parents=True, exist_ok=True)
         shown = ", ".join(f"{k}={v!r}" for k, v in values.items())
         say(f"auvpf sweep: trial {trial.number} started ({shown}); its log: {log}")
+        hold_point("sweep-trial")  # tests: this worker waits, its first trial claimed
         t0 = time.time()
         with open(log, "ab") as fh:
             proc = subprocess.Popen(launch_command(cmd), stdout=fh, stderr=subprocess.STDOUT)
