@@ -349,3 +349,49 @@ def test_straight_leg_rows_restart_the_30_s_at_each_switch_by_hand():
     # the end); never the rows 0 to 29 s after the switch
     want = [False, False, False, True, True, False, False, False, True, True, False]
     assert straight_leg_rows(time, segment, along, length).tolist() == want
+
+
+def test_track_errors_of_the_second_leg_are_measured_on_that_leg():
+    from auvpf.evaluation.metrics import path_errors
+
+    # north 100 m, then east 100 m, at 10 m depth; R_T = 5 m
+    wp = np.array([[0.0, 0.0, 10.0], [100.0, 0.0, 10.0], [100.0, 100.0, 10.0]])
+    pos = np.array([[50.0, 2.0, 13.0], [98.0, 1.0, 10.0], [97.0, 60.0, 8.0]])
+    e = path_errors(pos, wp, 5.0)
+    # row 0: leg 1, 50 m along, 2 m to starboard (east), 3 m deeper; row 1 within R_T of
+    # WP1 is on leg 2 (heading east: starboard is south), 1 m along, 2 m south; row 2: 60 m
+    # along, 3 m south, 2 m shallower
+    assert e["segment"].tolist() == [0, 1, 1] and e["reached_step"] is None
+    assert e["length"].tolist() == [100.0, 100.0, 100.0]
+    assert e["along"] == pytest.approx([50.0, 1.0, 60.0])
+    assert e["cross"] == pytest.approx([2.0, 2.0, 3.0])
+    assert e["vertical"] == pytest.approx([3.0, 0.0, -2.0])
+    assert e["distance"] == pytest.approx([math.sqrt(13.0), 1.0, math.sqrt(13.0)], rel=1e-6)
+
+
+def test_converged_metrics_start_at_the_first_row_within_2_m_inclusive():
+    wp = np.array([[0.0, 0.0, 0.0], [200.0, 0.0, 0.0]])
+    # 10, 5, exactly 2, 1.5, then 0.5 m off the path
+    y = np.array([10.0, 5.0, 2.0, 1.5] + [0.5] * 46)
+    pos = np.column_stack([np.arange(50.0), y, np.zeros(50)])
+    m = compute_metrics(table(pos), wp)
+    assert m["converge_time_s"] == pytest.approx(0.3)  # row 2, time 0.3 s
+    assert m["path_error_max_converged_m"] == pytest.approx(2.0)
+    # a radius of 1 m starts at row 4
+    m = compute_metrics(table(pos), wp, converge_radius=1.0)
+    assert m["converge_time_s"] == pytest.approx(0.5)
+    assert m["path_error_max_converged_m"] == pytest.approx(0.5)
+
+
+def test_distance_travelled_is_the_length_of_the_polyline_of_positions():
+    wp = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]])
+    pos = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0], [3.0, 4.0, 12.0]])
+    assert compute_metrics(table(pos), wp)["distance_travelled_m"] == pytest.approx(17.0)
+
+
+def test_the_options_of_compute_metrics_are_keyword_only():
+    # a positional 5.0 is refused, never taken for the switch radius
+    wp = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]])
+    pos = np.column_stack([np.arange(3.0), np.zeros(3), np.zeros(3)])
+    with pytest.raises(TypeError):
+        compute_metrics(table(pos), wp, 5.0)
