@@ -294,21 +294,21 @@ def test_high_frequency_share_counts_only_strictly_above_the_cutoff():
 def test_spectral_metrics_read_tau_q_and_tau_r_with_the_1_hz_default_cutoff():
     # 200 rows at 0.1 s (bins every 0.05 Hz); normalised torques (limits 10, 5, 5):
     # tau_u a Nyquist square wave of 0.9 (left out of the chattering measures),
-    # tau_q a 0.5 Hz sine of 0.6 (bin 10), tau_r a 1.5 Hz sine of 0.2 (bin 30)
+    # tau_q a 0.5 Hz sine of 0.6 (bin 10), tau_r a 1.5 Hz sine of 0.3 (bin 30)
     n = 200
     t = DT * np.arange(1, n + 1)
     wp = np.array([[0.0, 0.0, 0.0], [1000.0, 0.0, 0.0]])
     pos = np.column_stack([np.arange(n, dtype=float), np.zeros(n), np.zeros(n)])
     tau_u = 10.0 * 0.9 * np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
     tau_q = 5.0 * 0.6 * np.sin(2 * np.pi * 0.5 * t)
-    tau_r = 5.0 * 0.2 * np.sin(2 * np.pi * 1.5 * t)
+    tau_r = 5.0 * 0.3 * np.sin(2 * np.pi * 1.5 * t)
     m = compute_metrics(table(pos, tau_u=tau_u, tau_q=tau_q, tau_r=tau_r), wp)
-    # mean squares 0.6² / 2 and 0.2² / 2: only tau_r's lies above 1 Hz
-    assert m["high_freq_power_share"] == pytest.approx(0.2**2 / (0.6**2 + 0.2**2))
+    # mean squares 0.6² / 2 and 0.3² / 2: only tau_r's lies above 1 Hz
+    assert m["high_freq_power_share"] == pytest.approx(0.3**2 / (0.6**2 + 0.3**2))
     # Sm of a sine of amplitude A on bin k: 2 A k / (N n) with n = N / 2 + 1 bins; the mean
     # of the two channels
     bins = n // 2 + 1
-    want = 0.5 * (2 * 0.6 * 10 / (n * bins) + 2 * 0.2 * 30 / (n * bins))
+    want = 0.5 * (2 * 0.6 * 10 / (n * bins) + 2 * 0.3 * 30 / (n * bins))
     assert m["caps_smoothness"] == pytest.approx(want, rel=1e-9)
 
 
@@ -395,3 +395,13 @@ def test_the_options_of_compute_metrics_are_keyword_only():
     pos = np.column_stack([np.arange(3.0), np.zeros(3), np.zeros(3)])
     with pytest.raises(TypeError):
         compute_metrics(table(pos), wp, 5.0)
+
+
+def test_a_run_whose_positions_turn_nan_reports_no_converged_rms():
+    # converged at row 0, then the state blows up (NaN positions): no NaN RMS is reported
+    wp = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 0.0]])
+    pos = np.column_stack([np.arange(5.0), np.full(5, 0.5), np.zeros(5)])
+    pos[3:] = np.nan
+    m = compute_metrics(table(pos), wp)
+    assert m["converge_time_s"] == pytest.approx(0.1)
+    assert m["path_error_rms_converged_m"] is None
