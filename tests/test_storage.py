@@ -205,3 +205,33 @@ def test_what_a_killed_command_left_is_removed_by_the_next_one(tmp_path):
     with staged_output(tmp_path / "new") as stage:
         (stage / "a.csv").write_text("1")
     assert sorted(p.name for p in tmp_path.iterdir()) == [".new.notes", "new"]
+
+
+def test_a_hold_point_waits_for_the_fifo_once_and_refuses_an_unknown_point(tmp_path, monkeypatch):
+    import threading
+
+    from auvpf import storage
+
+    fifo = tmp_path / "hold"
+    os.mkfifo(fifo)
+    monkeypatch.setattr(storage, "_held", set())
+    monkeypatch.setenv("AUVPF_HOLD", f"sweep-trial={fifo}")
+    order: list[str] = []
+
+    def worker():
+        storage.hold_point("sweep-trial")
+        order.append("passed")
+
+    t = threading.Thread(target=worker)
+    t.start()
+    with open(fifo, "wb"):  # opens once the worker waits in hold_point
+        order.append("released")
+    t.join(timeout=600)
+    # the worker went on only after the FIFO was closed
+    assert order == ["released", "passed"]
+    storage.hold_point("sweep-trial")  # the second pass does not wait
+    storage.hold_point("chunk")  # nor a point the variable does not name
+    storage.check_fault_spec()
+    monkeypatch.setenv("AUVPF_HOLD", f"sweep-trail={fifo}")
+    with pytest.raises(ValueError, match=r"AUVPF_HOLD.*'sweep-trail=.*POINT one of sweep-trial"):
+        storage.check_fault_spec()

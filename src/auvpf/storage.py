@@ -95,7 +95,13 @@ HOLD_POINTS = ("sweep-trial",)
 
 def check_fault_spec() -> None:
     """Refuse a ``$AUVPF_FAULT`` that names an unknown point or a count that is not a
-    positive integer (it would be ignored, and the test that set it would prove nothing)."""
+    positive integer, or a ``$AUVPF_HOLD`` that is not ``point=FIFO`` with a known point (it
+    would be ignored, and the test that set it would prove nothing)."""
+    for item in filter(None, os.environ.get(HOLD_ENV, "").split(",")):
+        point, _, fifo = item.strip().partition("=")
+        if point not in HOLD_POINTS or not fifo:
+            raise ValueError(f"${HOLD_ENV} = {item.strip()!r}: not POINT=FIFO with POINT one "
+                             f"of {', '.join(HOLD_POINTS)}")  # fmt: skip
     spec = os.environ.get(FAULT_ENV)
     if not spec:
         return
@@ -108,11 +114,6 @@ def check_fault_spec() -> None:
             )
         if n and not (n.isdigit() and int(n) >= 1):
             raise ValueError(f"${FAULT_ENV} = {spec!r}: {item.strip()!r}: N must be >= 1")
-    for item in filter(None, os.environ.get(HOLD_ENV, "").split(",")):
-        point, _, fifo = item.strip().partition("=")
-        if point not in HOLD_POINTS or not fifo:
-            raise ValueError(f"${HOLD_ENV} = {item.strip()!r}: not POINT=FIFO with POINT one "
-                             f"of {', '.join(HOLD_POINTS)}")  # fmt: skip
 
 
 class OutputError(ValueError):
