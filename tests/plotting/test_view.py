@@ -154,6 +154,23 @@ class _DevTools:
         os.close(from_w)
         self._buf, self._id, self.events = b"", 0, []
 
+    def _message(self) -> dict:
+        """The next message from the browser (a bound of 900 s on a silent browser, not a
+        measured time)."""
+        import select
+
+        while b"\0" not in self._buf:
+            if not select.select([self._from], [], [], 900)[0]:
+                raise AssertionError("no message from the browser within 900 s")
+            chunk = os.read(self._from, 1 << 20)
+            if not chunk:
+                self._log.seek(0)
+                err = self._log.read().decode(errors="replace")[-2000:]
+                raise AssertionError(f"the browser closed its pipe: {err}")
+            self._buf += chunk
+        raw, self._buf = self._buf.split(b"\0", 1)
+        return json.loads(raw)
+
     def call(self, method: str, session: str | None = None, **params):
         """Send one command and return its result (events that come first are kept)."""
         self._id += 1
@@ -162,15 +179,7 @@ class _DevTools:
             msg["sessionId"] = session
         os.write(self._to, json.dumps(msg).encode() + b"\0")
         while True:
-            while b"\0" not in self._buf:
-                chunk = os.read(self._from, 1 << 20)
-                if not chunk:
-                    self._log.seek(0)
-                    err = self._log.read().decode(errors="replace")[-2000:]
-                    raise AssertionError(f"the browser closed its pipe during {method}: {err}")
-                self._buf += chunk
-            raw, self._buf = self._buf.split(b"\0", 1)
-            reply = json.loads(raw)
+            reply = self._message()
             if reply.get("id") != self._id:
                 self.events.append(reply)
                 continue
@@ -185,14 +194,8 @@ class _DevTools:
 
         if any(match(m) for m in self.events):
             return
-        while True:
-            while b"\0" not in self._buf:
-                chunk = os.read(self._from, 1 << 20)
-                assert chunk, f"the browser closed its pipe before {method}"
-                self._buf += chunk
-            raw, self._buf = self._buf.split(b"\0", 1)
-            if match(json.loads(raw)):
-                return
+        while not match(self._message()):
+            pass
 
     def close(self) -> None:
         try:
