@@ -220,7 +220,7 @@ def test_two_machines_share_a_postgres_study_and_a_killed_worker_loses_nothing(
         coord.kill()
         raise AssertionError(f"the coordinator did not reach its hold point within {WAIT_S} s")
 
-    coord.wait(timeout=WAIT_S)
+    coord.wait(timeout=4 * WAIT_S)  # its three trials and the retry: one bound each
     for fh in logs.values():
         fh.close()
     out, err = ((tmp_path / f"{k}.txt").read_text() for k in ("out", "err"))
