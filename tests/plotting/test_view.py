@@ -124,120 +124,18 @@ def _chromium() -> str | None:
     return None
 
 
-#: the page is drawn when view.html's script has set this attribute (after Plotly.newPlot
-#: and addFrames) and the browser has produced two frames since: a condition, not a time
-_DRAWN = """new Promise(function (done) {
-  function ready() { return document.body && document.body.dataset.auvpfReady === "1"; }
-  function drawn() { requestAnimationFrame(function () { requestAnimationFrame(done); }); }
-  if (ready()) { drawn(); return; }
-  new MutationObserver(function (_, seen) { if (ready()) { seen.disconnect(); drawn(); } })
-    .observe(document.documentElement, {attributes: true, childList: true, subtree: true});
-})"""
-
-
-class _DevTools:
-    """The Chrome DevTools Protocol over ``--remote-debugging-pipe`` (the browser reads
-    NUL-terminated JSON commands on its fd 3 and answers on its fd 4)."""
-
-    def __init__(self, browser: str, flags: list[str]):
-        import tempfile
-
-        self._log = tempfile.TemporaryFile()
-        to_r, self._to = os.pipe()
-        self._from, from_w = os.pipe()
-        self.proc = subprocess.Popen(
-            ["sh", "-c", f'exec "$@" 3<&{to_r} 4>&{from_w}', "sh", browser, *flags,
-             "--remote-debugging-pipe", "about:blank"],
-            pass_fds=(to_r, from_w), stdout=subprocess.DEVNULL, stderr=self._log,
-        )  # fmt: skip
-        os.close(to_r)
-        os.close(from_w)
-        self._buf, self._id, self.events = b"", 0, []
-
-    def _message(self) -> dict:
-        """The next message from the browser (a bound of 900 s on a silent browser, not a
-        measured time)."""
-        import select
-
-        while b"\0" not in self._buf:
-            if not select.select([self._from], [], [], 900)[0]:
-                raise AssertionError("no message from the browser within 900 s")
-            chunk = os.read(self._from, 1 << 20)
-            if not chunk:
-                self._log.seek(0)
-                err = self._log.read().decode(errors="replace")[-2000:]
-                raise AssertionError(f"the browser closed its pipe: {err}")
-            self._buf += chunk
-        raw, self._buf = self._buf.split(b"\0", 1)
-        return json.loads(raw)
-
-    def call(self, method: str, session: str | None = None, **params):
-        """Send one command and return its result (events that come first are kept)."""
-        self._id += 1
-        msg = {"id": self._id, "method": method, "params": params}
-        if session:
-            msg["sessionId"] = session
-        os.write(self._to, json.dumps(msg).encode() + b"\0")
-        while True:
-            reply = self._message()
-            if reply.get("id") != self._id:
-                self.events.append(reply)
-                continue
-            assert "error" not in reply, (method, reply["error"])
-            return reply["result"]
-
-    def wait_event(self, method: str, session: str) -> None:
-        """Read messages until the event ``method`` of ``session`` (one already kept counts)."""
-
-        def match(m):
-            return m.get("method") == method and m.get("sessionId") == session
-
-        if any(match(m) for m in self.events):
-            return
-        while not match(self._message()):
-            pass
-
-    def close(self) -> None:
-        try:
-            self.call("Browser.close")
-        except (AssertionError, OSError):
-            pass
-        try:
-            self.proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        os.close(self._to)
-        os.close(self._from)
-        self._log.close()
-
-
 def _screenshot(page, shot):
-    """A 1400 x 1000 px screenshot of ``page`` in headless Chromium, taken once the page says
-    it is drawn (:data:`_DRAWN`): no time budget, so a slow machine only takes longer."""
-    import base64
-
     browser = _chromium()
     if browser is None:
         if os.environ.get("CI"):  # .ci/run installs Debian's chromium: never skipped there
             pytest.fail("no chromium binary found (.ci/run installs it)")
         pytest.skip("no chromium binary found (apt-get install chromium)")
-    cdp = _DevTools(browser, ["--headless", "--disable-gpu", "--no-sandbox",
-                              "--hide-scrollbars", "--window-size=1400,1000"])  # fmt: skip
-    try:
-        target = cdp.call("Target.createTarget", url="about:blank", width=1400, height=1000)
-        sid = cdp.call("Target.attachToTarget", targetId=target["targetId"], flatten=True)
-        sid = sid["sessionId"]
-        cdp.call("Emulation.setDeviceMetricsOverride", sid, width=1400, height=1000,
-                 deviceScaleFactor=1, mobile=False)  # fmt: skip
-        cdp.call("Page.enable", sid)
-        cdp.call("Page.navigate", sid, url=page.as_uri())
-        cdp.wait_event("Page.loadEventFired", sid)
-        cdp.call("Runtime.evaluate", sid, expression=_DRAWN, awaitPromise=True)
-        png = cdp.call("Page.captureScreenshot", sid, format="png")["data"]
-    finally:
-        cdp.close()
-    Path(shot).write_bytes(base64.b64decode(png))
+    subprocess.run(
+        [browser, "--headless", "--disable-gpu", "--no-sandbox", "--hide-scrollbars",
+         "--window-size=1400,1000", "--virtual-time-budget=15000",
+         f"--screenshot={shot}", page.as_uri()],
+        check=True, timeout=900, capture_output=True,
+    )  # fmt: skip
     from matplotlib.image import imread
 
     return (imread(shot)[..., :3] * 255).round().astype(int)
