@@ -43,7 +43,6 @@ CPU code may differ with the batch shape and the machine).
 from __future__ import annotations
 
 import functools
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -54,15 +53,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvpf.control.functional import ControllerFn, device_params
-from auvpf.evaluation.metrics import (
-    STRAIGHT_AFTER_SWITCH_S,
-    STRAIGHT_BEFORE_END_M,
-    STRAIGHT_BIN_M,
-    STRAIGHT_BINS,
-    binned_median,
-    caps_smoothness,
-    high_frequency_share,
+from auvpf.evaluation.accumulators import (
+    CONVERGE_RADIUS,
+    MetricInputs,
+    Reduced,
+    finalise,
+    kahan_add,
+    scan_init,
+    scan_reduced,
+    scan_step,
 )
+from auvpf.evaluation.signals import STRAIGHT_AFTER_SWITCH_S, STRAIGHT_BEFORE_END_M
+from auvpf.guidance.los import switch_waypoint, track_errors
 from auvpf.trajectory import BASE_COLUMNS, INFO_SCALARS, INFO_VECTORS, Trajectory
 
 __all__ = [
@@ -79,13 +81,6 @@ __all__ = [
 
 #: steps per compiled scan call; the host checks between chunks whether every lane has ended
 CHUNK = 500
-CONVERGE_RADIUS = 2.0  # [m], compute_metrics' default
-CUTOFF_HZ = 1.0  # [Hz], compute_metrics' default
-
-# compensated sums, in this order
-_SUMS = ("d2", "e2", "h2", "ue2", "psie2", "thetae2", "eff_u", "eff_q", "eff_r",
-         "chat_q", "chat_r", "travel", "reward", "d2_conv")  # fmt: skip
-_S = {k: i for i, k in enumerate(_SUMS)}
 
 
 def gym_reset_key(seed: int) -> int:
@@ -176,14 +171,7 @@ class _Lane(NamedTuple):
     cs: Any  # controller state
     alive: Any  # bool: the next step is a row of the run
     rows: Any  # rows of the run so far
-    sums: Any  # (S,) compensated sums
-    comp: Any  # (S,) their compensation terms
-    max_d: Any
-    max_d_conv: Any
-    n_conv: Any  # rows from the first one within CONVERGE_RADIUS on
-    t_conv: Any
-    t_reached: Any
-    t_last: Any
+    acc: Any  # the metric accumulators (accumulators.scan_init)
     seg: Any  # replayed active segment
     reached: Any  # replayed completion
     conv: Any
@@ -194,14 +182,7 @@ class _Lane(NamedTuple):
     failure: Any
     bad_action: Any
     t_seg: Any  # time the replayed segment became active (0 for the first)
-    straight: Any  # (STRAIGHT_BINS,) int32: binned path errors of the straight-leg rows
     ob: Any = None  # with obstacles: (min clearance, near rows, clear rows, d² sum, its comp.)
-
-
-def _kahan(s: Any, c: Any, x: Any) -> tuple[Any, Any]:
-    y = x - c
-    t = s + y
-    return t, (t - s) - y
 
 
 @functools.lru_cache(maxsize=32)
@@ -237,20 +218,14 @@ def _reset_states(
 def _init_lane(core: Any, ctrl: MixedFn, params: Any, s: Any, obs: Any) -> _Lane:
     if "lane" in params:  # a lane-guidance core: the member's own switching and schedule
         s, obs = core.with_lane(s, params["lane"])
-    f32 = jnp.float32
-    z = jnp.zeros((), f32)
-    nan = jnp.full((), jnp.nan, f32)
     no = jnp.asarray(False)
     return _Lane(
         s=s, obs=obs, cs=ctrl.init(params), alive=jnp.asarray(True),
-        rows=jnp.zeros((), jnp.int32),
-        sums=jnp.zeros(len(_SUMS), f32), comp=jnp.zeros(len(_SUMS), f32),
-        max_d=jnp.full((), -jnp.inf, f32), max_d_conv=jnp.full((), -jnp.inf, f32),
-        n_conv=jnp.zeros((), jnp.int32), t_conv=nan, t_reached=nan, t_last=z,
+        rows=jnp.zeros((), jnp.int32), acc=scan_init(),
         seg=jnp.zeros((), jnp.int32), reached=no, conv=no,
         prev_pos=s.eta[:3], prev_tau=s.tau, term=no, trunc=no,
         failure=jnp.zeros((), jnp.int32), bad_action=no,
-        t_seg=z, straight=jnp.zeros(STRAIGHT_BINS, jnp.int32),
+        t_seg=jnp.zeros((), jnp.float32),
         ob=_init_ob() if core.config.obstacles.active else None,
     )  # fmt: skip
 
@@ -270,7 +245,7 @@ def _step_ob(cfg: Any, ob: tuple[Any, ...], clear: Any, d: Any, live: Any) -> tu
 
     min_c, near, n_clear, s, comp = ob
     away = clear > CLEAR_M
-    s2, comp2 = _kahan(s, comp, jnp.where(away, d * d, 0.0).astype(jnp.float32))
+    s2, comp2 = kahan_add(s, comp, jnp.where(away, d * d, 0.0).astype(jnp.float32))
     new = (jnp.minimum(min_c, clear), near + (clear < 2 * cfg.obstacles.safety_radius),
            n_clear + away, s2, comp2)  # fmt: skip
     return tuple(jnp.where(live, a, b) for a, b in zip(new, ob, strict=True))
@@ -280,8 +255,6 @@ def _step_lane(
     core: Any, ctrl: MixedFn, params: Any, c: _Lane, limit: Any
 ) -> tuple[_Lane, Any, Any]:
     """One step of one lane: (new carry, (obs, reward, terminated, info), raw τ_q, τ_r)."""
-    from auvpf.guidance.los import track_errors
-
     cfg = core.config
     action, cs = ctrl.apply(params, c.obs, c.cs, c.s, core)
     bad = ~jnp.all(jnp.isfinite(action))
@@ -294,30 +267,22 @@ def _step_lane(
     tau = info["tau"]
     scale = jnp.asarray(core.vehicle.tau_scale, jnp.float32)
 
-    # the waypoint switching of eqs. (6)-(7) replayed on the position (geometry.replay_switching)
-    wp, n = c.s.waypoints, c.s.n_waypoints
-    hit = jnp.linalg.norm(jnp.take(wp, c.seg + 1, axis=0) - pos) < cfg.switch_radius
-    last = c.seg >= n - 2
-    reached_now = hit & last & ~c.reached
-    seg = jnp.where(hit & ~last & ~c.reached, c.seg + 1, c.seg)
+    # the waypoint switching of eqs. (6)-(7) replayed on the position, by the sphere rule
+    # (geometry.replay_switching): a reached path stays on its last segment
+    wp = c.s.waypoints
+    seg, hit_last = switch_waypoint(pos, wp, c.seg, c.s.n_waypoints, cfg.switch_radius)
+    reached_now = hit_last & ~c.reached
     s_al, e, h, length = track_errors(pos, jnp.take(wp, seg, axis=0), jnp.take(wp, seg + 1, axis=0))
     t_seg = jnp.where(seg != c.seg, t, c.t_seg)
     straight = (t - t_seg >= STRAIGHT_AFTER_SWITCH_S) & (length - s_al >= STRAIGHT_BEFORE_END_M)
-    b = jnp.clip(jnp.floor(d / STRAIGHT_BIN_M), 0, STRAIGHT_BINS - 1)
-    b = jnp.where(jnp.isfinite(b), b, STRAIGHT_BINS - 1).astype(jnp.int32)
-    hist = c.straight.at[b].add((live & straight).astype(jnp.int32))
-
     conv_now = c.conv | (d <= CONVERGE_RADIUS)
-    dtau = jnp.abs(tau - c.prev_tau) / scale
     later = jnp.where(c.rows == 0, 0.0, 1.0)  # differences start at the second row
-    x = jnp.stack([
-        d * d, e * e, h * h, info["u_e"] ** 2, info["psi_e"] ** 2, info["theta_e"] ** 2,
-        *(jnp.abs(tau) / scale),
-        later * dtau[1], later * dtau[2],
-        later * jnp.linalg.norm(pos - c.prev_pos), reward,
-        jnp.where(conv_now, d * d, 0.0),
-    ]).astype(jnp.float32)  # fmt: skip
-    sums, comp = _kahan(c.sums, c.comp, x)
+    row = MetricInputs(
+        time=t, d=d, e=e, h=h, u_e=info["u_e"], psi_e=info["psi_e"], theta_e=info["theta_e"],
+        tau_n=tau / scale, dtau_n=later * (jnp.abs(tau - c.prev_tau) / scale),
+        travel=later * jnp.linalg.norm(pos - c.prev_pos), reward=reward,
+        converged=conv_now, reached=reached_now, straight=straight,
+    )  # fmt: skip
     rows = c.rows + 1
     ended = term | (rows >= limit)
 
@@ -326,20 +291,12 @@ def _step_lane(
 
     new = _Lane(
         s=ns, obs=obs, cs=cs, alive=live & ~ended, rows=held(rows, c.rows),
-        sums=held(sums, c.sums), comp=held(comp, c.comp),
-        max_d=held(jnp.maximum(c.max_d, d), c.max_d),
-        max_d_conv=held(jnp.where(conv_now, jnp.maximum(c.max_d_conv, d), c.max_d_conv),
-                        c.max_d_conv),
-        n_conv=held(c.n_conv + conv_now.astype(jnp.int32), c.n_conv),
-        t_conv=held(jnp.where(conv_now & ~c.conv, t, c.t_conv), c.t_conv),
-        t_reached=held(jnp.where(reached_now, t, c.t_reached), c.t_reached),
-        t_last=held(t, c.t_last), seg=held(seg, c.seg),
+        acc=scan_step(c.acc, row, live), seg=held(seg, c.seg),
         reached=held(c.reached | reached_now, c.reached), conv=held(conv_now, c.conv),
         prev_pos=pos, prev_tau=tau, term=held(term, c.term),
         trunc=held(ended & ~term, c.trunc),
         failure=held(info["failure"].astype(jnp.int32), c.failure),
-        bad_action=c.bad_action | (live & bad),
-        t_seg=held(t_seg, c.t_seg), straight=hist,
+        bad_action=c.bad_action | (live & bad), t_seg=held(t_seg, c.t_seg),
         ob=None if c.ob is None else _step_ob(cfg, c.ob, info["clearance"], d, live),
     )  # fmt: skip
     return new, (obs, reward, term, info), tau[1:]
@@ -508,7 +465,8 @@ def simulate_group(
         if not bool(np.asarray(carry.alive).any()):
             break
     final = _Lane(*(None if name in ("s", "obs", "cs") or v is None else
-                    tuple(map(np.asarray, v)) if name == "ob" else np.asarray(v)
+                    jax.tree_util.tree_map(np.asarray, v) if name in ("ob", "acc")
+                    else np.asarray(v)
                     for name, v in zip(_Lane._fields, carry, strict=True)))  # fmt: skip
     say(f"engine: {n_m * n_r} run(s) done in {done_steps} steps, "
         f"{time.perf_counter() - t_start:.1f} s with compilation")  # fmt: skip
@@ -608,22 +566,12 @@ def ended_text(counts: dict[str, int]) -> str:
 
 
 def _lane_values(final: _Lane, m: int, r: int) -> dict[str, Any]:
-    sums = final.sums[m, r].astype(np.float64) - final.comp[m, r].astype(np.float64)
     return {
         "steps": int(final.rows[m, r]),
-        "sums": sums,
-        "max_d": float(final.max_d[m, r]),
-        "max_d_conv": float(final.max_d_conv[m, r]),
-        "n_conv": int(final.n_conv[m, r]),
-        "t_conv": float(final.t_conv[m, r]),
-        "t_reached": float(final.t_reached[m, r]),
-        "t_last": float(final.t_last[m, r]),
-        "reached": bool(final.reached[m, r]),
-        "conv": bool(final.conv[m, r]),
+        "acc": scan_reduced(final.acc, (m, r)),
         "term": bool(final.term[m, r]),
         "trunc": bool(final.trunc[m, r]),
         "failure": int(final.failure[m, r]),
-        "straight": np.asarray(final.straight[m, r]),
     }
 
 
@@ -635,54 +583,12 @@ def _metrics(
     max_steps: int,
     tau_qr: np.ndarray | None,
 ) -> dict[str, Any]:
-    """compute_metrics' dict from the accumulators of one lane."""
+    """compute_metrics' dict from the accumulators of one lane (the registry's finalisers)."""
     if steps < 2:
         raise ValueError("a trajectory needs at least two rows to be evaluated")
-    s = lane["sums"]
-
-    def rms_of(key: str, n: int) -> float:
-        return float(math.sqrt(s[_S[key]] / n)) if s[_S[key]] >= 0 else float("nan")
-
     interval = row_interval(dt, steps, max(max_steps, steps))
-    effort = {k: float(s[_S[f"eff_{k[-1]}"]] / steps) for k in ("tau_u", "tau_q", "tau_r")}
-    chat_q = float(s[_S["chat_q"]] / (steps - 1) / interval)
-    chat_r = float(s[_S["chat_r"]] / (steps - 1) / interval)
-    conv = lane["conv"]
-    hf = sm = None
-    if tau_qr is not None:
-        tau_n = tau_qr.astype(np.float64) / scale[1:]
-        hf = high_frequency_share(tau_n, interval, CUTOFF_HZ)
-        sm = caps_smoothness(tau_n, interval)
-    rms_conv = rms_of("d2_conv", lane["n_conv"]) if conv else None
-    return {
-        "completed": lane["reached"],
-        "completion_time_s": lane["t_reached"] if lane["reached"] else None,
-        "duration_s": lane["t_last"],
-        "steps": steps,
-        "path_error_rms_m": rms_of("d2", steps),
-        "path_error_max_m": lane["max_d"],
-        "straight_leg_median_error_m": binned_median(lane["straight"]),
-        "straight_leg_rows": int(lane["straight"].sum()),
-        "converge_time_s": lane["t_conv"] if conv else None,
-        "path_error_rms_converged_m": (
-            rms_conv if rms_conv is not None and math.isfinite(rms_conv) else None
-        ),
-        "path_error_max_converged_m": lane["max_d_conv"] if conv else None,
-        "cross_track_rms_m": rms_of("e2", steps),
-        "vertical_track_rms_m": rms_of("h2", steps),
-        "u_e_rms_mps": rms_of("ue2", steps),
-        "psi_e_rms_rad": rms_of("psie2", steps),
-        "theta_e_rms_rad": rms_of("thetae2", steps),
-        "effort": effort,
-        **{f"effort_{k}": v for k, v in effort.items()},
-        "chattering_index": 0.5 * (chat_q + chat_r),
-        "chattering_tau_q": chat_q,
-        "chattering_tau_r": chat_r,
-        "high_freq_power_share": hf,
-        "caps_smoothness": sm,
-        "distance_travelled_m": float(s[_S["travel"]]),
-        "return": float(s[_S["reward"]]),
-    }
+    tau_n = None if tau_qr is None else tau_qr.astype(np.float64) / scale[1:]
+    return finalise(Reduced(lane["acc"], steps, interval, tau_n))
 
 
 def _trajectory(
@@ -914,9 +820,8 @@ def _gym_runs(scenario: Any, policy: Any, keep: set[int], spectral: bool) -> lis
                 tr.columns, tr.waypoints,
                 switch_radius=tr.meta.get("switch_radius"),
                 tau_scale=tuple(tr.meta["tau_scale"]) if "tau_scale" in tr.meta else None,
+                spectral=spectral,
             )  # fmt: skip
-            if not spectral:
-                m["high_freq_power_share"] = m["caps_smoothness"] = None
             oc = env.unwrapped.core.config.obstacles
             if oc.active:  # the engine's obstacle metrics, from the table
                 from auvpf.evaluation.obstacle_metrics import trajectory_obstacle_metrics

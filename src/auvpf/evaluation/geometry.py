@@ -13,9 +13,10 @@ import functools
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from auvpf.guidance.los import distance_to_path, track_errors
+from auvpf.guidance.los import distance_to_path, switch_waypoint, track_errors
 
 __all__ = ["SwitchingReplay", "distance_to_polyline", "replay_switching", "segment_track_errors"]
 
@@ -98,15 +99,37 @@ class SwitchingReplay(NamedTuple):
     """First row at which the last waypoint is within the radius on the last segment, or None."""
 
 
+def _padded_waypoints(waypoints: np.ndarray) -> np.ndarray:
+    """``waypoints`` (N, 3) as float32, zero-padded to a multiple of 8 rows (few compilations;
+    the switching never reads a row past P_{N-1})."""
+    wp = np.asarray(waypoints, dtype=np.float32).reshape(-1, 3)
+    out = np.zeros((-(-len(wp) // 8) * 8, 3), np.float32)
+    out[: len(wp)] = wp
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _jitted_replay() -> object:
+    def replay(pos: jax.Array, wp: jax.Array, n: jax.Array, radius: jax.Array) -> tuple:
+        def row(i: jax.Array, p: jax.Array) -> tuple:
+            i_new, done = switch_waypoint(p, wp, i, n, radius)
+            return i_new, (i_new, done)
+
+        return jax.lax.scan(row, jnp.zeros((), jnp.int32), pos)[1]
+
+    return jax.jit(replay)
+
+
 def replay_switching(
     positions: np.ndarray, waypoints: np.ndarray, switch_radius: float
 ) -> SwitchingReplay:
     """Replay the waypoint switching of eqs. (6)-(7) along a recorded trajectory.
 
-    Segment i becomes i + 1 at the first row where the distance to P_{i+1} is
-    below ``switch_radius``; the errors of that row already refer to the new
-    segment, as in the environment. On the last segment the same condition
-    means the path is complete (eq. 17).
+    The guidance's own :func:`auvpf.guidance.switch_waypoint` (the sphere rule) row by
+    row, in the core's float32, as the rollout engine replays it: segment i becomes
+    i + 1 at the first row where the distance to P_{i+1} is below ``switch_radius``;
+    the errors of that row already refer to the new segment, as in the environment.
+    On the last segment the same condition means the path is complete (eq. 17).
 
     Parameters
     ----------
@@ -121,19 +144,11 @@ def replay_switching(
     -------
     SwitchingReplay
     """
-    pos = np.asarray(positions, dtype=float)
-    wp = np.asarray(waypoints, dtype=float)
-    n_seg = len(wp) - 1
-    segment = np.zeros(len(pos), dtype=int)
-    i, reached = 0, None
-    for t, p in enumerate(pos):
-        if np.linalg.norm(wp[i + 1] - p) < switch_radius:
-            if i == n_seg - 1:
-                reached = t
-            else:
-                i += 1
-        segment[t] = i
-        if reached is not None:
-            segment[t:] = i
-            break
-    return SwitchingReplay(segment, reached)
+    n = len(np.asarray(positions).reshape(-1, 3))
+    wp = np.asarray(waypoints).reshape(-1, 3)
+    seg, done = _jitted_replay()(  # type: ignore[operator]
+        _padded(positions), _padded_waypoints(wp), np.int32(len(wp)), np.float32(switch_radius)
+    )
+    segment = np.asarray(seg, dtype=int)[:n]
+    hits = np.flatnonzero(np.asarray(done)[:n])
+    return SwitchingReplay(segment, int(hits[0]) if hits.size else None)

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from auvpf.tasks.config import TaskConfig
+
 __all__ = [
     "CLEAR_M",
     "OBSTACLE_METRIC_KEYS",
@@ -84,7 +86,7 @@ def trajectory_obstacle_metrics(traj: Any, obstacles: Any) -> dict[str, Any]:
     pos = np.stack([np.asarray(columns[k], np.float32) for k in ("x", "y", "z")], axis=1)
     o = init_obstacles(obstacles)
     clear = np.asarray(jax.vmap(lambda p: clearance(p, o))(jnp.asarray(pos)), np.float64)
-    radius = traj.meta.get("switch_radius", 5.0)
+    radius = traj.meta.get("switch_radius", TaskConfig.switch_radius)
     d = path_errors(pos.astype(np.float64), traj.waypoints, radius)["distance"]
     away = clear > CLEAR_M
     time = np.asarray(columns["time"], np.float64)
