@@ -127,7 +127,8 @@ def test_both_back_ends_reduce_every_accumulator_and_finalise_every_key_by_hand(
 
 def test_the_scan_holds_its_accumulators_after_the_last_row():
     """Rows after a lane's end (``live`` false) leave every accumulator as it was."""
-    garbage = MetricInputs(*(np.concatenate([v, v[::-1] * 7 + 1]) for v in ROWS))
+    garbage = MetricInputs(*(np.concatenate([v, ~v if v.dtype == bool else v[::-1] * 7 + 1])
+                             for v in ROWS))  # fmt: skip
     held = scan_rows(garbage, [True] * 5 + [False] * 5)
     assert mismatches(finalise(Reduced(held, 5, INTERVAL, TAU_QR)), HAND) == []
 

@@ -14,13 +14,9 @@ from auvpf.control.functional import functional_controller
 from auvpf.control.pid import PidGains, PidPolicy
 from auvpf.control.policy import load_policy, save_policy
 from auvpf.evaluation.comparison import controller_task
-from auvpf.evaluation.engine import (
-    _time_column,
-    plan_groups,
-    row_interval,
-    run_policies,
-)
+from auvpf.evaluation.engine import plan_groups, row_interval, run_policies
 from auvpf.evaluation.metrics import STRAIGHT_BIN_M, compute_metrics
+from auvpf.evaluation.outcomes import _time_column
 from auvpf.evaluation.rollout import rollout
 from auvpf.evaluation.scenarios import make_scenario
 
