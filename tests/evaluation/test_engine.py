@@ -15,10 +15,11 @@ from auvpf.control.pid import PidGains, PidPolicy
 from auvpf.control.policy import load_policy, save_policy
 from auvpf.evaluation.comparison import controller_task
 from auvpf.evaluation.engine import plan_groups, row_interval, run_policies
-from auvpf.evaluation.metrics import STRAIGHT_BIN_M, compute_metrics
+from auvpf.evaluation.metrics import compute_metrics
 from auvpf.evaluation.outcomes import _time_column
 from auvpf.evaluation.rollout import rollout
 from auvpf.evaluation.scenarios import make_scenario
+from auvpf.evaluation.signals import STRAIGHT_BIN_M
 
 #: stated tolerances of the straight-leg metric between the engine and compute_metrics
 STRAIGHT_TOLERANCE = {"straight_leg_median_error_m": STRAIGHT_BIN_M, "straight_leg_rows": 2}

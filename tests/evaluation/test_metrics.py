@@ -8,12 +8,8 @@ import numpy as np
 import pytest
 
 from auvpf.evaluation.geometry import replay_switching, segment_track_errors
-from auvpf.evaluation.metrics import (
-    caps_smoothness,
-    chattering_index,
-    compute_metrics,
-    high_frequency_share,
-)
+from auvpf.evaluation.metrics import compute_metrics
+from auvpf.evaluation.signals import caps_smoothness, chattering_index, high_frequency_share
 
 DT = 0.1
 
@@ -203,7 +199,7 @@ def test_straight_leg_median_is_none_without_a_straight_row():
 
 
 def test_binned_median_is_the_lower_median_bin_by_hand():
-    from auvpf.evaluation.metrics import STRAIGHT_BIN_M, STRAIGHT_BINS, binned_median
+    from auvpf.evaluation.signals import STRAIGHT_BIN_M, STRAIGHT_BINS, binned_median
 
     counts = np.zeros(STRAIGHT_BINS, int)
     assert binned_median(counts) is None

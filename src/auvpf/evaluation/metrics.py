@@ -1,12 +1,13 @@
 """Path-following metrics of one recorded run (definitions in docs/evaluation.md).
 
-All metrics are functions of the trajectory table (see
-:mod:`auvpf.trajectory`) and the waypoints. Path errors and
-completion are recomputed from the positions (:mod:`auvpf.evaluation.geometry`);
-the kinematic errors u_e, ψ_e, θ_e and the applied torques are read from the
-table. The rows become the registry's :class:`~auvpf.evaluation.accumulators.MetricInputs`,
-reduced and finalised by :mod:`auvpf.evaluation.accumulators`, as the rollout engine's
-scan reduces and finalises its own.
+All metrics are functions of the trajectory table (see :mod:`auvpf.trajectory`) and
+the waypoints. Path errors and completion are recomputed from the positions
+(:mod:`auvpf.evaluation.geometry`); the kinematic errors u_e, ψ_e, θ_e and the applied
+torques are read from the table. The rows become the registry's
+:class:`~auvpf.evaluation.accumulators.MetricInputs`, reduced and finalised by
+:mod:`auvpf.evaluation.accumulators` (with the signal measures of
+:mod:`auvpf.evaluation.signals`), as the rollout engine's scan reduces and finalises its
+own.
 """
 
 from __future__ import annotations
@@ -19,45 +20,17 @@ import numpy as np
 from auvpf.evaluation.accumulators import (
     CONVERGE_RADIUS,
     CUTOFF_HZ,
-    METRIC_KEYS,
     MetricInputs,
     Reduced,
     finalise,
     reduce_table,
 )
 from auvpf.evaluation.geometry import distance_to_polyline, replay_switching, segment_track_errors
-from auvpf.evaluation.signals import (
-    STRAIGHT_AFTER_SWITCH_S,
-    STRAIGHT_BEFORE_END_M,
-    STRAIGHT_BIN_M,
-    STRAIGHT_BINS,
-    binned_median,
-    caps_smoothness,
-    chattering_index,
-    high_frequency_share,
-    rms,
-    straight_leg_bins,
-    straight_leg_rows,
-)
+from auvpf.evaluation.signals import straight_leg_rows
 from auvpf.tasks.config import TaskConfig
 from auvpf.vehicle.params import default_vehicle
 
-__all__ = [
-    "METRIC_KEYS",
-    "STRAIGHT_AFTER_SWITCH_S",
-    "STRAIGHT_BEFORE_END_M",
-    "STRAIGHT_BINS",
-    "STRAIGHT_BIN_M",
-    "binned_median",
-    "caps_smoothness",
-    "chattering_index",
-    "compute_metrics",
-    "high_frequency_share",
-    "path_errors",
-    "rms",
-    "straight_leg_bins",
-    "straight_leg_rows",
-]
+__all__ = ["compute_metrics", "path_errors"]
 
 
 def path_errors(
@@ -122,12 +95,12 @@ def compute_metrics(
     Returns
     -------
     dict
-        The keys of :data:`~auvpf.evaluation.accumulators.METRICS` in its order (those of
-        :data:`METRIC_KEYS` plus ``duration_s``, ``steps``, ``converge_time_s``,
-        ``distance_travelled_m``, ``return`` (sum of ``reward``, only when recorded), the
-        per-channel ``chattering_tau_q``, ``chattering_tau_r``, ``effort`` (a mapping per
-        channel), ...). Undefined values (for example a completion time of an incomplete
-        run) are None.
+        The keys of :data:`~auvpf.evaluation.accumulators.METRICS` in its order: the report
+        rows of :data:`~auvpf.evaluation.accumulators.METRIC_KEYS` plus ``duration_s``,
+        ``steps``, ``converge_time_s``, ``distance_travelled_m``, ``return`` (sum of
+        ``reward``, only when recorded), the per-channel ``chattering_tau_q``,
+        ``chattering_tau_r`` and ``effort`` (a mapping per channel). Undefined values (for
+        example a completion time of an incomplete run) are None.
     """
     time = np.asarray(columns["time"], dtype=float)
     if time.size < 2:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from auvpf.evaluation.metrics import METRIC_KEYS
+from auvpf.evaluation.accumulators import METRIC_KEYS
 
 __all__ = ["format_value", "metrics_table", "render_report"]
 
