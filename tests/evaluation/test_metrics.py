@@ -324,7 +324,7 @@ def test_a_two_row_run_is_evaluated_and_its_duration_is_the_last_time():
 
 
 def test_straight_leg_bins_are_5_mm_wide_and_the_last_one_holds_the_rest():
-    from auvpf.evaluation.metrics import STRAIGHT_BINS, straight_leg_bins
+    from auvpf.evaluation.signals import STRAIGHT_BINS, straight_leg_bins
 
     d = np.array([0.0, 0.0049, 0.005, 0.0123, 9.9951, 9.996, 50.0, np.inf, np.nan])
     # a NaN error (a run that blew up) counts as the largest
@@ -333,7 +333,7 @@ def test_straight_leg_bins_are_5_mm_wide_and_the_last_one_holds_the_rest():
 
 
 def test_straight_leg_rows_restart_the_30_s_at_each_switch_by_hand():
-    from auvpf.evaluation.metrics import straight_leg_rows
+    from auvpf.evaluation.signals import straight_leg_rows
 
     # rows every 10 s; the segment switches at 50 s; 100 m segments
     time = 10.0 * np.arange(11)  # 0 .. 100 s
