@@ -270,6 +270,31 @@ def dataclass_from_mapping(cls: type[T], data: Any, where: str, *, table: str = 
     return cls(**kwargs)
 
 
+def options_from_json_file(cls: type[T], path: Any, what: str, *, table: str = "") -> T:
+    """The dataclass ``cls`` from the JSON mapping in the file ``path`` (a controller's
+    options file: ``mpc:FILE.json``, ``pid-avoid:FILE.json``), checked as
+    :func:`dataclass_from_mapping` checks it; every error names the file (``what`` says
+    whose options they are: ``"MPC"``).
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        A file that is not JSON; :class:`ConfigError` a key or value it refuses.
+    """
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} options file {path}: no such file")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read {what} options ({exc})") from None
+    return dataclass_from_mapping(cls, data, str(path), table=table)
+
+
 def _is_int(v: Any) -> bool:
     if isinstance(v, bool) or not isinstance(v, numbers.Real):
         return False

@@ -142,7 +142,7 @@ def test_an_options_file_is_read_and_a_wrong_one_names_the_file_and_field(tmp_pa
     assert (pol.config.samples, pol.config.horizon_s, pol.config.knot_s) == (16, 6.0, 1.0)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"sample": 16}))
-    with pytest.raises(ValueError, match=re.escape(f"{bad}: unknown mpc option 'sample'")):
+    with pytest.raises(ValueError, match=re.escape(f"{bad}: unknown key 'mpc.sample'")):
         load_mpc(bad)
     bad.write_text(json.dumps({"samples": 0}))
     with pytest.raises(

@@ -35,7 +35,6 @@ were chosen on ``suite:obstacles-val`` only, by the rule of docs/obstacles.md.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvpf.control.pid import DEFAULT_OBS_MAX, PID_OBS_NAMES
-from auvpf.mapping import ConfigError, check_ranges, dataclass_from_mapping, ranged
+from auvpf.mapping import ConfigError, check_ranges, options_from_json_file, ranged
 from auvpf.tasks.pid_law import PidGains, pid_params, pid_step
 from auvpf.tasks.sonar import SonarConfig, pool_matrix, ray_directions
 
@@ -316,15 +315,8 @@ def load_avoid(spec: str | Path | None = None) -> AvoidPolicy:
     file (a mapping of :class:`AvoidConfig` fields; missing ones keep their defaults)."""
     if spec is None or str(spec) == "pid-avoid":
         return AvoidPolicy()
-    path = Path(spec)
-    if not path.is_file():
-        raise FileNotFoundError(f"pid-avoid options file {path}: no such file")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: cannot read pid-avoid options ({exc})") from None
-    config = dataclass_from_mapping(AvoidConfig, data, str(path))
+    config = options_from_json_file(AvoidConfig, spec, "pid-avoid")
     try:
         return AvoidPolicy(config)
     except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise ConfigError(f"{spec}: {exc}") from None

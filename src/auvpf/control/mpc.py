@@ -49,8 +49,6 @@ controller state: the same seed gives the same run. The defaults were chosen on
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,7 +57,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from auvpf.mapping import check_ranges, ranged
+from auvpf.mapping import check_ranges, options_from_json_file, ranged
 
 __all__ = ["MpcConfig", "MpcFn", "MpcPolicy", "load_mpc", "model_step"]
 
@@ -121,23 +119,11 @@ def load_mpc(spec: str | Path | None = None) -> MpcPolicy:
     mapping of :class:`MpcConfig` fields; missing ones keep their defaults)."""
     if spec is None or str(spec) == "mpc":
         return MpcPolicy()
-    path = Path(spec)
-    if not path.is_file():
-        raise FileNotFoundError(f"MPC options file {path}: no such file")
+    config = options_from_json_file(MpcConfig, spec, "MPC", table="mpc")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: cannot read MPC options ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: MPC options must be a mapping, got {type(data).__name__}")
-    known = {f.name for f in dataclasses.fields(MpcConfig)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"{path}: unknown mpc option {unknown[0]!r} (known: {sorted(known)})")
-    try:
-        return MpcPolicy(MpcConfig(**data))
+        return MpcPolicy(config)
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise ValueError(f"{spec}: {exc}") from None
 
 
 class MpcPolicy:
