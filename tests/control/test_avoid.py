@@ -26,7 +26,9 @@ from auvpf.tasks.obstacles import ObstacleConfig, init_obstacles
 from auvpf.tasks.sonar import SonarConfig, pooled_ranges, sonar_ranges
 
 SONAR = SonarConfig()
-OPTS = AvoidConfig()
+#: the options the geometry tests below are worked out for (the law's, not the shipped
+#: defaults, which the rule of docs/obstacles.md chose on validation)
+OPTS = AvoidConfig(trigger_m=15.0, angle_deg=10.0, margin_m=4.0)
 
 
 def _cells(spheres, theta: float = 0.0) -> np.ndarray:
@@ -148,8 +150,11 @@ def test_with_no_sonar_return_the_action_is_the_pids_exactly():
 def test_the_engine_converts_pid_avoid_and_its_options_are_its_params():
     fn, params = functional_controller(resolve_policy("pid-avoid"))
     assert fn.kind == "pid-avoid" and fn.obs_size == 74
-    assert params[10:].tolist() == pytest.approx([OPTS.trigger_m, math.radians(OPTS.angle_deg),
-                                                  OPTS.margin_m])  # fmt: skip
+    shipped = AvoidConfig()
+    assert (shipped.trigger_m, shipped.angle_deg, shipped.margin_m) == (10.0, 5.0, 4.0)
+    assert params[10:].tolist() == pytest.approx([shipped.trigger_m,
+                                                  math.radians(shipped.angle_deg),
+                                                  shipped.margin_m])  # fmt: skip
     assert parse_named_policy("pid-avoid") == ("pid-avoid", "pid-avoid")
     other = AvoidPolicy(AvoidConfig(trigger_m=20.0)).functional()
     assert other[0] == fn  # the same structure: option sets share one compiled group

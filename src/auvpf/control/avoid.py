@@ -83,10 +83,10 @@ class AvoidConfig:
     """Options of ``pid-avoid`` (each with its range); defaults chosen on
     ``suite:obstacles-val`` by the rule of docs/obstacles.md."""
 
-    trigger_m: float = ranged(15.0, 1.0, 500.0, unit="m")
+    trigger_m: float = ranged(10.0, 1.0, 500.0, unit="m")
     """A sonar cell closer than this [m] blocks directions near it; at most the sonar's
     range (a miss reads the range and never triggers)."""
-    angle_deg: float = ranged(10.0, 0.0, 60.0, unit="deg")
+    angle_deg: float = ranged(5.0, 0.0, 60.0, unit="deg")
     """The constant avoidance angle α_0 [deg] kept beyond each blocking cell's cone."""
     margin_m: float = ranged(4.0, 0.0, 20.0, unit="m")
     """The distance [m] at which a return at range d is passed: the collision cone's
