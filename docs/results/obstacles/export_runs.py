@@ -23,9 +23,12 @@ def _short(v: object) -> object:
 
 def rows(study: str, folder: Path) -> list[dict]:
     doc = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
-    return [{"study": study, "controller": name, "run": run,
-             **{k: _short(m.get(k)) for k in COLUMNS[3:]}}
-            for name, entry in doc["controllers"].items() for run, m in entry["runs"].items()]  # fmt: skip
+    out = []
+    for name, entry in doc["controllers"].items():
+        for run, m in entry["runs"].items():
+            base = {"study": study, "controller": name, "run": run}
+            out.append({**base, **{k: _short(m.get(k)) for k in COLUMNS[3:]}})
+    return out
 
 
 if __name__ == "__main__":
