@@ -51,6 +51,10 @@ STUDIES = {
     "db-val-current": ("Round DB on `suite:families-val` in the current", "pid-ilos"),
     "db-test": ("Round DB on `suite:families-test` (nominal; reported)", "pid"),
     "db-test-current": ("Round DB on `suite:families-test` in the current (reported)", "pid-ilos"),
+    "db-val-144k": (
+        "Round DB at round DA's budget (144 k labelled steps) on `suite:families-val`",
+        "pid",
+    ),
     "dc-val": ("Round DC on `suite:families-val` (nominal; 2 of 3 seeds)", "pid"),
     "dc-val-current": (
         "Round DC on `suite:families-val` in the current (2 of 3 seeds)",
