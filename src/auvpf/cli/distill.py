@@ -40,19 +40,13 @@ def distill_config(config: str | None, sets: list[str], seed: int) -> Any:
 
 def _resumed_config(folder: Path) -> Any:
     """The options a run folder was started with (its ``distill.json``), checked again."""
-    from auvpf.mapping import dataclass_from_mapping
+    from auvpf.mapping import options_from_json_file
     from auvpf.training.distill import DISTILL_CONFIG, DistillConfig
 
     path = folder / DISTILL_CONFIG
-    try:
-        values = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FileNotFoundError(
-            f"--resume {folder}: no {DISTILL_CONFIG} (not a distill run)"
-        ) from None
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not a JSON file ({exc})") from None
-    return dataclass_from_mapping(DistillConfig, values, str(path), table="distill")
+    if not path.is_file():
+        raise FileNotFoundError(f"--resume {folder}: no {DISTILL_CONFIG} (not a distill run)")
+    return options_from_json_file(DistillConfig, path, "distill", table="distill")
 
 
 def run(args: argparse.Namespace) -> int:

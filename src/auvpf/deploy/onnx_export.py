@@ -222,7 +222,7 @@ def _sonar_contract(variant: str, names: list[str], config: Any) -> dict[str, An
         "range_m": float(sc.range_m),
         "rays": [int(v) for v in sc.rays],
         "noise_m": float(sc.noise_m),
-        "ray_directions_body": ray_directions(sc).reshape(-1, 3).round(9).tolist(),
+        "ray_directions_body": ray_directions(sc).round(9).tolist(),
         "cell_rays": [np.flatnonzero(row).tolist() for row in member],
     }
 

@@ -130,6 +130,11 @@ class DistillConfig:
                              f"option (distill.{OWN_TASK_FIELDS[name]}), not in task")  # fmt: skip
         self.task_config("path")  # a bad task field is refused here, naming it
 
+    @property
+    def gated(self) -> bool:
+        """Whether the residual correction's bound is gated off straight legs."""
+        return self.residual > 0 and self.residual_gate is not None
+
     def task_config(self, start_heading: str) -> Any:
         """The policy's task: the ``task`` fields (plain LOS guidance by default), the
         residual bound and its gate, the observation, the episode length and paths."""
@@ -202,7 +207,6 @@ def _rollout_fn(cfg: DistillConfig, start_heading: str) -> Any:
     core, plant = _cores(cfg, start_heading)
     mpc_fn, mpc_params = MpcPolicy(MpcConfig(**cfg.mpc), core.config.dt).functional()
     bound = jnp.float32(cfg.residual)
-    gated = cfg.residual > 0 and cfg.residual_gate is not None
     on_path = start_heading == "path"
 
     def lane(params: Any, k: Any, drive_expert: Any) -> tuple[Any, ...]:
@@ -218,7 +222,7 @@ def _rollout_fn(cfg: DistillConfig, start_heading: str) -> Any:
             env = s._replace(base=None) if cfg.residual > 0 else s
             a_mpc, ms2 = mpc_fn.apply(mpc_params, obs, ms, env, plant)
             if cfg.residual > 0:  # in units of the (gated) bound; the gate weighs the fit
-                weight = s.base[2] if gated else jnp.ones(3, jnp.float32)
+                weight = s.base[2] if cfg.gated else jnp.ones(3, jnp.float32)
                 scale = bound * jnp.maximum(weight, 1e-6)
                 label = jnp.clip((a_mpc - s.base[1]) / scale, -1.0, 1.0)
             else:
@@ -383,7 +387,6 @@ def distill(cfg: DistillConfig, out: str | Path, log: Any = print, resume: bool 
     data: tuple[list, list, list] = ([], [], [])
     opt_state = None
     rows: list[dict[str, Any]] = []
-    gated = cfg.residual > 0 and cfg.residual_gate is not None
     n_on = round(cfg.lanes * cfg.on_path)
     left = _load_iterations(cfg, out, layers) if resume else None
     if left is not None:
@@ -392,14 +395,14 @@ def distill(cfg: DistillConfig, out: str | Path, log: Any = print, resume: bool 
     t0 = time.perf_counter() - (rows[-1]["wall_s"] if rows else 0.0)
     total = rows[-1]["labelled_steps"] if rows else 0
     final = out / "policy.json"
-    meta: dict[str, Any] = {}
-    for it in range(cfg.iterations):
-        meta = policy_metadata("distill-mpc", "jax", core, "path", {
-            "part": 2, "seed": cfg.seed, "global_step": total,
+
+    def meta(steps: int) -> dict[str, Any]:
+        return policy_metadata("distill-mpc", "jax", core, "path", {
+            "part": 2, "seed": cfg.seed, "global_step": steps,
             "hyperparameters": _jsonable(dataclasses.asdict(cfg)),
         })  # fmt: skip
-        if it < len(rows):
-            continue
+
+    for it in range(len(rows), cfg.iterations):
         frac = 1.0 if it == 0 else cfg.beta**it
         k_it = jax.random.fold_in(root, it)
         stats_it = []
@@ -422,19 +425,18 @@ def distill(cfg: DistillConfig, out: str | Path, log: Any = print, resume: bool 
         for lst, arr in zip(data, step_data, strict=True):
             lst.append(arr)
         obs, lab = np.concatenate(data[0]), np.concatenate(data[1])
-        wts = np.concatenate(data[2]) if gated else None
+        wts = np.concatenate(data[2]) if cfg.gated else None
         layers, opt_state, loss = fit(layers, obs, lab, cfg, jax.random.fold_in(k_it, 99),
                                       opt_state, wts)  # fmt: skip
-        meta = {**meta, "global_step": total}
         _save_iteration(out, it, step_data, layers, opt_state)
-        export_policy(out / "part2" / "snapshots" / f"step_{total:09d}", layers, meta)
+        export_policy(out / "part2" / "snapshots" / f"step_{total:09d}", layers, meta(total))
         row = {"iteration": it, "labelled_steps": total, "samples": int(obs.shape[0]),
                "loss": loss, "wall_s": round(time.perf_counter() - t0, 1),
                **{f"{h}_{k}": v for h, st in stats_it for k, v in st.items()}}  # fmt: skip
         rows.append(row)
         _write_rows(out, rows)
         log(json.dumps(row))
-    export_policy(final.with_suffix(""), layers, meta)
+    export_policy(final.with_suffix(""), layers, meta(total))
     return final
 
 
